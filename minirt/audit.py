@@ -1,0 +1,210 @@
+"""The dependence audit: which observations reach an output, through how many layers.
+
+Measured on the real torch module, independent of how it was built. The method is exact:
+
+1. copy the module to float64 and make it linear: ReLU-like activations become identity,
+   max-pooling becomes average pooling over the same windows, an LSTM cell keeps its
+   input-to-cell path ``c' = (c + W_g [x, h]) / 2, h' = c' / 2`` (every gate is fed by the
+   same inputs as ``g``, so this keeps the dependence structure);
+2. give every sample a *depth axis*: the batch holds D+1 copies, copy d carrying the part
+   of each activation that crossed exactly d weight layers. A forward hook on every
+   ``Linear``, ``Conv`` and LSTM cell moves its output one copy up;
+3. a second batch axis holds one group per source tick: group tau sees a random
+   observation at tick tau and zeros elsewhere. Run ticks 0..H from zero state; a nonzero
+   copy d of group tau in the output at tick H means a path from ``s_{t-k}`` (k = H - tau)
+   through d weight layers exists.
+
+With zero biases the linearised network is linear, so a missing path gives an exact zero
+and an existing one a nonzero value (for all but a measure-zero set of weights). This is
+the polynomial in z of the scaling method (every weight times z), its coefficients kept
+apart instead of fitted. If a path crossed more layers than the copies allow, the top
+copy fills and the measurement repeats with more copies.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+from dataclasses import dataclass, field
+from fractions import Fraction
+
+import torch
+from torch import nn
+
+from .dag import DelayConstraintError, PipelineDAG
+
+__all__ = ["observation_lags", "measure_paths", "audit", "AuditReport"]
+
+_ACTIVATIONS = (nn.ReLU, nn.ReLU6, nn.LeakyReLU, nn.ELU, nn.SELU, nn.GELU, nn.SiLU, nn.Mish,
+                nn.Tanh, nn.Sigmoid, nn.Softplus, nn.Hardtanh, nn.Dropout)
+_WEIGHTED = (nn.Linear, nn.Conv1d, nn.Conv2d, nn.Conv3d)
+
+
+class _LinearLSTMCell(nn.Module):
+    """The input-to-cell path of an ``nn.LSTMCell``, made linear (see the module docstring)."""
+
+    def __init__(self, cell: nn.LSTMCell, shift):
+        super().__init__()
+        hsz = cell.hidden_size
+        self.w_ih = cell.weight_ih[2 * hsz:3 * hsz].detach()
+        self.w_hh = cell.weight_hh[2 * hsz:3 * hsz].detach()
+        self.shift = shift
+
+    def forward(self, x, hc):
+        h, c = hc
+        g = self.shift(x @ self.w_ih.T + h @ self.w_hh.T)
+        c = 0.5 * c + 0.5 * g
+        return 0.5 * c, c
+
+
+def _linearise(module: nn.Module, shift) -> int:
+    """Make ``module`` linear in place and hook its weight layers; returns how many."""
+    count = 0
+    for name, child in list(module.named_children()):
+        if isinstance(child, _WEIGHTED):
+            child.register_forward_hook(lambda _m, _inp, out: shift(out))
+            count += 1
+        elif isinstance(child, nn.LSTMCell):
+            setattr(module, name, _LinearLSTMCell(child, shift))
+            count += 1
+        elif isinstance(child, (nn.MaxPool1d, nn.MaxPool2d)):
+            cls = nn.AvgPool1d if isinstance(child, nn.MaxPool1d) else nn.AvgPool2d
+            setattr(module, name, cls(child.kernel_size, child.stride, child.padding))
+        elif isinstance(child, nn.AdaptiveMaxPool2d):
+            setattr(module, name, nn.AdaptiveAvgPool2d(child.output_size))
+        elif isinstance(child, nn.AdaptiveMaxPool1d):
+            setattr(module, name, nn.AdaptiveAvgPool1d(child.output_size))
+        elif isinstance(child, _ACTIVATIONS):
+            setattr(module, name, nn.Identity())
+        else:
+            own = [p for p in child.parameters(recurse=False)]
+            if own:
+                raise ValueError(f"audit cannot attribute the parameters of {name!r} "
+                                 f"({type(child).__name__}); use Linear, Conv or LSTMCell modules")
+            count += _linearise(child, shift)
+    return count
+
+
+def measure_paths(net: nn.Module, horizon: int | None = None, seed: int = 0) -> dict[int, tuple[int, ...]]:
+    """``{lag k: sorted numbers of weight layers on the paths from s_{t-k}}`` for the output
+    at tick ``horizon``, measured on ``net`` started from zero state.
+
+    ``net`` must follow the minirt interface (``initial_state``, ``net(obs, state)``, an
+    ``obs_shape`` or ``obs_dim``; optionally ``last_action_dim``) and build its computation
+    from modules. Default horizon: ``2 * num_layers + 2`` ticks.
+    """
+    n = getattr(net, "num_layers", 4)
+    horizon = 2 * n + 2 if horizon is None else horizon
+    if isinstance(horizon, bool) or not isinstance(horizon, int) or horizon < 1:
+        raise ValueError(f"horizon must be an integer >= 1; got {horizon!r}")
+    weighted = sum(1 for m in net.modules() if isinstance(m, _WEIGHTED + (nn.LSTMCell,)))
+    cap = weighted * (horizon + 1)  # no path can cross more weight layers than this
+    budget = min(cap, getattr(net, "layers_per_tick", 1) * (horizon + 1) + weighted)
+    while True:
+        found = _measure(net, horizon, budget, seed)
+        if found is not None:
+            return found
+        budget = min(cap, 2 * budget)
+
+
+def _measure(net, horizon, budget, seed):
+    """One measurement with depth copies 0..budget+1; None if a path went deeper."""
+    copies, ticks = budget + 2, horizon + 1
+    model = copy.deepcopy(net).double().eval()
+    overflow = []
+
+    def shift(out: torch.Tensor) -> torch.Tensor:
+        parts = out.reshape(copies, -1, *out.shape[1:])
+        overflow.append(bool(parts[-1].abs().max() > 0))
+        return torch.cat([torch.zeros_like(parts[:1]), parts[:-1]]).reshape(out.shape)
+
+    with torch.no_grad():
+        for name, p in model.named_parameters():
+            if name.endswith("bias"):
+                p.zero_()  # biases would fill every depth copy
+        _linearise(model, shift)
+        # batch layout (copy, source tick): group tau receives a random observation at tick tau only
+        obs_shape = tuple(getattr(model, "obs_shape", None) or (model.obs_dim,))
+        gen = torch.Generator().manual_seed(seed)
+        batch = copies * ticks
+        state = model.initial_state(batch)
+        la_dim = getattr(model, "last_action_dim", 0)
+        kwargs = {"last_action": torch.zeros((batch, la_dim), dtype=torch.float64)} if la_dim else {}
+        out = None
+        for tau in range(ticks):
+            x = torch.zeros((copies, ticks, *obs_shape), dtype=torch.float64)
+            x[0, tau] = torch.rand(obs_shape, generator=gen, dtype=torch.float64) + 0.5
+            out, state = model(x.reshape(batch, *obs_shape), state, **kwargs)
+    if any(overflow):
+        return None
+    nonzero = out.reshape(copies, ticks, -1).abs().amax(dim=-1) > 0  # (depth, source tick)
+    found: dict[int, list[int]] = {}
+    for d, tau in nonzero.nonzero().tolist():
+        found.setdefault(horizon - tau, []).append(d)
+    return {k: tuple(sorted(found[k])) for k in sorted(found)}
+
+
+def observation_lags(net: nn.Module, horizon: int | None = None) -> list[int]:
+    """Sorted lags k (ticks; 0 = the current observation) whose observation influences the
+    output of ``net``, measured on the module itself (see :func:`measure_paths`)."""
+    return list(measure_paths(net, horizon))
+
+
+@dataclass
+class AuditReport:
+    """Result of :func:`audit`. ``ok`` is true when there are no violations or mismatches."""
+    paths: dict[int, tuple[int, ...]]
+    dag_paths: dict[int, tuple[int, ...]] | None
+    delta: Fraction
+    violations: list[tuple[int, int]] = field(default_factory=list)   # (lag, layers)
+    mismatch: str = ""
+
+    @property
+    def ok(self) -> bool:
+        return not self.violations and not self.mismatch
+
+    @property
+    def lags(self) -> list[int]:
+        return list(self.paths)
+
+    def summary(self) -> str:
+        """One line per lag: the lag, the layers on its paths, the allowed maximum."""
+        lines = []
+        for k, depths in self.paths.items():
+            limit = math.floor(Fraction(k) / self.delta)
+            flag = "" if max(depths) <= limit else "   <-- breaks L <= floor(k/δ)"
+            lines.append(f"s_(t-{k}): through {', '.join(map(str, depths))} layers (allowed <= {limit}){flag}")
+        if self.mismatch:
+            lines.append(self.mismatch)
+        lines.append("audit passed" if self.ok else "audit FAILED")
+        return "\n".join(lines)
+
+
+def audit(net: nn.Module, horizon: int | None = None, dag: PipelineDAG | None = None,
+          raise_on_failure: bool = True) -> AuditReport:
+    """Audit ``net`` against the delay constraint and against its DAG.
+
+    Measures the paths (:func:`measure_paths`), checks ``L(s_{t-k}, a) <= floor(k/δ)`` with
+    δ = 1/``net.layers_per_tick`` (one tick per env step), and compares lags and depths with
+    ``dag`` (default: ``PipelineDAG.from_net(net)``; pass ``dag=False`` to skip). Raises
+    :class:`minirt.DelayConstraintError` on any violation or difference unless
+    ``raise_on_failure=False``.
+    """
+    m = getattr(net, "layers_per_tick", 1)
+    delta = Fraction(1, m)
+    h = 2 * getattr(net, "num_layers", 4) + 2 if horizon is None else horizon
+    paths = measure_paths(net, h)
+    violations = [(k, d) for k, depths in paths.items() for d in depths if d > math.floor(Fraction(k) / delta)]
+    dag_paths, mismatch = None, ""
+    if dag is not False:
+        if dag is None:
+            dag = PipelineDAG.from_net(net, horizon=h + 1)
+        dag_paths = dag.path_depths(h)
+        if dag_paths != paths:
+            diff = [f"lag {k}: module {paths.get(k, ())} vs DAG {dag_paths.get(k, ())}"
+                    for k in sorted(set(paths) | set(dag_paths)) if paths.get(k) != dag_paths.get(k)]
+            mismatch = f"module and {dag!r} disagree: " + "; ".join(diff)
+    report = AuditReport(paths, dag_paths, delta, violations, mismatch)
+    if raise_on_failure and not report.ok:
+        raise DelayConstraintError(f"audit of {type(net).__name__} failed:\n{report.summary()}")
+    return report

@@ -1,0 +1,331 @@
+"""The delayed-layer DAG: a pipelined network unrolled over time, with a timing model.
+
+Nodes are ``(layer, tick)``; layer 0 is the observation read at the start of the tick.
+Edges are layer computations (depth 1), identity residuals (depth 0) and an LSTM stage's
+own recurrence. A path from the observation ``s_{t-k}`` to the action ``a_t`` crossing L
+weight layers must satisfy the paper's constraint (section 3.1)
+
+    L(s_{t-k}, a_t) <= floor(k / delta),
+
+so an action never depends on ``s_t``. Times are exact fractions of environment steps,
+so delta may be any positive rational (0.4, 0.5, 1, 1.5, 2, ...).
+
+Timing model (one tick = one macro layer = ``layers_per_tick * delta`` env steps; in
+sequential mode one tick is a whole forward pass of ``num_layers * delta`` steps):
+
+- tick ``tau`` starts at time ``tau * D`` and reads the newest observation,
+  ``s_floor(tau * D)``, and the values latched at the end of tick ``tau - 1``;
+- the m-th layer of a macro layer finishes ``m * delta`` after the tick starts;
+- the action applied at env step ``t`` is the newest output finished in ``(t-1, t]``;
+  if none finished, the default policy (repeat the last action) acts at step ``t``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import Counter, defaultdict
+from dataclasses import dataclass
+from fractions import Fraction
+from typing import Iterable
+
+from .skips import check_positive_int, check_skip, default_residual_layers, layer_sources
+
+__all__ = ["PipelineDAG", "StepTiming", "DelayConstraintError", "as_fraction", "MODES", "READS"]
+
+MODES = ("parallel", "sequential")
+READS = ("previous-tick", "same-tick", "both")
+
+
+class DelayConstraintError(AssertionError):
+    """A path lets an action see an observation through more layers than time allows."""
+
+
+def as_fraction(delta, name: str = "delta") -> Fraction:
+    """Read a positive rational: int, float (by its shortest decimal), Fraction or "2/5"."""
+    if isinstance(delta, bool):
+        raise ValueError(f"{name} must be a positive number; got {delta!r}")
+    try:
+        value = Fraction(str(delta)) if isinstance(delta, float) else Fraction(delta)
+    except (TypeError, ValueError, ZeroDivisionError):
+        raise ValueError(f"{name} must be a positive rational number (e.g. 0.4, 1, '3/2'); got {delta!r}") from None
+    if value <= 0:
+        raise ValueError(f"{name} must be > 0; got {delta!r}")
+    return value
+
+
+@dataclass(frozen=True)
+class StepTiming:
+    """What happens at env step ``step``: who acts, and from which observations."""
+    step: int
+    actor: str                 # "agent" or "default"
+    tick: int | None           # the tick whose output is the action (None for the default policy)
+    lags: tuple[int, ...]      # observation lags reaching that action (empty for the default policy)
+
+
+class PipelineDAG:
+    """A pipelined (or sequential) network unrolled over time.
+
+    Args:
+        num_layers: N, weight layers from observation to action.
+        skip: one of :data:`minirt.SKIPS`.
+        delta: neural execution time, env steps per layer (any positive rational).
+        mode: ``"parallel"`` (pipelined) or ``"sequential"`` (one layer after the other, the
+            next forward pass starts when the previous ends).
+        layers_per_tick: m, layers grouped into one macro layer (parallel mode).
+        residual_layers: layers with an identity residual; default: hidden layers 2..N-1 for
+            ``proj-to-action-res``, none otherwise.
+        recurrent_layers: LSTM stages (their own state carries over ticks; through ``h`` it
+            crosses a weight layer, through the cell ``c`` it does not).
+        reads: ``"previous-tick"`` (the correct pipeline). ``"same-tick"`` and ``"both"``
+            describe *leaky* designs, where a layer reads the output the layer below computes
+            in the same tick (alone, or next to the previous tick's, as in the paper's public
+            CNN code); ``check()`` rejects them.
+        horizon: env steps to unroll (default: long enough to reach the steady state).
+
+    >>> dag = PipelineDAG(3, skip="proj-to-action")
+    >>> dag.path_depths()
+    {1: (1,), 2: (2,), 3: (3,)}
+    """
+
+    def __init__(self, num_layers: int, skip: str = "none", delta=1, mode: str = "parallel",
+                 layers_per_tick: int = 1, residual_layers: Iterable[int] | None = None,
+                 recurrent_layers: Iterable[int] = (), reads: str = "previous-tick",
+                 horizon: int | None = None):
+        self.num_layers = n = check_positive_int("num_layers", num_layers)
+        self.skip = check_skip(skip)
+        self.delta = as_fraction(delta)
+        if mode not in MODES:
+            raise ValueError(f"mode must be one of {MODES}; got {mode!r}")
+        if reads not in READS:
+            raise ValueError(f"reads must be one of {READS}; got {reads!r}")
+        self.mode, self.reads = mode, reads
+        check_positive_int("layers_per_tick", layers_per_tick)
+        if mode == "sequential" and layers_per_tick != 1:
+            raise ValueError("layers_per_tick applies to mode='parallel' only")
+        self.layers_per_tick = n if mode == "sequential" else min(layers_per_tick, n)
+        self.residual_layers = tuple(sorted(default_residual_layers(n, skip) if residual_layers is None
+                                            else residual_layers))
+        self.recurrent_layers = tuple(sorted(recurrent_layers))
+        for name, layers in (("residual_layers", self.residual_layers),
+                             ("recurrent_layers", self.recurrent_layers)):
+            bad = [j for j in layers if not (isinstance(j, int) and 1 <= j <= n)]
+            if bad:
+                raise ValueError(f"{name} must hold layer numbers in 1..{n}; got {bad}")
+        self.sources = layer_sources(n, skip)
+        m = self.layers_per_tick
+        self.stage_of = tuple([0] + [(j - 1) // m + 1 for j in range(1, n + 1)])
+        self.tick_duration = m * self.delta
+        if horizon is None:
+            horizon = max(12, math.ceil(3 * n * max(self.delta, Fraction(1))) + 4)
+        self.horizon = check_positive_int("horizon", horizon)
+        self.num_ticks = math.ceil(Fraction(self.horizon) / self.tick_duration) + 1
+        self._edges = self._make_edges()
+        self._reach = self._propagate()
+
+    @classmethod
+    def from_net(cls, net, delta=None, **kwargs) -> "PipelineDAG":
+        """The DAG a minirt net declares (``net.architecture``); delta defaults to 1/layers_per_tick."""
+        arch = dict(net.architecture)
+        if delta is None:
+            delta = Fraction(1, arch["layers_per_tick"])
+        return cls(delta=delta, **arch, **kwargs)
+
+    # ------------------------------------------------------------------ structure
+    def _make_edges(self):
+        """edges[(j, tau)] = list of (source node, depth added, kind)."""
+        edges = {}
+        res, rec = set(self.residual_layers), set(self.recurrent_layers)
+        for tau in range(self.num_ticks):
+            for j in range(1, self.num_layers + 1):
+                incoming = []
+                for pos, i in enumerate(self.sources[j - 1]):
+                    kind = "main" if pos == 0 else "skip"
+                    for src in self._source_nodes(i, j, tau):
+                        incoming.append((src, 1, kind))
+                        if pos == 0 and j in res:
+                            incoming.append((src, 0, "residual"))
+                if j in rec and tau > 0:
+                    incoming.append(((j, tau - 1), 1, "recurrent"))
+                    incoming.append(((j, tau - 1), 0, "cell"))
+                edges[(j, tau)] = incoming
+        return edges
+
+    def _source_nodes(self, i: int, j: int, tau: int):
+        if i == 0:
+            return [(0, tau)]
+        same_stage = self.stage_of[i] == self.stage_of[j]
+        nodes = []
+        if same_stage or self.reads in ("same-tick", "both"):
+            nodes.append((i, tau))
+        if not same_stage and self.reads in ("previous-tick", "both") and tau > 0:
+            nodes.append((i, tau - 1))
+        return nodes
+
+    def _propagate(self):
+        """reach[node] = {observation tick: Counter(depth -> number of paths)}."""
+        reach = {}
+        for tau in range(self.num_ticks):
+            reach[(0, tau)] = {tau: Counter({0: 1})}
+            for j in range(1, self.num_layers + 1):
+                acc = defaultdict(Counter)
+                for src, w, _ in self._edges[(j, tau)]:
+                    for obs_tick, depths in reach[src].items():
+                        for d, c in depths.items():
+                            acc[obs_tick][d + w] += c
+                reach[(j, tau)] = dict(acc)
+        return reach
+
+    # ------------------------------------------------------------------ timing
+    def observation_time(self, tick: int) -> int:
+        """Index of the observation read at the start of ``tick``."""
+        return math.floor(tick * self.tick_duration)
+
+    def finish_time(self, layer: int, tick: int) -> Fraction:
+        """Env time (a fraction of steps) at which ``layer`` finishes its computation of ``tick``."""
+        position = (layer - 1) % self.layers_per_tick + 1
+        return tick * self.tick_duration + position * self.delta
+
+    def _action_tick(self, step: int) -> int | None:
+        best = None
+        for tau in range(self.num_ticks):
+            f = self.finish_time(self.num_layers, tau)
+            if step - 1 < f <= step:
+                best = tau
+            elif f > step:
+                break
+        return best
+
+    def timeline(self, num_steps: int | None = None) -> list[StepTiming]:
+        """Env steps 1..num_steps (default: the horizon): who acts, and which lags reach it."""
+        num_steps = self.horizon if num_steps is None else check_positive_int("num_steps", num_steps)
+        if num_steps > self.horizon:
+            raise ValueError(f"num_steps must be <= horizon={self.horizon}; got {num_steps}")
+        rows = []
+        for t in range(1, num_steps + 1):
+            tau = self._action_tick(t)
+            if tau is None:
+                rows.append(StepTiming(t, "default", None, ()))
+            else:
+                lags = tuple(sorted({t - self.observation_time(o) for o in self._reach[(self.num_layers, tau)]}))
+                rows.append(StepTiming(t, "agent", tau, lags))
+        return rows
+
+    @property
+    def throughput(self) -> Fraction:
+        """Network outputs per env step."""
+        return 1 / self.tick_duration
+
+    @property
+    def actions_per_step(self) -> Fraction:
+        """Fraction of env steps at which the agent (not the default policy) acts."""
+        return min(Fraction(1), self.throughput)
+
+    # ------------------------------------------------------------------ paths
+    def _reference_step(self, step: int | None) -> tuple[int, int]:
+        if step is None:
+            for t in range(self.horizon, 0, -1):
+                tau = self._action_tick(t)
+                if tau is not None:
+                    return t, tau
+            raise ValueError(f"no agent action within horizon={self.horizon}; increase it")
+        check_positive_int("step", step)
+        if step > self.horizon:
+            raise ValueError(f"step must be <= horizon={self.horizon}; got {step}")
+        tau = self._action_tick(step)
+        if tau is None:
+            raise ValueError(f"the default policy acts at step {step}; choose an agent step "
+                             f"(see timeline())")
+        return step, tau
+
+    def paths(self, step: int | None = None) -> dict[int, dict[int, int]]:
+        """``{lag k: {layers crossed: number of paths}}`` for the action at env step ``step``.
+
+        ``step=None`` takes the last agent action within the horizon (steady state).
+        """
+        t, tau = self._reference_step(step)
+        out = {}
+        for obs_tick, depths in self._reach[(self.num_layers, tau)].items():
+            lag = t - self.observation_time(obs_tick)
+            merged = out.setdefault(lag, Counter())
+            merged.update(depths)
+        return {k: dict(sorted(out[k].items())) for k in sorted(out)}
+
+    def path_depths(self, step: int | None = None) -> dict[int, tuple[int, ...]]:
+        """``{lag k: sorted distinct numbers of layers on the paths from s_{t-k}}``."""
+        return {k: tuple(d) for k, d in self.paths(step).items()}
+
+    def observation_lags(self, step: int | None = None) -> list[int]:
+        """Sorted lags k (env steps) whose observation ``s_{t-k}`` reaches the action."""
+        return list(self.paths(step))
+
+    def _extreme_path_delay(self, step, pick) -> int:
+        items = [(d, k) for k, ds in self.path_depths(step).items() for d in ds]
+        target = pick(d for d, _ in items)
+        return min(k for d, k in items if d == target)
+
+    def shortest_path_delay(self, step: int | None = None) -> int:
+        """Observation delay of the path with the fewest layers (freshest if tied)."""
+        return self._extreme_path_delay(step, min)
+
+    def longest_path_delay(self, step: int | None = None) -> int:
+        """Observation delay of the path with the most layers (freshest if tied)."""
+        return self._extreme_path_delay(step, max)
+
+    def violations(self) -> list[tuple[int, int, int]]:
+        """Every ``(step, lag, layers)`` within the horizon with layers > floor(lag / delta)."""
+        bad = []
+        for row in self.timeline():
+            if row.actor != "agent":
+                continue
+            for k, depths in self.path_depths(row.step).items():
+                limit = math.floor(Fraction(k) / self.delta)
+                bad += [(row.step, k, d) for d in depths if d > limit]
+        return bad
+
+    def check(self) -> bool:
+        """Raise :class:`DelayConstraintError` unless every path satisfies L <= floor(k/delta)."""
+        bad = self.violations()
+        if bad:
+            shown = "; ".join(f"step {t}: s_(t-{k}) through {d} layers > floor({k}/{self.delta})"
+                              for t, k, d in bad[:5])
+            raise DelayConstraintError(f"{len(bad)} paths break the delay constraint ({self!r}): {shown}")
+        return True
+
+    def __repr__(self) -> str:
+        extra = f", reads={self.reads!r}" if self.reads != "previous-tick" else ""
+        return (f"PipelineDAG(num_layers={self.num_layers}, skip={self.skip!r}, delta={self.delta}, "
+                f"mode={self.mode!r}, layers_per_tick={self.layers_per_tick}{extra})")
+
+    # ------------------------------------------------------------------ drawing
+    def draw(self, ax=None, step: int | None = None, window: int | None = None, title: str | None = None):
+        """Draw the unrolled graph around the action at ``step`` (paper figures 2 and 4).
+
+        Nodes sit at the time they finish (observations at the time they are read); the
+        paths that reach the action are drawn strong, the rest faint. Vertical lines mark env
+        steps, labelled ``a`` where the agent acts and ``β`` where the default policy does.
+        Returns the matplotlib axes.
+        """
+        from .plotting import draw_dag
+        return draw_dag(self, ax=ax, step=step, window=window, title=title)
+
+    def edges(self):
+        """All edges as ``(source node, target node, depth, kind)``; kind in main, skip,
+        residual, recurrent, cell."""
+        return [(src, dst, w, kind) for dst, inc in self._edges.items() for src, w, kind in inc]
+
+    def ancestors(self, step: int | None = None) -> set[tuple[int, int]]:
+        """Nodes on some path to the action at ``step``."""
+        _, tau = self._reference_step(step)
+        seen, todo = set(), [(self.num_layers, tau)]
+        while todo:
+            node = todo.pop()
+            if node in seen:
+                continue
+            seen.add(node)
+            if node[0] > 0:
+                todo += [src for src, _, _ in self._edges[node]]
+        return seen
+
+    def node_time(self, node: tuple[int, int]) -> Fraction:
+        j, tau = node
+        return tau * self.tick_duration if j == 0 else self.finish_time(j, tau)

@@ -1,0 +1,224 @@
+"""Delayed environments: the paper's MuJoCo, MinAtar and MiniGrid set-ups in one call.
+
+``make_env(env_id, delta, num_last_actions, num_frames)`` stacks small gymnasium wrappers,
+innermost first:
+
+1. the base environment (MiniGrid: the paper's 56x56x3 RGB partial view);
+2. ``RecordEpisodeStatistics``: episode return and length in *true* env steps;
+3. integer delta > 1: ``RepeatAction(delta)``; the default policy repeats the agent's
+   action for delta env steps, rewards summed (paper section 3.1);
+4. ``FrameStackObservation(num_frames)``, frames merged into the channel (or feature) axis;
+5. :class:`LastActionObservation` (num_last_actions): the agent's last k actions.
+
+delta = 1/m (m layers per env step) needs no wrapper: build the network with
+``layers_per_tick=m`` instead. Other values of delta (1.5, 0.4) are valid for
+:class:`minirt.PipelineDAG` but cannot be run by a fixed wrapper, so ``make_env`` refuses them.
+"""
+
+from __future__ import annotations
+
+import warnings
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+from gymnasium.wrappers import (FrameStackObservation, RecordEpisodeStatistics, RepeatAction,
+                                TransformObservation)
+
+from .dag import as_fraction
+from .skips import check_positive_int
+
+__all__ = ["make_env", "make_vec_env", "LastActionObservation", "env_family", "repeats_for_delta",
+           "delta_layers_per_tick"]
+
+
+def env_family(env_id: str) -> str:
+    """``"minatar"``, ``"minigrid"``, ``"mujoco"`` or ``"gymnasium"`` (any other registered id)."""
+    if not isinstance(env_id, str) or not env_id:
+        raise ValueError(f"env_id must be a non-empty string; got {env_id!r}")
+    _register_families()
+    if env_id.startswith("MinAtar/"):
+        return "minatar"
+    if env_id.startswith(("MiniGrid-", "BabyAI-")):
+        return "minigrid"
+    if env_id not in gym.registry:
+        raise ValueError(f"env_id {env_id!r} is not a registered environment; use a MuJoCo id "
+                         f"(e.g. 'Hopper-v4'), 'MinAtar/<Game>-v0' or '-v1', a 'MiniGrid-...' id, "
+                         f"or another gymnasium id")
+    entry = str(gym.registry[env_id].entry_point)
+    return "mujoco" if "mujoco" in entry else "gymnasium"
+
+
+_registered = False
+
+
+def _register_families() -> None:
+    global _registered
+    if _registered:
+        return
+    import minatar.gym
+    import minigrid  # noqa: F401  (registers the MiniGrid ids)
+
+    minatar.gym.register_envs()
+    _registered = True
+
+
+def repeats_for_delta(delta) -> int:
+    """Env steps per agent step for a runnable delta: delta if it is an integer, 1 if 1/m."""
+    d = as_fraction(delta)
+    if d.denominator == 1:
+        return d.numerator
+    if d.numerator == 1:
+        return 1
+    raise ValueError(f"delta must be a positive integer (the default policy repeats the action) "
+                     f"or 1/m for an integer m (run the net with layers_per_tick=m); got {delta!r}")
+
+
+class LastActionObservation(gym.ObservationWrapper):
+    """Append the agent's last ``num_actions`` actions to the observation (zeros after reset).
+
+    Discrete actions are one-hot encoded. Vector observations get them concatenated (the
+    result is float32); image observations ``(H, W, C)`` get them tiled over H x W as extra
+    channels, in the observation's own units (True for bool, 255 for uint8, 1 for floats),
+    so that a network scales both alike. Most recent action last.
+    """
+
+    def __init__(self, env: gym.Env, num_actions: int = 1):
+        super().__init__(env)
+        self.num_actions = check_positive_int("num_last_actions", num_actions)
+        act = env.action_space
+        if isinstance(act, spaces.Discrete):
+            self._width = int(act.n)
+            self._discrete = True
+        elif isinstance(act, spaces.Box) and len(act.shape) == 1:
+            self._width = int(act.shape[0])
+            self._discrete = False
+        else:
+            raise ValueError(f"last-action augmentation needs a Discrete or 1-D Box action space; got {act}")
+        obs = env.observation_space
+        if not isinstance(obs, spaces.Box) or len(obs.shape) not in (1, 3):
+            raise ValueError(f"last-action augmentation needs a 1-D or (H, W, C) Box observation; got {obs}")
+        self._image = len(obs.shape) == 3
+        extra = self.num_actions * self._width
+        if self._image:
+            if not self._discrete:
+                raise ValueError("last-action augmentation of image observations needs discrete actions")
+            h, w, c = obs.shape
+            self._on = True if obs.dtype == np.bool_ else (255 if obs.dtype == np.uint8 else 1.0)
+            low = np.concatenate([obs.low, np.zeros((h, w, extra), obs.dtype)], axis=-1)
+            high = np.concatenate([obs.high, np.full((h, w, extra), self._on, obs.dtype)], axis=-1)
+            self.observation_space = spaces.Box(low, high, dtype=obs.dtype)
+        else:
+            a_low = np.zeros(extra) if self._discrete else np.tile(act.low, self.num_actions)
+            a_high = np.ones(extra) if self._discrete else np.tile(act.high, self.num_actions)
+            self.observation_space = spaces.Box(np.concatenate([obs.low, a_low]).astype(np.float32),
+                                                np.concatenate([obs.high, a_high]).astype(np.float32),
+                                                dtype=np.float32)
+        self._history = np.zeros((self.num_actions, self._width), np.float32)
+
+    def reset(self, **kwargs):
+        self._history[:] = 0
+        return super().reset(**kwargs)
+
+    def step(self, action):
+        self._history = np.roll(self._history, -1, axis=0)
+        if self._discrete:
+            self._history[-1] = 0
+            self._history[-1, int(action)] = 1
+        else:
+            self._history[-1] = np.asarray(action, np.float32)
+        return super().step(action)
+
+    def observation(self, observation):
+        flat = self._history.reshape(-1)
+        if not self._image:
+            return np.concatenate([np.asarray(observation, np.float32).reshape(-1), flat])
+        h, w, _ = observation.shape
+        dtype = self.observation_space.dtype
+        tiles = np.broadcast_to((flat > 0) * np.asarray(self._on, dtype), (h, w, flat.size)).astype(dtype)
+        return np.concatenate([observation, tiles], axis=-1)
+
+
+def _frames_to_channels(env: gym.Env, num_frames: int) -> gym.Env:
+    """Stack the last ``num_frames`` observations, merged into the last axis."""
+    stacked = FrameStackObservation(env, stack_size=num_frames, padding_type="zero")
+    space = stacked.observation_space  # (k, *shape)
+    move = lambda a: np.moveaxis(np.asarray(a), 0, -2).reshape(*a.shape[1:-1], -1)  # noqa: E731
+    new_space = spaces.Box(move(space.low), move(space.high), dtype=space.dtype)
+    return TransformObservation(stacked, move, new_space)
+
+
+def make_env(env_id: str, delta=1, num_last_actions: int = 0, num_frames: int = 1,
+             seed: int | None = None, **kwargs) -> gym.Env:
+    """Make one delayed environment.
+
+    Args:
+        env_id: ``"Hopper-v4"`` (MuJoCo -v4 as in the paper, or -v5), ``"MinAtar/Breakout-v0"``
+            (v0: all 6 actions as in the paper; v1: minimal set), ``"MiniGrid-DoorKey-5x5-v0"``
+            (56x56x3 RGB partial view), or any other gymnasium id.
+        delta: neural execution time: a positive integer (repeat each action delta times) or
+            1/m (no wrapper; run the net with ``layers_per_tick=m``).
+        num_last_actions: k >= 0 last actions appended to the observation.
+        num_frames: number of stacked frames (1 = no stacking).
+        seed: seeds the first reset and the action space.
+        **kwargs: passed to ``gymnasium.make`` (e.g. ``sticky_action_prob`` for MinAtar).
+
+    Returns:
+        The wrapped env. ``info["episode"]`` at episode ends holds the true return ``r`` and
+        the true number of env steps ``l``.
+    """
+    family = env_family(env_id)
+    repeats = repeats_for_delta(delta)
+    check_positive_int("num_last_actions", num_last_actions, minimum=0)
+    check_positive_int("num_frames", num_frames)
+    if seed is not None:
+        check_positive_int("seed", seed, minimum=0)
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", category=DeprecationWarning)  # -v4 and MinAtar v0 warn per make
+        try:
+            env = gym.make(env_id, **kwargs)
+        except gym.error.Error as err:
+            raise ValueError(f"cannot make env_id {env_id!r}: {err}") from None
+    if family == "minigrid":
+        from minigrid.wrappers import ImgObsWrapper, RGBImgPartialObsWrapper
+
+        env = ImgObsWrapper(RGBImgPartialObsWrapper(env))
+    env = RecordEpisodeStatistics(env)
+    if repeats > 1:
+        env = RepeatAction(env, repeats)
+    if num_frames > 1:
+        env = _frames_to_channels(env, num_frames)
+    if num_last_actions:
+        env = LastActionObservation(env, num_last_actions)
+    if seed is not None:
+        env.reset(seed=seed)
+        env.action_space.seed(seed)
+    return env
+
+
+def make_vec_env(env_id: str, num_envs: int, delta=1, num_last_actions: int = 0, num_frames: int = 1,
+                 seed: int = 0, **kwargs) -> gym.vector.SyncVectorEnv:
+    """``num_envs`` copies of :func:`make_env` (env i seeded ``seed + i``) in a ``SyncVectorEnv``.
+
+    Autoreset happens in the same step (``AutoresetMode.SAME_STEP``): the observation returned
+    with ``terminated | truncated`` is already the next episode's first one, the final one is
+    in ``info["final_obs"]``.
+    """
+    check_positive_int("num_envs", num_envs)
+    check_positive_int("seed", seed, minimum=0)
+    env_family(env_id)
+    repeats_for_delta(delta)
+    fns = [lambda i=i: make_env(env_id, delta, num_last_actions, num_frames, seed=None, **kwargs)
+           for i in range(num_envs)]
+    venv = gym.vector.SyncVectorEnv(fns, autoreset_mode=gym.vector.AutoresetMode.SAME_STEP)
+    venv.reset(seed=[seed + i for i in range(num_envs)])
+    venv.action_space.seed(seed)
+    return venv
+
+
+def delta_layers_per_tick(delta) -> int:
+    """layers_per_tick a net needs for delta: m for delta = 1/m, 1 for integer delta."""
+    d = as_fraction(delta)
+    repeats_for_delta(d)
+    return d.denominator if d.numerator == 1 else 1
+

@@ -1,0 +1,466 @@
+"""Pipelined networks: every layer computes at once, on the previous tick's output below.
+
+An N-layer pipelined network emits one output per tick. Layer j at tick t reads the
+values that its sources *latched* at the end of tick t-1, so the output at tick t is built
+from the observations of ticks t-1, ..., t-N and never from the observation of tick t.
+The latches are the network's ``state``: a plain dict of tensors,
+
+``state["obs"]``
+    the observation latched at the previous tick, prepared for the first layer
+    (MLP: ``(B, obs_dim)``; CNN: ``(B, C, H, W)`` in the module's dtype);
+``state["h1"] ... state["h{N-1}"]``
+    the outputs of layers 1..N-1 latched at the previous tick;
+``state["c{j}"]``
+    the cell state of the LSTM stage ``j`` (only with ``lstm=True``).
+
+With ``layers_per_tick=m`` the layers are grouped into macro layers of m consecutive
+layers; inside a macro layer values flow within the tick, between macro layers through
+the latches (this is how a neural execution time delta = 1/m is run).
+
+Two interfaces, equal to 1e-6 (tested):
+
+- ``out, state = net(obs, state)`` advances one tick;
+- ``outs, state = net.unroll(obs_seq, state)`` advances T ticks at once. Each layer is
+  called once on the whole time-shifted sequence of its inputs (about N batched calls for
+  T ticks); only an LSTM stage loops over time.
+"""
+
+from __future__ import annotations
+
+from typing import Sequence
+
+import torch
+from torch import nn
+
+from .skips import SKIPS, check_positive_int, check_skip, layer_sources
+
+__all__ = ["PipelinedMLP", "PipelinedCNN", "PipelineLayer", "PipelineLSTMLayer", "SKIPS"]
+
+State = dict[str, torch.Tensor]
+
+
+class PipelineLayer(nn.Module):
+    """One pipeline stage: adapt each source, concatenate, apply ``op`` and activation.
+
+    ``adapters[i]`` turns source i into the shape the op takes (identity, max-pooling,
+    flattening). With ``residual=True`` the main source (the first) is added to the output.
+    Inputs carry a flat leading batch dimension ``M`` (ticks times environments).
+    """
+
+    def __init__(self, adapters: Sequence[nn.Module], op: nn.Module, activation: nn.Module | None,
+                 residual: bool = False):
+        super().__init__()
+        self.adapters = nn.ModuleList(adapters)
+        self.op = op
+        self.activation = activation if activation is not None else nn.Identity()
+        self.residual = residual
+
+    def forward(self, sources: Sequence[torch.Tensor], last_action: torch.Tensor | None = None) -> torch.Tensor:
+        xs = [adapt(s) for adapt, s in zip(self.adapters, sources)]
+        if last_action is not None:
+            xs.append(last_action)
+        y = self.activation(self.op(torch.cat(xs, dim=1) if len(xs) > 1 else xs[0]))
+        return y + sources[0] if self.residual else y
+
+
+class PipelineLSTMLayer(nn.Module):
+    """An LSTM stage: one pipeline stage with its own recurrence across ticks.
+
+    At tick t it reads its sources latched at t-1 and its own ``(h, c)`` of tick t-1.
+    Its output is ``h``, which is also what the next stage latches.
+    """
+
+    def __init__(self, adapters: Sequence[nn.Module], in_features: int, hidden: int):
+        super().__init__()
+        self.adapters = nn.ModuleList(adapters)
+        self.cell = nn.LSTMCell(in_features, hidden)
+
+    def inputs(self, sources: Sequence[torch.Tensor], last_action: torch.Tensor | None) -> torch.Tensor:
+        xs = [adapt(s) for adapt, s in zip(self.adapters, sources)]
+        if last_action is not None:
+            xs.append(last_action)
+        return torch.cat(xs, dim=1) if len(xs) > 1 else xs[0]
+
+
+class _PipelinedNet(nn.Module):
+    """Shared machinery of :class:`PipelinedMLP` and :class:`PipelinedCNN`.
+
+    Subclasses describe their layers (output shape and kind of each) and call ``_build``.
+    """
+
+    # ------------------------------------------------------------------ construction
+    def _init_common(self, skip: str, layers_per_tick: int, lstm: bool, last_action_dim: int):
+        self.skip = check_skip(skip)
+        self.layers_per_tick = check_positive_int("layers_per_tick", layers_per_tick)
+        self.last_action_dim = check_positive_int("last_action_dim", last_action_dim, minimum=0)
+        if not isinstance(lstm, bool):
+            raise ValueError(f"lstm must be True or False; got {lstm!r}")
+        self.lstm = lstm
+
+    def _build(self, shapes: list[tuple[int, ...]], kinds: list[str], make_op, pool_size=None):
+        """Create the layers.
+
+        shapes[0] is the prepared observation's shape, shapes[j] the output of layer j;
+        kinds[j-1] in {"conv", "fc", "lstm"}; ``make_op(j, in_channels_or_features)`` returns
+        the conv or linear op of layer j; ``pool_size`` is the last conv's spatial size.
+        """
+        n = len(kinds)
+        self.num_layers = n
+        self.shapes = tuple(shapes)
+        self.sources = layer_sources(n, self.skip)
+        self.stage_of = tuple([0] + [(j - 1) // self.layers_per_tick + 1 for j in range(1, n + 1)])
+        self.recurrent_layers = tuple(j for j in range(1, n + 1) if kinds[j - 1] == "lstm")
+        residual = []
+        layers = []
+        for j in range(1, n + 1):
+            kind = kinds[j - 1]
+            adapters, width = [], 0
+            for i in self.sources[j - 1]:
+                src = shapes[i]
+                if kind == "conv":
+                    target = shapes[self.sources[j - 1][0]][1:]
+                    adapters.append(_pool_to(src[1:], target))
+                    width += src[0]
+                elif len(src) == 3:
+                    adapters.append(nn.Sequential(_pool_to(src[1:], pool_size), nn.Flatten()))
+                    width += src[0] * pool_size[0] * pool_size[1]
+                else:
+                    adapters.append(nn.Identity())
+                    width += src[0]
+            if kind != "conv":
+                width += self.last_action_dim
+            if kind == "lstm":
+                layers.append(PipelineLSTMLayer(adapters, width, shapes[j][0]))
+                continue
+            res = (self.skip == "proj-to-action-res" and j < n and shapes[j] == shapes[j - 1])
+            if res:
+                residual.append(j)
+            act = nn.ReLU() if j < n else None
+            layers.append(PipelineLayer(adapters, make_op(j, width), act, residual=res))
+        self.layers = nn.ModuleList(layers)
+        self.residual_layers = tuple(residual)
+        self._fc_layers = tuple(j for j in range(1, n + 1) if kinds[j - 1] != "conv")
+
+    @property
+    def architecture(self) -> dict:
+        """The declared wiring, enough to build the matching :class:`minirt.PipelineDAG`."""
+        return dict(num_layers=self.num_layers, skip=self.skip, layers_per_tick=self.layers_per_tick,
+                    residual_layers=self.residual_layers, recurrent_layers=self.recurrent_layers)
+
+    # ------------------------------------------------------------------ state
+    def _dtype(self) -> torch.dtype:
+        return next(self.parameters()).dtype
+
+    def _device(self) -> torch.device:
+        return next(self.parameters()).device
+
+    def state_keys(self) -> list[str]:
+        """Names of the tensors in ``state``, in order."""
+        keys = ["obs"] + [f"h{j}" for j in range(1, self.num_layers)]
+        return keys + [f"c{j}" for j in self.recurrent_layers]
+
+    def _key(self, i: int) -> str:
+        return "obs" if i == 0 else f"h{i}"
+
+    def initial_state(self, batch_size: int, obs: torch.Tensor | None = None) -> State:
+        """A fresh state for ``batch_size`` environments.
+
+        Without ``obs``: all latches zero (the paper's SAC). With ``obs`` (shape
+        ``(batch_size, *obs_shape)``): the latches hold one instantaneous forward pass on it,
+        as if it had been observed forever (the paper's PPO), so the first output equals
+        ``net.instantaneous(obs)`` for feed-forward nets.
+        """
+        check_positive_int("batch_size", batch_size)
+        dt, dev = self._dtype(), self._device()
+        state = {self._key(i): torch.zeros((batch_size, *self.shapes[i]), dtype=dt, device=dev)
+                 for i in range(self.num_layers)}
+        for j in self.recurrent_layers:
+            state[f"c{j}"] = torch.zeros((batch_size, *self.shapes[j]), dtype=dt, device=dev)
+        if obs is None:
+            return state
+        x = self._prepare(obs, batch_dims=1)
+        if x.shape[0] != batch_size:
+            raise ValueError(f"obs must have batch size {batch_size}; got shape {tuple(obs.shape)}")
+        values, cells = self._instant_pass(x, keep_output=False)
+        state.update({self._key(i): values[i] for i in range(self.num_layers)})
+        state.update({f"c{j}": c for j, c in cells.items()})
+        return state
+
+    def reset_state(self, state: State, mask: torch.Tensor) -> State:
+        """Zero the state of the environments where ``mask`` (shape ``(B,)``, bool) is true."""
+        keep = (~_as_bool_mask(mask, "mask")).to(self._dtype())
+        return {k: v * keep.view(-1, *([1] * (v.dim() - 1))) for k, v in state.items()}
+
+    # ------------------------------------------------------------------ computation
+    def _prepare(self, obs: torch.Tensor, batch_dims: int) -> torch.Tensor:
+        """Check the observation's shape and convert it for the first layer."""
+        raise NotImplementedError
+
+    def _instant_pass(self, x: torch.Tensor, keep_output: bool = True):
+        """All layers in one go on the same observation (an ordinary forward pass)."""
+        values = {0: x}
+        cells = {}
+        zero_action = (x.new_zeros((x.shape[0], self.last_action_dim)) if self.last_action_dim else None)
+        for j in range(1, self.num_layers + 1):
+            layer = self.layers[j - 1]
+            srcs = [values[i] for i in self.sources[j - 1]]
+            act = zero_action if j in self._fc_layers else None
+            if j in self.recurrent_layers:
+                h0 = x.new_zeros((x.shape[0], *self.shapes[j]))
+                values[j], cells[j] = layer.cell(layer.inputs(srcs, act), (h0, h0))
+            else:
+                values[j] = layer(srcs, act)
+        if not keep_output:
+            del values[self.num_layers]
+        return values, cells
+
+    def instantaneous(self, obs: torch.Tensor) -> torch.Tensor:
+        """The ordinary, undelayed forward pass: all N layers on ``obs`` (shape ``(B, *obs_shape)``).
+
+        Recurrent stages start from zero; the last action, if any, is zero.
+        """
+        values, _ = self._instant_pass(self._prepare(obs, batch_dims=1))
+        return values[self.num_layers]
+
+    def forward(self, obs: torch.Tensor, state: State, reset: torch.Tensor | None = None,
+                last_action: torch.Tensor | None = None):
+        """Advance one tick.
+
+        Args:
+            obs: ``(B, *obs_shape)``, the observation of this tick (latched, read next tick).
+            state: the dict from :meth:`initial_state` or the previous call.
+            reset: optional ``(B,)`` bool; true where this ``obs`` starts a new episode, so the
+                state of that environment is zeroed before the tick.
+            last_action: ``(B, last_action_dim)``, the action taken at the previous tick (e.g.
+                one-hot), required when ``last_action_dim > 0``.
+
+        Returns:
+            ``(out, state)`` with ``out`` of shape ``(B, out_dim)``.
+        """
+        outs, state = self.unroll(obs.unsqueeze(0), state,
+                                  resets=None if reset is None else reset.unsqueeze(0),
+                                  last_actions=None if last_action is None else last_action.unsqueeze(0))
+        return outs[0], state
+
+    def unroll(self, obs_seq: torch.Tensor, state: State, resets: torch.Tensor | None = None,
+               last_actions: torch.Tensor | None = None):
+        """Advance T ticks; equal to T calls of ``forward``.
+
+        Args:
+            obs_seq: ``(T, B, *obs_shape)``.
+            state: as in :meth:`forward`.
+            resets: optional ``(T, B)`` bool, true where ``obs_seq[t]`` starts a new episode.
+            last_actions: ``(T, B, last_action_dim)``, required when ``last_action_dim > 0``.
+
+        Returns:
+            ``(outs, state)`` with ``outs`` of shape ``(T, B, out_dim)``.
+        """
+        x = self._prepare(obs_seq, batch_dims=2)
+        T, B = x.shape[:2]
+        missing = set(self.state_keys()) - set(state)
+        if missing:
+            raise ValueError(f"state lacks {sorted(missing)}; make it with net.initial_state(batch_size)")
+        if state["obs"].shape[0] != B:
+            raise ValueError(f"state is for batch size {state['obs'].shape[0]}, obs_seq has {B}")
+        keep = None
+        if resets is not None:
+            resets = _as_bool_mask(resets, "resets")
+            if tuple(resets.shape) != (T, B):
+                raise ValueError(f"resets must have shape (T, B) = {(T, B)}; got {tuple(resets.shape)}")
+            keep = (~resets).to(x.dtype)
+        acts = None
+        if self.last_action_dim:
+            if last_actions is None or tuple(last_actions.shape) != (T, B, self.last_action_dim):
+                got = None if last_actions is None else tuple(last_actions.shape)
+                raise ValueError(f"last_actions must have shape (T, B, last_action_dim) = "
+                                 f"{(T, B, self.last_action_dim)}; got {got}")
+            acts = last_actions.to(x.dtype)
+            if keep is not None:
+                acts = acts * keep.unsqueeze(-1)
+            acts = acts.flatten(0, 1)
+        elif last_actions is not None:
+            raise ValueError("last_actions given, but the net was built with last_action_dim=0")
+
+        seqs = {0: x}  # layer -> (T, B, ...) outputs over the T ticks
+        new_cells = {}
+        for j in range(1, self.num_layers + 1):
+            layer = self.layers[j - 1]
+            srcs = []
+            for i in self.sources[j - 1]:
+                if i > 0 and self.stage_of[i] == self.stage_of[j]:
+                    srcs.append(seqs[i])  # same macro layer: this tick's value
+                else:
+                    srcs.append(_latched(seqs[i], state[self._key(i)], keep))
+            act = acts if j in self._fc_layers else None
+            if j in self.recurrent_layers:
+                seqs[j], new_cells[j] = self._unroll_lstm(layer, srcs, act, state[f"h{j}"],
+                                                          state[f"c{j}"], keep)
+            else:
+                out = layer([s.flatten(0, 1) for s in srcs], act)
+                seqs[j] = out.unflatten(0, (T, B))
+        new_state = {self._key(i): seqs[i][-1] for i in range(self.num_layers)}
+        new_state.update({f"c{j}": c for j, c in new_cells.items()})
+        return seqs[self.num_layers], new_state
+
+    @staticmethod
+    def _unroll_lstm(layer, srcs, act, h, c, keep):
+        T, B = srcs[0].shape[:2]
+        inputs = layer.inputs([s.flatten(0, 1) for s in srcs], act).unflatten(0, (T, B))
+        hs = []
+        for t in range(T):
+            if keep is not None:
+                h, c = h * keep[t].unsqueeze(-1), c * keep[t].unsqueeze(-1)
+            h, c = layer.cell(inputs[t], (h, c))
+            hs.append(h)
+        return torch.stack(hs), c
+
+    def extra_repr(self) -> str:
+        return (f"num_layers={self.num_layers}, skip={self.skip!r}, layers_per_tick={self.layers_per_tick}, "
+                f"residual_layers={self.residual_layers}, recurrent_layers={self.recurrent_layers}, "
+                f"last_action_dim={self.last_action_dim}")
+
+
+class PipelinedMLP(_PipelinedNet):
+    """A pipelined multilayer perceptron (the paper's SAC actor: 3 layers of 256, ReLU).
+
+    Args:
+        obs_dim: size of the (flat) observation.
+        out_dim: size of the output (e.g. mean and log-std of a Gaussian: 2 x action size).
+        hidden: width of every hidden layer.
+        num_layers: N, the number of weight layers (= pipeline stages at ``layers_per_tick=1``).
+        skip: one of :data:`SKIPS`.
+        lstm: replace layer N-1 (the second-last) by an LSTM stage.
+        last_action_dim: if > 0, every layer also reads the previous tick's action.
+        layers_per_tick: m, layers grouped into one macro layer per tick (delta = 1/m).
+
+    Shapes: ``obs`` ``(B, obs_dim)``; output ``(B, out_dim)``.
+    """
+
+    def __init__(self, obs_dim: int, out_dim: int, hidden: int = 256, num_layers: int = 3,
+                 skip: str = "none", lstm: bool = False, last_action_dim: int = 0,
+                 layers_per_tick: int = 1):
+        super().__init__()
+        self.obs_dim = check_positive_int("obs_dim", obs_dim)
+        self.out_dim = check_positive_int("out_dim", out_dim)
+        check_positive_int("hidden", hidden)
+        check_positive_int("num_layers", num_layers)
+        self._init_common(skip, layers_per_tick, lstm, last_action_dim)
+        if lstm and num_layers < 2:
+            raise ValueError(f"lstm=True needs num_layers >= 2 (the LSTM replaces layer N-1); got {num_layers}")
+        shapes = [(obs_dim,)] + [(hidden,)] * (num_layers - 1) + [(out_dim,)]
+        kinds = ["fc"] * num_layers
+        if lstm:
+            kinds[num_layers - 2] = "lstm"
+        self._build(shapes, kinds, lambda j, width: nn.Linear(width, shapes[j][0]))
+
+    def _prepare(self, obs, batch_dims):
+        if obs.dim() != batch_dims + 1 or obs.shape[-1] != self.obs_dim:
+            lead = "(B, obs_dim)" if batch_dims == 1 else "(T, B, obs_dim)"
+            raise ValueError(f"obs must have shape {lead} with obs_dim={self.obs_dim}; got {tuple(obs.shape)}")
+        return obs.to(self._dtype())
+
+
+class PipelinedCNN(_PipelinedNet):
+    """A pipelined CNN (the paper's PPO actor): conv layers, then two fully connected layers.
+
+    Default: 3 conv layers (kernel 3, 32/64/64 channels, stride 1, same padding: MinAtar's
+    10x10 keeps its resolution), a fully connected layer of 512 and the output layer:
+    N = 5 layers. For MiniGrid's 56x56x3 view use ``strides=(4, 2, 1)`` (56 -> 14 -> 7 -> 7).
+    Skip sources of a different spatial size are max-pooled: to the reading conv layer's
+    input size, and to the last conv layer's size before being flattened for the fully
+    connected layers (paper appendix H).
+
+    Args:
+        obs_shape: ``(H, W, C)``, channels last, as the environments give it.
+        out_dim: number of outputs (e.g. action logits).
+        skip: one of :data:`SKIPS`. Residuals (``proj-to-action-res``) are identity and sit
+            on the layers whose input and output shapes agree (conv 3 by default).
+        channels, strides, kernel_size: the conv layers.
+        hidden: width of the fully connected layer.
+        lstm: replace that fully connected layer (layer N-1) by an LSTM stage.
+        last_action_dim: if > 0, the fully connected layers also read the previous action.
+        layers_per_tick: m, layers grouped into one macro layer per tick (delta = 1/m).
+        input_scale: multiplies the observation; ``None`` means 1/255 for uint8 and 1 otherwise.
+
+    Shapes: ``obs`` ``(B, H, W, C)`` of bool, uint8 or float; output ``(B, out_dim)``.
+    Computation happens in the module's dtype (``net.double()`` works).
+    """
+
+    def __init__(self, obs_shape: Sequence[int], out_dim: int, skip: str = "none",
+                 channels: Sequence[int] = (32, 64, 64), strides: Sequence[int] = (1, 1, 1),
+                 kernel_size: int = 3, hidden: int = 512, lstm: bool = False,
+                 last_action_dim: int = 0, layers_per_tick: int = 1, input_scale: float | None = None):
+        super().__init__()
+        obs_shape = tuple(obs_shape)
+        if len(obs_shape) != 3 or any(not isinstance(s, int) or s < 1 for s in obs_shape):
+            raise ValueError(f"obs_shape must be (H, W, C) of positive ints; got {obs_shape!r}")
+        channels, strides = tuple(channels), tuple(strides)
+        if not channels or len(strides) != len(channels):
+            raise ValueError(f"channels and strides must be non-empty and of equal length; "
+                             f"got channels={channels}, strides={strides}")
+        for name, seq in (("channels", channels), ("strides", strides)):
+            for v in seq:
+                check_positive_int(name, v)
+        check_positive_int("kernel_size", kernel_size)
+        check_positive_int("hidden", hidden)
+        self.obs_shape = obs_shape
+        self.out_dim = check_positive_int("out_dim", out_dim)
+        self.input_scale = input_scale
+        self._init_common(skip, layers_per_tick, lstm, last_action_dim)
+        h, w, c = obs_shape
+        shapes = [(c, h, w)]
+        pad = kernel_size // 2
+        for ch, st in zip(channels, strides):
+            h, w = (h + 2 * pad - kernel_size) // st + 1, (w + 2 * pad - kernel_size) // st + 1
+            if h < 1 or w < 1:
+                raise ValueError(f"obs_shape {obs_shape} is too small for strides {strides}")
+            shapes.append((ch, h, w))
+        shapes += [(hidden,), (out_dim,)]
+        n_conv = len(channels)
+        kinds = ["conv"] * n_conv + ["lstm" if lstm else "fc", "fc"]
+
+        def make_op(j, width):
+            if j <= n_conv:
+                return nn.Conv2d(width, channels[j - 1], kernel_size, stride=strides[j - 1], padding=pad)
+            return nn.Linear(width, shapes[j][0])
+
+        self._build(shapes, kinds, make_op, pool_size=shapes[n_conv][1:])
+
+    def _prepare(self, obs, batch_dims):
+        if obs.dim() != batch_dims + 3 or tuple(obs.shape[-3:]) != self.obs_shape:
+            lead = "(B, H, W, C)" if batch_dims == 1 else "(T, B, H, W, C)"
+            raise ValueError(f"obs must have shape {lead} with (H, W, C)={self.obs_shape}; "
+                             f"got {tuple(obs.shape)}")
+        scale = self.input_scale
+        if scale is None:
+            scale = 1 / 255 if obs.dtype == torch.uint8 else 1.0
+        x = obs.to(self._dtype())
+        if scale != 1.0:
+            x = x * scale
+        return x.movedim(-1, -3)
+
+
+def _pool_to(size: Sequence[int], target: Sequence[int]) -> nn.Module:
+    """Max-pool from spatial ``size`` to ``target`` (identity when they agree)."""
+    if tuple(size) == tuple(target):
+        return nn.Identity()
+    return nn.AdaptiveMaxPool2d(tuple(target))
+
+
+def _latched(seq: torch.Tensor, init: torch.Tensor, keep: torch.Tensor | None) -> torch.Tensor:
+    """What a reader sees at each tick: the previous tick's value, zero after a reset.
+
+    seq: ``(T, B, ...)`` values written at ticks 0..T-1; init: ``(B, ...)`` value latched
+    before tick 0; keep: ``(T, B)`` 0 where the state is reset before that tick.
+    """
+    shifted = torch.cat([init.unsqueeze(0), seq[:-1]], dim=0)
+    if keep is None:
+        return shifted
+    return shifted * keep.view(*keep.shape, *([1] * (seq.dim() - 2)))
+
+
+def _as_bool_mask(mask, name: str) -> torch.Tensor:
+    mask = torch.as_tensor(mask)
+    if mask.dtype != torch.bool:
+        raise ValueError(f"{name} must be a bool tensor; got dtype {mask.dtype}")
+    return mask

@@ -1,0 +1,115 @@
+"""One figure style for the book, and the drawing of :class:`minirt.PipelineDAG`."""
+
+from __future__ import annotations
+
+import math
+from contextlib import contextmanager
+
+import matplotlib as mpl
+import matplotlib.pyplot as plt
+from matplotlib.patches import FancyArrowPatch
+
+__all__ = ["STYLE", "COLORS", "SKIP_COLORS", "use_style", "style", "draw_dag"]
+
+STYLE = {
+    "figure.dpi": 100,
+    "savefig.dpi": 150,
+    "figure.figsize": (6.4, 3.6),
+    "font.size": 10,
+    "axes.titlesize": 10,
+    "axes.labelsize": 10,
+    "axes.spines.top": False,
+    "axes.spines.right": False,
+    "axes.grid": False,
+    "legend.frameon": False,
+    "lines.linewidth": 1.8,
+    "svg.hashsalt": "minirt",  # stable SVG ids, so stored outputs do not change between runs
+}
+"""matplotlib rcParams used by every figure of the book."""
+
+COLORS = {"main": "#4c4c4c", "skip": "#d1495b", "residual": "#2e86ab", "recurrent": "#8f5fb8",
+          "cell": "#8f5fb8", "faint": "#d0d0d0", "obs": "#edae49", "action": "#00798c",
+          "default": "#bbbbbb"}
+"""Colours of edge kinds and node roles."""
+
+SKIP_COLORS = {"none": "#4c4c4c", "proj-from-obs": "#edae49", "proj-to-action": "#d1495b",
+               "proj-to-action-res": "#00798c", "all": "#8f5fb8"}
+"""One colour per skip variant, used in every comparison plot."""
+
+
+def use_style() -> None:
+    """Apply :data:`STYLE` globally (the notebooks call this once)."""
+    mpl.rcParams.update(STYLE)
+
+
+@contextmanager
+def style():
+    """Apply :data:`STYLE` inside a ``with`` block only."""
+    with mpl.rc_context(STYLE):
+        yield
+
+
+def draw_dag(dag, ax=None, step=None, window=None, title=None):
+    """Draw ``dag`` around the action at ``step``; see :meth:`minirt.PipelineDAG.draw`."""
+    if ax is None:
+        _, ax = plt.subplots(figsize=(7, 0.6 * dag.num_layers + 1.8))
+    t_action, tau = dag._reference_step(step)
+    strong = dag.ancestors(t_action)
+    lags = dag.observation_lags(t_action)
+    span = max(lags) + 1 if window is None else window
+    t_min = max(0, t_action - span)
+    n = dag.num_layers
+
+    def x(node):
+        return float(dag.node_time(node))
+
+    def visible(node):
+        return t_min - 1e-9 <= x(node) <= t_action + 1e-9
+
+    # env steps: who acts
+    for row in dag.timeline(min(dag.horizon, t_action)):
+        if row.step < t_min:
+            continue
+        agent = row.actor == "agent"
+        ax.axvline(row.step, color=COLORS["faint"], lw=0.8, zorder=0)
+        ax.text(row.step, n + 0.55, "a" if agent else "β", ha="center", va="bottom", fontsize=8,
+                color=COLORS["action"] if agent else COLORS["default"])
+    # edges
+    for src, dst, w, kind in dag.edges():
+        if not (visible(src) and visible(dst)):
+            continue
+        on_path = src in strong and dst in strong
+        color = COLORS[kind] if on_path else COLORS["faint"]
+        straight = kind == "main" and src[0] == dst[0] - 1
+        rad = 0.0 if straight else (0.25 if kind in ("skip", "residual") else -0.6)
+        if kind == "cell":
+            rad = 0.6
+        ax.add_patch(FancyArrowPatch((x(src), src[0]), (x(dst), dst[0]),
+                                     connectionstyle=f"arc3,rad={rad}", arrowstyle="-|>",
+                                     mutation_scale=8, lw=1.3 if on_path else 0.7, color=color,
+                                     linestyle="--" if w == 0 else "-", zorder=1 if on_path else 0,
+                                     shrinkA=4, shrinkB=4))
+    # nodes
+    for tick in range(dag.num_ticks):
+        for j in range(0, n + 1):
+            node = (j, tick)
+            if not visible(node):
+                continue
+            on_path = node in strong
+            face = COLORS["obs"] if j == 0 else ("white" if j < n else COLORS["action"])
+            ax.scatter([x(node)], [j], s=60 if on_path else 25, zorder=3,
+                       facecolor=face if on_path else "white",
+                       edgecolor=COLORS["main"] if on_path else COLORS["faint"], linewidth=1)
+    ax.scatter([x((n, tau))], [n], s=160, marker="*", color=COLORS["action"], zorder=4)
+    ax.set_ylim(-0.5, n + 1.0)
+    ax.set_xlim(t_min - 0.3, t_action + 0.3)
+    ax.set_yticks(range(n + 1), ["obs"] + [str(j) for j in range(1, n + 1)])
+    ax.set_xticks(range(math.ceil(t_min), t_action + 1))
+    ax.set_xlabel("time (env steps)")
+    ax.set_ylabel("layer")
+    if title is None:
+        title = (f"{dag.mode}, N={n}, δ={dag.delta}, skip={dag.skip}: action at step {t_action} sees "
+                 f"lags {lags[0]}..{lags[-1]}" if len(lags) > 1 else
+                 f"{dag.mode}, N={n}, δ={dag.delta}, skip={dag.skip}: action at step {t_action} sees lag {lags[0]}")
+    ax.set_title(title)
+    return ax
