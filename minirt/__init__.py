@@ -1,7 +1,31 @@
-"""minirt: real-time reinforcement learning with pipelined networks."""
+"""minirt: real-time reinforcement learning with pipelined networks.
+
+The public API, as a course assignment imports it::
+
+    import minirt
+    net = minirt.PipelinedMLP(obs_dim=11, out_dim=6, num_layers=3, skip="proj-from-obs")
+    minirt.audit(net)                      # the delay constraint, checked on the module
+    dag = minirt.PipelineDAG(3, skip="proj-from-obs", delta=2)
+    env = minirt.make_env("Hopper-v4", delta=2, num_last_actions=2)
+
+Modules: :mod:`minirt.nets` (pipelined networks), :mod:`minirt.dag` (the delayed-layer
+DAG and its timing model), :mod:`minirt.audit` (the dependence audit), :mod:`minirt.envs`
+(delayed environments), :mod:`minirt.plotting` (the book's figure style).
+"""
+
 __version__ = "0.1.0"
+
 from .skips import SKIPS, layer_sources
 from .nets import PipelinedMLP, PipelinedCNN
-from .dag import PipelineDAG, DelayConstraintError
-from .audit import audit, observation_lags, measure_paths, AuditReport
-from .envs import make_env, make_vec_env, LastActionObservation, delta_layers_per_tick
+from .dag import PipelineDAG, StepTiming, DelayConstraintError
+from .audit import AuditReport, audit, measure_paths, observation_lags
+from .envs import LastActionObservation, delta_layers_per_tick, make_env, make_vec_env
+
+__all__ = [
+    "SKIPS", "layer_sources",
+    "PipelinedMLP", "PipelinedCNN",
+    "PipelineDAG", "StepTiming", "DelayConstraintError",
+    "audit", "observation_lags", "measure_paths", "AuditReport",
+    "make_env", "make_vec_env", "LastActionObservation", "delta_layers_per_tick",
+    "__version__",
+]

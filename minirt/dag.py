@@ -18,6 +18,9 @@ sequential mode one tick is a whole forward pass of ``num_layers * delta`` steps
 - the m-th layer of a macro layer finishes ``m * delta`` after the tick starts;
 - the action applied at env step ``t`` is the newest output finished in ``(t-1, t]``;
   if none finished, the default policy (repeat the last action) acts at step ``t``.
+
+With a fractional delta the lags differ by one between steps (observations arrive at
+integer times): the deepest path of a vanilla net sees ``s_{t-ceil(N delta)}`` at best.
 """
 
 from __future__ import annotations

@@ -1,0 +1,10 @@
+import warnings
+
+import pytest
+import torch
+
+
+@pytest.fixture(autouse=True)
+def _seed():
+    torch.manual_seed(0)
+    warnings.filterwarnings("ignore", category=DeprecationWarning)

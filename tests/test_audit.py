@@ -1,0 +1,146 @@
+import itertools
+
+import pytest
+import torch
+from torch import nn
+
+import minirt
+from minirt import DelayConstraintError, PipelineDAG, PipelinedCNN, PipelinedMLP
+
+SMALL_CNN = dict(channels=(3, 4, 4), hidden=8)
+
+
+@pytest.mark.parametrize("skip,lstm,last_action_dim,m",
+                         list(itertools.product(minirt.SKIPS, (False, True), (0, 2), (1, 2, 3))))
+def test_audit_mlp_every_variant(skip, lstm, last_action_dim, m):
+    net = PipelinedMLP(3, 2, hidden=6, num_layers=4, skip=skip, lstm=lstm,
+                       last_action_dim=last_action_dim, layers_per_tick=m)
+    report = minirt.audit(net)
+    assert report.ok and report.dag_paths == report.paths
+    assert 0 not in report.paths  # never sees s_t
+    assert minirt.observation_lags(net) == PipelineDAG.from_net(net, horizon=11).observation_lags(10)
+
+
+@pytest.mark.parametrize("skip,lstm,m", list(itertools.product(minirt.SKIPS, (False, True), (1, 2))))
+def test_audit_cnn_every_variant(skip, lstm, m):
+    net = PipelinedCNN((6, 6, 2), 3, skip=skip, lstm=lstm, last_action_dim=2, layers_per_tick=m,
+                       **SMALL_CNN)
+    report = minirt.audit(net, horizon=8)
+    assert report.ok and report.dag_paths == report.paths
+
+
+def test_audit_minigrid_cnn_full_size():
+    net = PipelinedCNN((56, 56, 3), 7, strides=(4, 2, 1), skip="proj-to-action-res")
+    report = minirt.audit(net, horizon=6)
+    # pooled skips reach the action at lags 1..4 with depth = lag; the residual on conv 3
+    # gives lag 5 a path through 4 layers next to the 5-layer main path
+    assert report.paths == {1: (1,), 2: (2,), 3: (3,), 4: (3, 4), 5: (4, 5)}
+
+
+def test_vanilla_paths_are_exactly_n_layers_n_ticks():
+    net = PipelinedMLP(4, 2, hidden=5, num_layers=5)
+    assert minirt.measure_paths(net) == {5: (5,)}
+
+
+# --------------------------------------------------------------------------- leaky nets
+class LeakyMLP(nn.Module):
+    """Three layers where layers 2 and 3 read the layer below in the *same* tick
+    (``reads="same-tick"``) or both the same and the previous tick (``"both"``, the wiring
+    of the paper's public CNN code); ``peek=True`` lets layer 1 read the current obs."""
+
+    num_layers, layers_per_tick, obs_dim, last_action_dim = 3, 1, 3, 0
+    architecture = dict(num_layers=3, skip="none", layers_per_tick=1, residual_layers=(),
+                        recurrent_layers=())
+
+    def __init__(self, reads="same-tick", peek=False):
+        super().__init__()
+        self.reads, self.peek = reads, peek
+        k = 2 if reads == "both" else 1
+        self.l1, self.l2, self.l3 = nn.Linear(3, 4), nn.Linear(4 * k, 4), nn.Linear(4 * k, 2)
+        self.act = nn.ReLU()
+
+    def initial_state(self, batch_size):
+        dt = self.l1.weight.dtype
+        return {"obs": torch.zeros(batch_size, 3, dtype=dt), "h1": torch.zeros(batch_size, 4, dtype=dt),
+                "h2": torch.zeros(batch_size, 4, dtype=dt)}
+
+    def _input(self, fresh, latched):
+        if self.reads == "same-tick":
+            return fresh
+        if self.reads == "both":
+            return torch.cat([fresh, latched], dim=1)
+        return latched
+
+    def forward(self, obs, state):
+        x = obs.to(self.l1.weight.dtype)
+        h1 = self.act(self.l1(x if self.peek else state["obs"]))
+        h2 = self.act(self.l2(self._input(h1, state["h1"])))
+        out = self.l3(self._input(h2, state["h2"]))
+        return out, {"obs": x, "h1": h1, "h2": h2}
+
+
+@pytest.mark.parametrize("reads", ["same-tick", "both"])
+def test_audit_catches_same_tick_reads(reads):
+    net = LeakyMLP(reads)
+    with pytest.raises(DelayConstraintError, match="breaks"):
+        minirt.audit(net)
+    report = minirt.audit(net, raise_on_failure=False)
+    assert report.violations and not report.ok
+    # the measured paths are exactly those of the DAG of the leaky design ...
+    assert report.paths == PipelineDAG(3, reads=reads, horizon=9).path_depths(8)
+    # ... and differ from the correct pipeline's, which the audit reports
+    assert "disagree" in report.mismatch
+    if reads == "both":  # same lags as the correct net: lags alone would not see the leak
+        assert report.lags == [1, 2, 3]
+        assert report.paths[1] == (3,)
+
+
+def test_audit_catches_reading_the_current_observation():
+    net = LeakyMLP("same-tick", peek=True)  # the whole net on s_t: an instantaneous agent
+    report = minirt.audit(net, raise_on_failure=False)
+    assert report.paths == {0: (3,)} and report.violations == [(0, 3)]
+    assert minirt.observation_lags(net) == [0]
+    # peeking at the first layer only: s_(t-2) through 3 layers, still too many
+    report = minirt.audit(LeakyMLP("previous-tick", peek=True), raise_on_failure=False)
+    assert report.paths == {2: (3,)} and report.violations == [(2, 3)]
+
+
+class LeakyConvStack(PipelinedCNN):
+    """A PipelinedCNN whose conv blocks also read the same tick's output of the block below,
+    as the paper's public code does: the lags stay 1..N but s_{t-1} crosses several layers."""
+
+    def __init__(self):
+        super().__init__((6, 6, 2), 3, skip="proj-to-action-res", **SMALL_CNN)
+        self.stage_of = (0, 1, 1, 1, 4, 5)  # conv 1-3 share a tick while declared one per tick
+
+
+def test_audit_catches_the_paper_code_conv_leak():
+    net = LeakyConvStack()
+    report = minirt.audit(net, horizon=8, raise_on_failure=False)
+    assert not report.ok
+    assert report.paths[1] == (1,) and max(report.paths[2]) == 4  # s_(t-2) through 4 layers in 2 ticks
+    assert (2, 4) in report.violations and "disagree" in report.mismatch
+    # the correct net of the same shape passes
+    assert minirt.audit(PipelinedCNN((6, 6, 2), 3, skip="proj-to-action-res", **SMALL_CNN), horizon=8).ok
+
+
+def test_audit_refuses_modules_it_cannot_read():
+    class Odd(nn.Module):
+        def __init__(self):
+            super().__init__()
+            self.w = nn.Parameter(torch.ones(3))
+
+    net = PipelinedMLP(3, 2, hidden=4, num_layers=2)
+    net.extra = Odd()
+    with pytest.raises(ValueError, match="cannot attribute"):
+        minirt.audit(net)
+
+
+def test_audit_bad_horizon():
+    with pytest.raises(ValueError, match="horizon"):
+        minirt.measure_paths(PipelinedMLP(3, 2), horizon=0)
+
+
+def test_report_summary_reads_well():
+    text = minirt.audit(PipelinedMLP(3, 2, hidden=4, skip="proj-to-action")).summary()
+    assert "s_(t-1): through 1 layers (allowed <= 1)" in text and text.endswith("audit passed")

@@ -1,0 +1,211 @@
+import itertools
+
+import pytest
+import torch
+
+import minirt
+from minirt import PipelinedCNN, PipelinedMLP
+
+SMALL_CNN = dict(channels=(4, 8, 8), hidden=16)
+
+
+def small_mlp(**kw):
+    kw.setdefault("hidden", 8)
+    kw.setdefault("num_layers", 4)
+    return PipelinedMLP(3, 2, **kw).double()
+
+
+def small_cnn(obs_shape=(10, 10, 3), **kw):
+    return PipelinedCNN(obs_shape, 4, **SMALL_CNN, **kw).double()
+
+
+VARIANTS = list(itertools.product(minirt.SKIPS, (False, True), (0, 2), (1, 2)))
+
+
+def step_all(net, obs, state, resets=None, last_actions=None):
+    outs = []
+    for t in range(obs.shape[0]):
+        out, state = net(obs[t], state, reset=None if resets is None else resets[t],
+                         last_action=None if last_actions is None else last_actions[t])
+        outs.append(out)
+    return torch.stack(outs), state
+
+
+def random_inputs(net, T, B, obs_fn):
+    obs = obs_fn(T, B)
+    resets = torch.rand(T, B) < 0.25
+    acts = torch.randn(T, B, net.last_action_dim, dtype=torch.float64) if net.last_action_dim else None
+    return obs, resets, acts
+
+
+@pytest.mark.parametrize("skip,lstm,last_action_dim,m", VARIANTS)
+def test_mlp_unroll_equals_stepping(skip, lstm, last_action_dim, m):
+    net = small_mlp(skip=skip, lstm=lstm, last_action_dim=last_action_dim, layers_per_tick=m)
+    obs, resets, acts = random_inputs(net, 9, 3, lambda T, B: torch.randn(T, B, 3, dtype=torch.float64))
+    for state in (net.initial_state(3), net.initial_state(3, obs=obs[0])):
+        outs, s1 = net.unroll(obs, state, resets=resets, last_actions=acts)
+        ref, s2 = step_all(net, obs, state, resets, acts)
+        assert outs.shape == (9, 3, 2)
+        torch.testing.assert_close(outs, ref, rtol=0, atol=1e-6)
+        assert s1.keys() == s2.keys() == set(net.state_keys())
+        for k in s1:
+            torch.testing.assert_close(s1[k], s2[k], rtol=0, atol=1e-6)
+
+
+@pytest.mark.parametrize("skip,lstm,last_action_dim,m", VARIANTS)
+def test_cnn_unroll_equals_stepping(skip, lstm, last_action_dim, m):
+    net = small_cnn(skip=skip, lstm=lstm, last_action_dim=last_action_dim, layers_per_tick=m)
+    obs, resets, acts = random_inputs(net, 7, 2, lambda T, B: torch.rand(T, B, 10, 10, 3) > 0.5)
+    outs, _ = net.unroll(obs, net.initial_state(2), resets=resets, last_actions=acts)
+    ref, _ = step_all(net, obs, net.initial_state(2), resets, acts)
+    torch.testing.assert_close(outs, ref, rtol=0, atol=1e-6)
+
+
+def test_minigrid_cnn_shapes_and_uint8():
+    net = PipelinedCNN((56, 56, 3), 7, strides=(4, 2, 1), skip="proj-to-action-res")
+    assert net.num_layers == 5
+    assert [s[1:] for s in net.shapes[:4]] == [(56, 56), (14, 14), (7, 7), (7, 7)]
+    assert net.residual_layers == (3,)
+    obs = torch.randint(0, 256, (4, 2, 56, 56, 3), dtype=torch.uint8)
+    outs, state = net.unroll(obs, net.initial_state(2))
+    assert outs.shape == (4, 2, 7) and outs.dtype == torch.float32
+    # uint8 is scaled by 1/255: the same image as float in [0, 1] gives the same output
+    outs_f, _ = net.unroll(obs.float() / 255, net.initial_state(2))
+    torch.testing.assert_close(outs, outs_f)
+
+
+def test_minatar_default_keeps_resolution():
+    net = PipelinedCNN((10, 10, 4), 6)
+    assert net.shapes[1:4] == ((32, 10, 10), (64, 10, 10), (64, 10, 10))
+    assert net.shapes[4:] == ((512,), (6,))
+
+
+def test_double_precision_works():
+    net = PipelinedCNN((10, 10, 4), 6, **SMALL_CNN).double()
+    out, state = net(torch.zeros(1, 10, 10, 4, dtype=torch.bool), net.initial_state(1))
+    assert out.dtype == torch.float64 and state["obs"].dtype == torch.float64
+
+
+def test_vanilla_pipeline_output_is_instantaneous_pass_on_obs_n_ticks_ago():
+    net = small_mlp(num_layers=4)
+    obs = torch.randn(10, 2, 3, dtype=torch.float64)
+    outs, _ = net.unroll(obs, net.initial_state(2))
+    for t in range(4, 10):
+        torch.testing.assert_close(outs[t], net.instantaneous(obs[t - 4]))
+
+
+def test_initial_state_zero_and_from_obs():
+    net = small_mlp(skip="proj-to-action-res")
+    zero = net.initial_state(5)
+    assert set(zero) == {"obs", "h1", "h2", "h3"}
+    assert zero["obs"].shape == (5, 3) and zero["h2"].shape == (5, 8)
+    assert all(bool((v == 0).all()) for v in zero.values())
+    obs = torch.randn(5, 3, dtype=torch.float64)
+    warm = net.initial_state(5, obs=obs)
+    out, _ = net(obs, warm)
+    torch.testing.assert_close(out, net.instantaneous(obs))
+    # a constant input keeps a warm feed-forward pipeline at its fixed point
+    outs, _ = net.unroll(obs.expand(6, 5, 3), warm)
+    torch.testing.assert_close(outs, net.instantaneous(obs).expand(6, 5, 2))
+
+
+def test_lstm_state_has_cell():
+    net = small_mlp(lstm=True, num_layers=3)
+    assert net.recurrent_layers == (2,)
+    assert set(net.initial_state(2)) == {"obs", "h1", "h2", "c2"}
+
+
+def test_reset_mask_restarts_only_that_env():
+    net = small_mlp(lstm=True, skip="all")
+    obs = torch.randn(8, 2, 3, dtype=torch.float64)
+    resets = torch.zeros(8, 2, dtype=torch.bool)
+    resets[5, 0] = True
+    outs, _ = net.unroll(obs, net.initial_state(2), resets=resets)
+    fresh, _ = net.unroll(obs[5:, :1], net.initial_state(1))
+    torch.testing.assert_close(outs[5:, :1], fresh)            # env 0 restarted at tick 5
+    untouched, _ = net.unroll(obs[:, 1:], net.initial_state(1))
+    torch.testing.assert_close(outs[:, 1:], untouched)         # env 1 did not
+    assert not torch.allclose(outs[5:, :1], outs[5:, :1] * 0 + untouched[5:])
+
+
+def test_reset_state_zeroes_masked_rows():
+    net = small_mlp()
+    state = net.initial_state(3, obs=torch.randn(3, 3, dtype=torch.float64))
+    new = net.reset_state(state, torch.tensor([True, False, True]))
+    for k in state:
+        assert bool((new[k][[0, 2]] == 0).all())
+        torch.testing.assert_close(new[k][1], state[k][1])
+
+
+class CallCounter:
+    def __init__(self, net):
+        self.calls = 0
+        for layer in net.layers:
+            module = layer.cell if hasattr(layer, "cell") else layer
+            module.register_forward_hook(self)
+
+    def __call__(self, *_):
+        self.calls += 1
+
+
+@pytest.mark.parametrize("skip", minirt.SKIPS)
+def test_unroll_calls_each_layer_once(skip):
+    net = small_mlp(skip=skip, num_layers=5)
+    counter = CallCounter(net)
+    net.unroll(torch.randn(50, 4, 3, dtype=torch.float64), net.initial_state(4))
+    assert counter.calls == 5  # N batched calls for T = 50 ticks, not T x N
+
+
+def test_unroll_loops_only_over_the_lstm_stage():
+    net = small_mlp(lstm=True, num_layers=4)
+    counter = CallCounter(net)
+    net.unroll(torch.randn(20, 2, 3, dtype=torch.float64), net.initial_state(2))
+    assert counter.calls == 3 + 20
+
+
+@pytest.mark.parametrize("kwargs,word", [
+    (dict(skip="residual"), "skip"),
+    (dict(num_layers=0), "num_layers"),
+    (dict(num_layers=2.0), "num_layers"),
+    (dict(hidden=-1), "hidden"),
+    (dict(layers_per_tick=0), "layers_per_tick"),
+    (dict(last_action_dim=-1), "last_action_dim"),
+    (dict(lstm=True, num_layers=1), "lstm"),
+    (dict(lstm="yes"), "lstm"),
+])
+def test_mlp_bad_arguments(kwargs, word):
+    with pytest.raises(ValueError, match=word):
+        PipelinedMLP(3, 2, **kwargs)
+
+
+@pytest.mark.parametrize("kwargs,word", [
+    (dict(obs_shape=(10, 10)), "obs_shape"),
+    (dict(obs_shape=(0, 10, 1)), "obs_shape"),
+    (dict(obs_shape=(10, 10, 1), channels=(4, 0, 4)), "channels"),
+    (dict(obs_shape=(10, 10, 1), strides=(1, 1)), "strides"),
+    (dict(obs_shape=(10, 10, 1), skip="skip"), "skip"),
+])
+def test_cnn_bad_arguments(kwargs, word):
+    with pytest.raises(ValueError, match=word):
+        PipelinedCNN(out_dim=2, **kwargs)
+
+
+def test_bad_call_arguments():
+    net = small_mlp(last_action_dim=2)
+    state = net.initial_state(2)
+    x = torch.zeros(2, 3, dtype=torch.float64)
+    with pytest.raises(ValueError, match="obs"):
+        net(torch.zeros(2, 4), state, last_action=torch.zeros(2, 2))
+    with pytest.raises(ValueError, match="last_actions"):
+        net(x, state)
+    with pytest.raises(ValueError, match="batch size"):
+        net(torch.zeros(3, 3), state, last_action=torch.zeros(3, 2))
+    with pytest.raises(ValueError, match="bool"):
+        net(x, state, reset=torch.zeros(2), last_action=torch.zeros(2, 2))
+    with pytest.raises(ValueError, match="state lacks"):
+        net(x, {"obs": state["obs"]}, last_action=torch.zeros(2, 2))
+    with pytest.raises(ValueError, match="batch_size"):
+        net.initial_state(0)
+    plain = small_mlp()
+    with pytest.raises(ValueError, match="last_action_dim=0"):
+        plain(x, plain.initial_state(2), last_action=torch.zeros(2, 2))
