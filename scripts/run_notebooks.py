@@ -1,0 +1,30 @@
+"""Execute notebooks in quick mode and store their outputs (and widget state) in place.
+
+    python scripts/run_notebooks.py notebooks/*.ipynb
+"""
+import os
+import sys
+import time
+from pathlib import Path
+
+import nbformat
+from nbclient import NotebookClient
+
+
+def run(path: Path) -> float:
+    nb = nbformat.read(path, as_version=4)
+    start = time.perf_counter()
+    NotebookClient(nb, timeout=600, kernel_name="python3", store_widget_state=True,
+                   resources={"metadata": {"path": str(path.parent)}}).execute()
+    elapsed = time.perf_counter() - start
+    tmp = path.with_suffix(".ipynb.tmp")
+    nbformat.write(nb, tmp)
+    tmp.replace(path)  # never leave a half-written notebook
+    return elapsed
+
+
+if __name__ == "__main__":
+    os.environ.setdefault("MINIRT_QUICK", "1")
+    os.environ.setdefault("MPLBACKEND", "module://matplotlib_inline.backend_inline")
+    for name in sys.argv[1:]:
+        print(f"{name}: executed in {run(Path(name)):.1f} s", flush=True)
