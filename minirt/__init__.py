@@ -20,6 +20,7 @@ from .nets import PipelinedMLP, PipelinedCNN
 from .dag import PipelineDAG, StepTiming, DelayConstraintError
 from .audit import AuditReport, audit, measure_paths, observation_lags
 from .envs import LastActionObservation, delta_layers_per_tick, make_env, make_vec_env
+from . import plotting
 
 __all__ = [
     "SKIPS", "layer_sources",

@@ -198,6 +198,9 @@ def audit(net: nn.Module, horizon: int | None = None, dag: PipelineDAG | None = 
     dag_paths, mismatch = None, ""
     if dag is not False:
         if dag is None:
+            if not hasattr(net, "architecture"):
+                raise ValueError("net declares no `architecture`; pass dag=PipelineDAG(...) to compare "
+                                 "with, or dag=False to check the constraint only")
             dag = PipelineDAG.from_net(net, horizon=h + 1)
         dag_paths = dag.path_depths(h)
         if dag_paths != paths:

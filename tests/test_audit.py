@@ -136,6 +136,18 @@ def test_audit_refuses_modules_it_cannot_read():
         minirt.audit(net)
 
 
+def test_audit_needs_a_dag_for_undeclared_nets():
+    net = LeakyMLP("previous-tick")
+    del LeakyMLP.architecture
+    try:
+        with pytest.raises(ValueError, match="architecture"):
+            minirt.audit(net)
+        assert minirt.audit(net, dag=False).ok  # the constraint alone can still be checked
+    finally:
+        LeakyMLP.architecture = dict(num_layers=3, skip="none", layers_per_tick=1, residual_layers=(),
+                                     recurrent_layers=())
+
+
 def test_audit_bad_horizon():
     with pytest.raises(ValueError, match="horizon"):
         minirt.measure_paths(PipelinedMLP(3, 2), horizon=0)

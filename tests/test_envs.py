@@ -112,6 +112,11 @@ def test_vector_env_and_seeding_reproduce():
         assert np.array_equal(oa, ob) and np.array_equal(ra, rb)
 
 
+def test_minatar_v1_has_the_minimal_action_set():
+    v0, v1 = minirt.make_env("MinAtar/Breakout-v0"), minirt.make_env("MinAtar/Breakout-v1")
+    assert v0.action_space.n == 6 and v1.action_space.n < 6
+
+
 def test_delta_helpers():
     assert repeats_for_delta(2) == 2 and repeats_for_delta(0.5) == 1 and repeats_for_delta("1/3") == 1
     assert minirt.delta_layers_per_tick(0.25) == 4 and minirt.delta_layers_per_tick(3) == 1
