@@ -169,10 +169,10 @@ def make_env(env_id: str, delta=1, num_last_actions: int = 0, num_frames: int = 
     """
     family = env_family(env_id)
     repeats = repeats_for_delta(delta)
-    check_positive_int("num_last_actions", num_last_actions, minimum=0)
-    check_positive_int("num_frames", num_frames)
+    num_last_actions = check_positive_int("num_last_actions", num_last_actions, minimum=0)
+    num_frames = check_positive_int("num_frames", num_frames)
     if seed is not None:
-        check_positive_int("seed", seed, minimum=0)
+        seed = check_positive_int("seed", seed, minimum=0)
     with warnings.catch_warnings():
         warnings.filterwarnings("ignore", category=DeprecationWarning)  # -v4 and MinAtar v0 warn per make
         try:
@@ -204,8 +204,8 @@ def make_vec_env(env_id: str, num_envs: int, delta=1, num_last_actions: int = 0,
     with ``terminated | truncated`` is already the next episode's first one, the final one is
     in ``info["final_obs"]``.
     """
-    check_positive_int("num_envs", num_envs)
-    check_positive_int("seed", seed, minimum=0)
+    num_envs = check_positive_int("num_envs", num_envs)
+    seed = check_positive_int("seed", seed, minimum=0)
     env_family(env_id)
     repeats_for_delta(delta)
     fns = [lambda i=i: make_env(env_id, delta, num_last_actions, num_frames, seed=None, **kwargs)
