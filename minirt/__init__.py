@@ -20,6 +20,7 @@ from .nets import PipelinedMLP, PipelinedCNN
 from .dag import PipelineDAG, StepTiming, DelayConstraintError
 from .audit import AuditReport, audit, measure_paths, observation_lags
 from .envs import LastActionObservation, delta_layers_per_tick, make_env, make_vec_env
+from . import regret
 from . import plotting
 
 __all__ = [
@@ -28,5 +29,5 @@ __all__ = [
     "PipelineDAG", "StepTiming", "DelayConstraintError",
     "audit", "observation_lags", "measure_paths", "AuditReport",
     "make_env", "make_vec_env", "LastActionObservation", "delta_layers_per_tick",
-    "__version__",
+    "regret", "plotting", "__version__",
 ]

@@ -1,0 +1,589 @@
+"""Exact regret of delayed and inactive agents on small tabular MDPs (numpy only).
+
+The paper states its propositions as bounds. Here they become numbers: small MDPs solved
+exactly, under the observation models of a real-time agent.
+
+- :class:`TabularMDP`: ``P`` of shape ``(S, A, S)`` (row-stochastic), ``R`` of shape ``(S, A)``,
+  a start distribution.
+- :class:`DelayedMDP`: the delayed decision process with action augmentation, on
+  ``x_t = (s_{t-d}, a_{t-d}, ..., a_{t-1})``: ``S * A**d`` states (paper section 4.2), stored
+  implicitly so that a million states fit.
+- Solvers: :func:`solve_average` (relative value iteration on the aperiodic transform, with
+  certified bounds on the gain), :func:`solve_finite` (backward induction over ``t`` steps,
+  undiscounted, as the paper's ``G`` of appendix I), :func:`evaluate_average`.
+- Observation models: :func:`optimal_gain` (instantaneous), :func:`delayed_gain` (on
+  ``s_{t-d}``, with or without the actions since), :func:`delay_regret`,
+  :func:`inaction_regret`, :func:`pipelined_delay` for an N-layer actor.
+- Toys: :func:`sticky_guessing`, :func:`action_chain`, :func:`inaction_model`.
+- Learning on samples: :func:`q_learning` in the delayed process.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .dag import PipelineDAG, as_fraction
+from .skips import check_positive_int
+
+__all__ = ["TabularMDP", "DelayedMDP", "AverageSolution", "p_minimax", "solve_average", "solve_finite",
+           "evaluate_average", "optimal_gain", "delayed_gain", "memoryless_best", "delay_regret",
+           "delay_regret_curve", "pipelined_delay", "action_pattern", "schedule_mdp", "inaction_regret",
+           "sticky_guessing", "sticky_delay_regret", "action_chain", "inaction_model",
+           "transition_given_delayed_state", "q_learning"]
+
+MAX_DELAYED_STATES = 4_000_000
+
+
+# ----------------------------------------------------------------------------- models
+class TabularMDP:
+    """A finite MDP: ``P[s, a, s']`` transition probabilities, ``R[s, a]`` expected rewards.
+
+    ``start`` is the distribution of the first state (default uniform). Checked on
+    construction: shapes, probabilities in [0, 1], rows summing to 1.
+    """
+
+    def __init__(self, P, R, start=None, name: str = ""):
+        P = np.asarray(P, dtype=float)
+        R = np.asarray(R, dtype=float)
+        if P.ndim != 3 or P.shape[0] != P.shape[2] or P.shape[0] < 1 or P.shape[1] < 1:
+            raise ValueError(f"P must have shape (S, A, S); got {P.shape}")
+        S, A = P.shape[:2]
+        if R.shape != (S, A):
+            raise ValueError(f"R must have shape (S, A) = {(S, A)}; got {R.shape}")
+        if not np.isfinite(P).all() or (P < 0).any() or (P > 1).any():
+            raise ValueError("P must hold probabilities in [0, 1]")
+        if not np.allclose(P.sum(axis=2), 1.0, atol=1e-9):
+            worst = np.abs(P.sum(axis=2) - 1).max()
+            raise ValueError(f"every row P[s, a, :] must sum to 1; worst is off by {worst:.3g}")
+        if not np.isfinite(R).all():
+            raise ValueError("R must be finite")
+        start = np.full(S, 1.0 / S) if start is None else np.asarray(start, dtype=float)
+        if start.shape != (S,) or (start < 0).any() or not np.isclose(start.sum(), 1.0):
+            raise ValueError(f"start must be a probability vector of length {S}")
+        self.P, self.R, self.start, self.name = P, R, start, name
+
+    @property
+    def num_states(self) -> int:
+        return self.P.shape[0]
+
+    @property
+    def num_actions(self) -> int:
+        return self.P.shape[1]
+
+    def q_values(self, h: np.ndarray, scale: float = 1.0) -> np.ndarray:
+        """``R + scale * P h`` of shape ``(S, A)``."""
+        return self.R + scale * (self.P @ h)
+
+    def with_start(self, start) -> "TabularMDP":
+        return TabularMDP(self.P, self.R, start, self.name)
+
+    def action_independent(self) -> bool:
+        """True when the dynamics ignore the action (``P[s, a]`` is the same for every a)."""
+        return bool(np.allclose(self.P, self.P[:, :1, :], atol=1e-12))
+
+    def __repr__(self) -> str:
+        label = f"{self.name}: " if self.name else ""
+        return f"TabularMDP({label}{self.num_states} states, {self.num_actions} actions)"
+
+
+def p_minimax(mdp: TabularMDP) -> float:
+    """The paper's stochasticity measure: ``min_{s,a} max_{s'} p(s' | s, a)``."""
+    return float(mdp.P.max(axis=2).min())
+
+
+class DelayedMDP:
+    """The delayed decision process with action augmentation, for delay ``d``.
+
+    State ``x = (s_{t-d}, a_{t-d}, ..., a_{t-1})``, indexed ``s * A**d + (a_{t-d} ... a_{t-1})``
+    read as a base-A number (oldest action first). Action ``a_t``. The expected reward is
+    ``E[R(s_t, a_t) | x]`` with ``s_t`` predicted from ``x`` through the d recorded actions;
+    the next state is ``(s_{t-d+1}, a_{t-d+1}, ..., a_t)`` with ``s_{t-d+1} ~ P(. | s_{t-d}, a_{t-d})``.
+    Its average reward is that of the best agent that observes ``s_{t-d}`` and remembers its
+    own actions. Refuses to build more than ``max_states`` states.
+
+    The process starts from ``s_{-d} ~ mdp.start`` with the ``d`` actions before time 0 all equal
+    to ``prehistory_action`` (the default policy while the pipeline fills).
+    """
+
+    def __init__(self, mdp: TabularMDP, delay: int, max_states: int = MAX_DELAYED_STATES,
+                 prehistory_action: int = 0):
+        self.mdp = mdp
+        self.delay = d = check_positive_int("delay", delay, minimum=0)
+        S, A = mdp.num_states, mdp.num_actions
+        size = S * A ** d
+        if size > max_states or size * S > 50_000_000:
+            raise ValueError(f"the delayed MDP for delay={d} has |S|*|A|^d = {S}*{A}^{d} = {size:,} states "
+                             f"(beliefs: {size * S:,} numbers), more than max_states={max_states:,}; "
+                             f"use a smaller delay or pass a larger max_states")
+        if not (0 <= prehistory_action < A):
+            raise ValueError(f"prehistory_action must be in 0..{A - 1}; got {prehistory_action}")
+        self.prehistory_action = prehistory_action
+        beliefs = np.eye(S)
+        for _ in range(d):  # belief over s_t after each recorded action
+            beliefs = np.einsum("xs,sat->xat", beliefs, mdp.P).reshape(-1, S)
+        self.beliefs = beliefs                    # (X, S): P(s_t | x)
+        self.R = beliefs @ mdp.R                  # (X, A)
+        self._flatP = mdp.P.reshape(S * A, S)
+
+    @property
+    def num_states(self) -> int:
+        return self.R.shape[0]
+
+    @property
+    def num_actions(self) -> int:
+        return self.mdp.num_actions
+
+    def q_values(self, h: np.ndarray, scale: float = 1.0) -> np.ndarray:
+        S, A = self.mdp.num_states, self.mdp.num_actions
+        if self.delay == 0:
+            return self.mdp.q_values(h, scale)
+        # next state (s', a_{t-d+1..t-1}, a): its index is s' * A^d + rest * A + a
+        cont = self._flatP @ h.reshape(S, -1)     # (S*A, A^d): rows (s, a_{t-d}), cols (rest, a)
+        return self.R + scale * cont.reshape(self.num_states, A)
+
+    def index(self, state: int, actions) -> int:
+        """Index of ``(s_{t-d}, a_{t-d}, ..., a_{t-1})``."""
+        actions = list(actions)
+        if len(actions) != self.delay:
+            raise ValueError(f"actions must hold delay={self.delay} actions; got {len(actions)}")
+        idx = state
+        for a in actions:
+            idx = idx * self.num_actions + a
+        return idx
+
+    @property
+    def start(self) -> np.ndarray:
+        """Distribution of the first augmented state."""
+        dist = np.zeros(self.num_states)
+        for s, p in enumerate(self.mdp.start):
+            dist[self.index(s, [self.prehistory_action] * self.delay)] += p
+        return dist
+
+    def first_state_distribution(self) -> np.ndarray:
+        """Distribution of ``s_0`` (after the prehistory), for a fair instantaneous comparison."""
+        return self.start @ self.beliefs
+
+    def to_tabular(self) -> TabularMDP:
+        """The same process as a dense :class:`TabularMDP` (small delays only)."""
+        X, A, S = self.num_states, self.num_actions, self.mdp.num_states
+        if X * A * X > 5e7:
+            raise ValueError(f"to_tabular: {X} states are too many for a dense matrix")
+        P = np.zeros((X, A, X))
+        for x in range(X):
+            s, rest = divmod(x, A ** self.delay)
+            digits = [(rest // A ** (self.delay - 1 - i)) % A for i in range(self.delay)]
+            first = digits[0] if digits else None
+            for a in range(A):
+                nxt_actions = digits[1:] + [a] if digits else []
+                for s2 in range(S):
+                    p = self.mdp.P[s, first, s2] if digits else self.mdp.P[s, a, s2]
+                    if p:
+                        P[x, a, self.index(s2, nxt_actions)] += p
+        return TabularMDP(P, self.R, self.start, f"delayed({self.mdp.name}, d={self.delay})")
+
+
+# ----------------------------------------------------------------------------- solvers
+@dataclass
+class AverageSolution:
+    """Optimal average reward: ``lower <= gain <= upper`` (certified), a gain-optimal policy."""
+    gain: float
+    lower: float
+    upper: float
+    policy: np.ndarray
+    bias: np.ndarray
+    iterations: int
+
+
+def solve_average(model, tol: float = 1e-11, max_iter: int = 1_000_000, tau: float = 0.2) -> AverageSolution:
+    """Relative value iteration on the aperiodic transform ``tau I + (1 - tau) P``.
+
+    The transform keeps every stationary policy's average reward, and makes the iteration
+    converge on periodic chains too. Stops when ``max(Th - h) - min(Th - h) < tol``; these two
+    numbers bound the optimal gain (for MDPs whose optimal gain does not depend on the start).
+    """
+    h = np.zeros(model.num_states)
+    for it in range(1, max_iter + 1):
+        q = model.q_values(h, scale=1 - tau)
+        th = tau * h + q.max(axis=1)
+        diff = th - h
+        lo, hi = float(diff.min()), float(diff.max())
+        if hi - lo < tol:
+            return AverageSolution((lo + hi) / 2, lo, hi, q.argmax(axis=1), h, it)
+        h = th - th[0]
+    raise RuntimeError(f"relative value iteration did not converge in {max_iter} iterations "
+                       f"(gap {hi - lo:.3g}); the MDP may have start-dependent optimal gains")
+
+
+def evaluate_average(model, policy, tol: float = 1e-11, max_iter: int = 1_000_000, tau: float = 0.2) -> float:
+    """Average reward of the deterministic policy ``policy[x]`` (relative value iteration)."""
+    policy = np.asarray(policy)
+    rows = np.arange(model.num_states)
+    h = np.zeros(model.num_states)
+    for _ in range(max_iter):
+        th = tau * h + model.q_values(h, scale=1 - tau)[rows, policy]
+        diff = th - h
+        if diff.max() - diff.min() < tol:
+            return float((diff.max() + diff.min()) / 2)
+        h = th - th[0]
+    raise RuntimeError("policy evaluation did not converge; is the chain multichain?")
+
+
+def solve_finite(model, horizon: int, start=None) -> np.ndarray:
+    """``G*(t)`` for t = 0..horizon: the best expected sum of the first t rewards from
+    ``start`` (default ``model.start``), by backward induction (undiscounted)."""
+    check_positive_int("horizon", horizon, minimum=0)
+    start = model.start if start is None else np.asarray(start, dtype=float)
+    v = np.zeros(model.num_states)
+    out = [0.0]
+    for _ in range(horizon):
+        v = model.q_values(v).max(axis=1)
+        out.append(float(start @ v))
+    return np.array(out)
+
+
+# ----------------------------------------------------------------------------- observation models
+def optimal_gain(mdp: TabularMDP) -> float:
+    """Best average reward with instantaneous observations (delay 0)."""
+    return solve_average(mdp).gain
+
+
+def _lazy_limit(dist, step, tol=1e-13, max_iter=1_000_000, tau=0.2):
+    """Cesaro limit of a chain from ``dist``: iterate the aperiodic transform to a fixed point."""
+    for _ in range(max_iter):
+        new = tau * dist + (1 - tau) * step(dist)
+        if np.abs(new - dist).max() < tol:
+            return new
+        dist = new
+    raise RuntimeError("the chain did not reach its limit")
+
+
+def memoryless_best(mdp: TabularMDP, delay: int, horizon: int | None = None, max_policies: int = 4096,
+                    max_chain: int = 1024, prehistory_action: int = 0):
+    """The best deterministic memoryless policy on ``s_{t-d}`` (a vanilla pipelined actor).
+
+    Returns ``(value, policy)``: value is the average reward (``horizon=None``) or the array
+    ``G(t)`` for t = 0..horizon (the best such policy for each t). Exact methods:
+
+    - dynamics that ignore the action: ``a = argmax_a E[R(s_t, a) | s_{t-d}]`` state by state;
+    - otherwise exhaustive search over all ``A**S`` policies, each evaluated exactly on the
+      Markov chain of ``(s_{t-d}, a_{t-d:t-1})`` it induces; refused when ``A**S > max_policies``
+      or that chain has more than ``max_chain`` states.
+    """
+    d = check_positive_int("delay", delay, minimum=0)
+    S, A = mdp.num_states, mdp.num_actions
+    if d == 0 and horizon is None:
+        sol = solve_average(mdp)
+        return sol.gain, sol.policy
+    if d == 0:  # horizon given: the (non-stationary) instantaneous optimum
+        return solve_finite(mdp, horizon), solve_average(mdp).policy
+    if mdp.action_independent():
+        Pd = np.linalg.matrix_power(mdp.P[:, 0, :], d)
+        score = Pd @ mdp.R                                  # E[R(s_t, a) | s_{t-d}]
+        policy = score.argmax(axis=1)
+        best = score.max(axis=1)
+        chain = mdp.P[:, 0, :]
+        start_lag = mdp.start  # law of s_{-d}
+        if horizon is None:
+            mu = _lazy_limit(start_lag, lambda x: x @ chain)
+            return float(mu @ best), policy
+        values, dist = [0.0], start_lag.copy()
+        for _ in range(horizon):
+            values.append(values[-1] + float(dist @ best))
+            dist = dist @ chain
+        return np.array(values), policy
+    if A ** S > max_policies:
+        raise ValueError(f"memoryless search needs |A|^|S| = {A}^{S} = {A ** S:,} policies, more than "
+                         f"max_policies={max_policies}; use a smaller MDP")
+    if S * A ** d > max_chain:
+        raise ValueError(f"the chain of (s_(t-d), a_(t-d:t-1)) has |S|*|A|^d = {S * A ** d:,} states, "
+                         f"more than max_chain={max_chain:,}; use a smaller delay")
+    policies = np.array(np.unravel_index(np.arange(A ** S), (A,) * S)).T  # (Pi, S)
+    chunks = np.array_split(policies, len(policies) * (S * A ** d) ** 2 // 20_000_000 + 1)
+    values = np.concatenate([_memoryless_values(mdp, d, c, horizon, prehistory_action) for c in chunks])
+    if horizon is None:
+        i = int(values.argmax())
+        return float(values[i]), policies[i]
+    return values.max(axis=0), policies[values[:, -1].argmax()]
+
+
+def _memoryless_values(mdp, d, policies, horizon, prehistory_action):
+    """Average reward (or G(t)) of memoryless policies on s_{t-d}, for a batch ``policies[p, s]``.
+
+    Under such a policy the pair (s_{t-d}, a_{t-d:t-1}) is a Markov chain on the states of
+    :class:`DelayedMDP`, with action ``policies[p, s_{t-d}]``. G(t) propagates its law; the
+    average reward uses its Cesaro limit, the limit of ``(tau I + (1 - tau) T)^(2^k)``.
+    """
+    delayed = DelayedMDP(mdp, d, prehistory_action=prehistory_action)
+    S, A, X = mdp.num_states, mdp.num_actions, delayed.num_states
+    n = len(policies)
+    xs = np.arange(X)
+    lagged, oldest, rest = xs // A ** d, (xs // A ** max(d - 1, 0)) % A, xs % A ** max(d - 1, 0)
+    acts = policies[:, lagged]                                        # (n, X): a_t at each x
+    reward_x = delayed.R[xs[None], acts]                              # (n, X)
+    T = np.zeros((n, X, X))
+    for s2 in range(S):  # x = (s, a_old, rest) -> (s2, rest, a_t) with probability P[s, a_old, s2]
+        T[np.arange(n)[:, None], xs[None], s2 * A ** d + rest[None] * A + acts] = mdp.P[lagged, oldest, s2][None]
+    mu = np.broadcast_to(delayed.start, (n, X))
+    if horizon is None:
+        M = 0.2 * np.eye(X) + 0.8 * T
+        for _ in range(64):
+            M2 = M @ M
+            M2 /= M2.sum(axis=2, keepdims=True)  # keep rows stochastic against rounding
+            if np.abs(M2 - M).max() < 1e-12:
+                break
+            M = M2
+        else:
+            raise RuntimeError("the policy chains did not reach their limit")
+        return np.einsum("px,pxy,py->p", mu, M2, reward_x, optimize=True)
+    vals = np.zeros((n, horizon + 1))
+    for t in range(horizon):
+        vals[:, t + 1] = vals[:, t] + (mu * reward_x).sum(axis=1)
+        mu = np.einsum("px,pxy->py", mu, T, optimize=True)
+    return vals
+
+
+def delayed_gain(mdp: TabularMDP, delay: int, augment_actions: bool = True, **kwargs) -> float:
+    """Best average reward of an agent that observes ``s_{t-d}``, with the actions
+    ``a_{t-d:t-1}`` (``augment_actions=True``, exact on :class:`DelayedMDP`) or without
+    (the best deterministic memoryless policy, :func:`memoryless_best`)."""
+    d = check_positive_int("delay", delay, minimum=0)
+    if augment_actions:
+        return solve_average(DelayedMDP(mdp, d, **kwargs)).gain
+    return memoryless_best(mdp, d, **kwargs)[0]
+
+
+def delay_regret(mdp: TabularMDP, delay: int, augment_actions: bool = True, **kwargs) -> float:
+    """Per-step delay regret: instantaneous optimum minus the best delay-d agent."""
+    return optimal_gain(mdp) - delayed_gain(mdp, delay, augment_actions, **kwargs)
+
+
+def delay_regret_curve(mdp: TabularMDP, delay: int, horizon: int, augment_actions: bool = True) -> np.ndarray:
+    """Cumulative delay regret ``Delta(t)``, t = 0..horizon, from finite-horizon optima.
+
+    Both agents face the same law of ``s_0`` (the prehistory of :class:`DelayedMDP`)."""
+    delayed = DelayedMDP(mdp, delay)
+    instant = solve_finite(mdp, horizon, start=delayed.first_state_distribution())
+    if augment_actions:
+        late = solve_finite(delayed, horizon)
+    else:
+        late = memoryless_best(mdp, delay, horizon=horizon)[0]
+    return instant - late
+
+
+def pipelined_delay(num_layers: int, delta=1, skip: str = "none") -> int:
+    """Observation delay of an N-layer pipelined actor's freshest input, in env steps:
+    ``ceil(N delta)`` without skips, ``ceil(delta)`` with any skip variant (paper section 4.1)."""
+    n = check_positive_int("num_layers", num_layers)
+    d = as_fraction(delta)
+    PipelineDAG(n, skip=skip)  # validates skip
+    return math.ceil(d) if skip != "none" and n > 1 else math.ceil(n * d)
+
+
+# ----------------------------------------------------------------------------- inaction
+def action_pattern(num_layers: int, delta=1, mode: str = "parallel") -> tuple[bool, ...]:
+    """Steady-state pattern of env steps at which the agent acts (True) or the default policy
+    does (False), over one period, read off :class:`minirt.PipelineDAG`."""
+    n = check_positive_int("num_layers", num_layers)
+    d = as_fraction(delta)
+    tick = d * (n if mode == "sequential" else 1)
+    period = tick.numerator if tick >= 1 else 1
+    horizon = 3 * period + math.ceil(n * d) + 4
+    rows = PipelineDAG(n, delta=d, mode=mode, horizon=horizon).timeline()
+    return tuple(r.actor == "agent" for r in rows[-period:])
+
+
+def schedule_mdp(mdp: TabularMDP, pattern, default="repeat") -> TabularMDP:
+    """The MDP of an undelayed agent that acts only where ``pattern`` (periodic) is True.
+
+    State ``(phase, s, last action)``; where the pattern is False every action does what the
+    default policy does: repeat the last action (``"repeat"``) or a fixed action index.
+    """
+    pattern = tuple(bool(p) for p in pattern)
+    if not pattern or not any(pattern):
+        raise ValueError("pattern must be a non-empty sequence with at least one True")
+    S, A, L = mdp.num_states, mdp.num_actions, len(pattern)
+    if default != "repeat" and not (isinstance(default, (int, np.integer)) and 0 <= default < A):
+        raise ValueError(f"default must be 'repeat' or an action index in 0..{A - 1}; got {default!r}")
+    X = L * S * A
+    idx = lambda ph, s, last: (ph * S + s) * A + last  # noqa: E731
+    P = np.zeros((X, A, X))
+    R = np.zeros((X, A))
+    for ph in range(L):
+        for s in range(S):
+            for last in range(A):
+                x = idx(ph, s, last)
+                for a in range(A):
+                    b = a if pattern[ph] else (last if default == "repeat" else int(default))
+                    R[x, a] = mdp.R[s, b]
+                    for s2 in np.nonzero(mdp.P[s, b])[0]:
+                        P[x, a, idx((ph + 1) % L, s2, b)] += mdp.P[s, b, s2]
+    start = np.zeros(X)
+    for s in range(S):
+        start[idx(0, s, 0)] = mdp.start[s]
+    return TabularMDP(P, R, start, f"schedule({mdp.name}, {''.join('a' if p else 'b' for p in pattern)})")
+
+
+def inaction_regret(mdp: TabularMDP, pattern, default="repeat") -> float:
+    """Per-step inaction regret: instantaneous optimum minus the best undelayed agent that
+    acts only at the steps where ``pattern`` is True (see :func:`action_pattern`)."""
+    return optimal_gain(mdp) - optimal_gain(schedule_mdp(mdp, pattern, default))
+
+
+# ----------------------------------------------------------------------------- toys
+def _check_prob(name, p):
+    if not (isinstance(p, (int, float, np.floating)) and 0.0 <= float(p) <= 1.0):
+        raise ValueError(f"{name} must be a probability in [0, 1]; got {p!r}")
+    return float(p)
+
+
+def sticky_guessing(num_states: int, p: float) -> TabularMDP:
+    """The worst case for delay: K states, stay with probability p, else jump uniformly
+    (``P = p I + (1-p) U``); reward 1 iff the action names the current state. Actions do
+    not move the state, so remembering them cannot help."""
+    K = check_positive_int("num_states", num_states, minimum=2)
+    p = _check_prob("p", p)
+    chain = p * np.eye(K) + (1 - p) / K
+    P = np.repeat(chain[:, None, :], K, axis=1)
+    return TabularMDP(P, np.eye(K), name=f"sticky_guessing(K={K}, p={p:g})")
+
+
+def sticky_delay_regret(num_states: int, p: float, delay: int) -> float:
+    """Closed form for :func:`sticky_guessing`: ``(1 - p^d)(1 - 1/K)`` per step."""
+    return (1 - p ** delay) * (1 - 1 / num_states)
+
+
+def action_chain(num_cells: int = 3, target_stay: float = 1.0) -> TabularMDP:
+    """An agent on a ring of ``num_cells`` cells chases a target.
+
+    State ``(agent cell, target cell)``; actions 0 = stay, 1 = step forward (deterministic).
+    Reward 1 when the agent's cell after the move is the target's cell. The target stays with
+    probability ``target_stay``, else jumps to a uniformly random cell. With the last d actions,
+    a delayed agent knows exactly where it is now.
+    """
+    n = check_positive_int("num_cells", num_cells, minimum=2)
+    q = _check_prob("target_stay", target_stay)
+    S = n * n
+    P = np.zeros((S, 2, S))
+    R = np.zeros((S, 2))
+    for x in range(n):
+        for y in range(n):
+            s = x * n + y
+            for a in (0, 1):
+                x2 = (x + a) % n
+                R[s, a] = float(x2 == y)
+                for y2 in range(n):
+                    P[s, a, x2 * n + y2] += (q if y2 == y else 0.0) + (1 - q) / n
+    return TabularMDP(P, R, name=f"action_chain(n={n}, target_stay={q:g})")
+
+
+def inaction_model(num_states: int = 3, p: float = 0.0) -> TabularMDP:
+    """The worst case for inaction: :func:`sticky_guessing` plus a no-op action (the last
+    index) that never earns. With the no-op as default policy, every step the agent does not
+    act costs the full reward."""
+    base = sticky_guessing(num_states, p)
+    K = base.num_states
+    P = np.concatenate([base.P, base.P[:, :1]], axis=1)
+    R = np.concatenate([base.R, np.zeros((K, 1))], axis=1)
+    return TabularMDP(P, R, name=f"inaction_model(K={K}, p={p:g})")
+
+
+# ----------------------------------------------------------------------------- Markov property
+def transition_given_delayed_state(mdp: TabularMDP, delay: int, behaviour, augment_actions: bool):
+    """Stationary ``P(s_{t+1} | s_{t-d}, a_t)`` (``augment_actions=False``, shape ``(S, A, S)``) or
+    ``P(s_{t+1} | s_{t-d}, a_{t-d:t})`` (True, shape ``(S * A**d, A, S)``) when the actions come
+    from ``behaviour[s_{t-d}, a]``, a stochastic policy on the delayed state.
+
+    The second does not depend on the behaviour policy (the process is Markov in the
+    augmented state); the first does. Entries for never-visited conditions are NaN.
+    """
+    delayed = DelayedMDP(mdp, delay)
+    S, A = mdp.num_states, mdp.num_actions
+    behaviour = np.asarray(behaviour, dtype=float)
+    if behaviour.shape != (S, A) or (behaviour < 0).any() or not np.allclose(behaviour.sum(1), 1):
+        raise ValueError(f"behaviour must be a stochastic matrix of shape (S, A) = {(S, A)}")
+    next_state = np.einsum("xs,sat->xat", delayed.beliefs, mdp.P)      # P(s_{t+1} | x, a_t)
+    if augment_actions:
+        return next_state
+    X = delayed.num_states
+    lagged = np.arange(X) // A ** delay                                 # s_{t-d} of each x
+    pol = behaviour[lagged]                                              # (X, A)
+    # chain on x under the behaviour policy
+    def step(mu):
+        flow = mu[:, None] * pol                                         # (X, A)
+        return np.einsum("xa,xay->y", flow, _aug_next(delayed, X, A))
+    mu = _lazy_limit(delayed.start, step)
+    joint = np.zeros((S, A, S))
+    np.add.at(joint, lagged, (mu[:, None] * pol)[..., None] * next_state)
+    total = joint.sum(axis=2, keepdims=True)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(total > 0, joint / total, np.nan)
+
+
+def _aug_next(delayed, X, A):
+    """Dense ``P(x' | x, a)`` of a small delayed MDP."""
+    return delayed.to_tabular().P
+
+
+# ----------------------------------------------------------------------------- learning
+def q_learning(mdp: TabularMDP, delay: int, augment_actions: bool, steps: int, seed: int = 0,
+               alpha: float = 0.1, gamma: float = 0.9, epsilon: float = 0.1, eval_every: int = 1000):
+    """Tabular Q-learning from samples of the delayed process.
+
+    The agent observes ``s_{t-d}`` (plus ``a_{t-d:t-1}`` with ``augment_actions``), acts
+    epsilon-greedily and learns with the usual one-step target. Every ``eval_every`` steps the
+    greedy policy's exact average reward is recorded.
+
+    Returns ``(eval_steps, gains)`` as numpy arrays.
+    """
+    d = check_positive_int("delay", delay, minimum=0)
+    check_positive_int("steps", steps)
+    rng = np.random.default_rng(seed)
+    S, A = mdp.num_states, mdp.num_actions
+    delayed = DelayedMDP(mdp, d) if augment_actions else None
+    n_obs = delayed.num_states if augment_actions else S
+    Q = np.zeros((n_obs, A))
+    cum = np.cumsum(mdp.P, axis=2)
+    states = [int(rng.choice(S, p=mdp.start))]
+    actions = [0] * d                    # prehistory: the default action
+    for _ in range(d):
+        states.append(int(np.searchsorted(cum[states[-1], 0], rng.random())))
+
+    def observe():
+        s_lag = states[-1 - d]
+        if not augment_actions:
+            return s_lag
+        idx = s_lag
+        for a in actions[len(actions) - d:]:
+            idx = idx * A + a
+        return idx
+
+    eval_steps, gains = [], []
+    obs = observe()
+    for t in range(1, steps + 1):
+        a = int(rng.integers(A)) if rng.random() < epsilon else int(Q[obs].argmax())
+        s = states[-1]
+        r = mdp.R[s, a]
+        states.append(int(min(np.searchsorted(cum[s, a], rng.random()), S - 1)))
+        actions.append(a)
+        nxt = observe()
+        Q[obs, a] += alpha * (r + gamma * Q[nxt].max() - Q[obs, a])
+        obs = nxt
+        if len(states) > 2 * (d + 2):
+            del states[:-(d + 2)]
+            del actions[:-(d + 1)]
+        if t % eval_every == 0:
+            greedy = Q.argmax(axis=1)
+            gain = (evaluate_average(delayed, greedy) if augment_actions
+                    else _memoryless_gain(mdp, d, greedy))
+            eval_steps.append(t)
+            gains.append(gain)
+    return np.array(eval_steps), np.array(gains)
+
+
+def _memoryless_gain(mdp, d, policy):
+    if d == 0:
+        return evaluate_average(mdp, policy)
+    return float(_memoryless_values(mdp, d, np.asarray(policy)[None], None, 0)[0])
