@@ -4,3 +4,5 @@ parts:
   - caption: Foundations
     chapters:
       - file: notebooks/01_pipelining
+      - file: notebooks/02_delay_regret
+      - file: notebooks/03_markov_augmentation

@@ -29,8 +29,9 @@ def main():
     args = parser.parse_args()
     print(f"# {platform.processor() or platform.machine()}, {os.cpu_count()} cores, numpy {np.__version__}")
     print(f"{'model':<32} {'d':>2} {'states':>10} {'iters':>6} {'build s':>8} {'solve s':>8}  check")
-    cases = [(rg.sticky_guessing(4, 0.5), d) for d in (3, 5, 7, 8, 9)]
-    cases += [(random_mdp(8, 4, seed=0), d) for d in (3, 5, 7, 8)]
+    cases = [(rg.sticky_guessing(4, 0.5), d) for d in (5, 9)]
+    cases += [(rg.action_chain(4, 0.8), d) for d in (8, 12, 14, 16)]
+    cases += [(random_mdp(4, 4, seed=0), d) for d in (5, 7, 8, 9)]
     for mdp, d in cases:
         builds, solves = [], []
         for _ in range(args.repeats):
