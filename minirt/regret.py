@@ -30,7 +30,7 @@ from .skips import check_positive_int
 
 __all__ = ["TabularMDP", "DelayedMDP", "AverageSolution", "p_minimax", "solve_average", "solve_finite",
            "evaluate_average", "optimal_gain", "delayed_gain", "memoryless_best", "delay_regret",
-           "delay_regret_curve", "pipelined_delay", "action_pattern", "schedule_mdp", "inaction_regret",
+           "delay_regret_curve", "actor_gain", "actor_regret", "pipelined_delay", "action_pattern", "schedule_mdp", "inaction_regret",
            "sticky_guessing", "sticky_delay_regret", "action_chain", "inaction_model",
            "transition_given_delayed_state", "q_learning"]
 
@@ -373,6 +373,39 @@ def delay_regret_curve(mdp: TabularMDP, delay: int, horizon: int, augment_action
     return instant - late
 
 
+def actor_gain(mdp: TabularMDP, num_layers: int, delta=1, skip: str = "none",
+               augment_actions: bool = False) -> float:
+    """Best average reward of an N-layer pipelined actor (paper section 4), exactly.
+
+    - ``skip="none"``: the actor sees ``s_{t-ceil(N delta)}`` only; its actions were computed
+      from observations it no longer has, so the recorded actions are not usable: the best
+      memoryless policy on that state (``augment_actions`` must be False).
+    - any skip variant, ``augment_actions=True``: the freshest input ``s_{t-ceil(delta)}`` and the
+      actions since. That pair is a sufficient statistic (older states add nothing), so the
+      value is the :class:`DelayedMDP` optimum at ``d = ceil(delta)``.
+    - any skip variant without actions: exact only when the dynamics ignore the action (then
+      the freshest state is sufficient, by the Markov property); refused otherwise, since the
+      optimum over the whole history window is a partially observed problem.
+    """
+    d = pipelined_delay(num_layers, delta, skip)
+    if skip == "none" or num_layers == 1:
+        if augment_actions:
+            raise ValueError("a vanilla pipelined actor cannot use a_(t-d:t-1): pass augment_actions=False")
+        return memoryless_best(mdp, d)[0]
+    if augment_actions:
+        return delayed_gain(mdp, d, augment_actions=True)
+    if not mdp.action_independent():
+        raise ValueError("the skip-connected actor without actions on action-driven dynamics is a "
+                         "partially observed problem with no exact solver here; use augment_actions=True")
+    return memoryless_best(mdp, d)[0]
+
+
+def actor_regret(mdp: TabularMDP, num_layers: int, delta=1, skip: str = "none",
+                 augment_actions: bool = False) -> float:
+    """Per-step delay regret of an N-layer pipelined actor; see :func:`actor_gain`."""
+    return optimal_gain(mdp) - actor_gain(mdp, num_layers, delta, skip, augment_actions)
+
+
 def pipelined_delay(num_layers: int, delta=1, skip: str = "none") -> int:
     """Observation delay of an N-layer pipelined actor's freshest input, in env steps:
     ``ceil(N delta)`` without skips, ``ceil(delta)`` with any skip variant (paper section 4.1)."""
@@ -398,9 +431,13 @@ def action_pattern(num_layers: int, delta=1, mode: str = "parallel") -> tuple[bo
 def schedule_mdp(mdp: TabularMDP, pattern, default="repeat") -> TabularMDP:
     """The MDP of an undelayed agent that acts only where ``pattern`` (periodic) is True.
 
-    State ``(phase, s, last action)``; where the pattern is False every action does what the
-    default policy does: repeat the last action (``"repeat"``) or a fixed action index.
+    ``pattern`` is a sequence of bools, or an integer k for "act every k env steps". State
+    ``(phase, s, last action)``; where the pattern is False every action does what the default
+    policy does: repeat the last action (``"repeat"``) or a fixed action index.
     """
+    if isinstance(pattern, (int, np.integer)) and not isinstance(pattern, bool):
+        k = check_positive_int("pattern", pattern)
+        pattern = (True,) + (False,) * (k - 1)
     pattern = tuple(bool(p) for p in pattern)
     if not pattern or not any(pattern):
         raise ValueError("pattern must be a non-empty sequence with at least one True")

@@ -77,6 +77,21 @@ def test_pipelined_delay_agrees_with_the_dag(n, delta):
         assert rg.pipelined_delay(n, delta, skip) == min(dag.shortest_path_delay(t) for t in steps)
 
 
+def test_actor_gain_models():
+    sticky = rg.sticky_guessing(4, 0.6)
+    assert rg.actor_regret(sticky, 3, 1) == pytest.approx(rg.sticky_delay_regret(4, 0.6, 3))
+    assert rg.actor_regret(sticky, 3, 2, skip="proj-from-obs") == pytest.approx(rg.sticky_delay_regret(4, 0.6, 2))
+    assert rg.actor_regret(sticky, 3, 2, skip="all", augment_actions=True) == pytest.approx(
+        rg.sticky_delay_regret(4, 0.6, 2))
+    chain = rg.action_chain(3, 1.0)
+    assert rg.actor_regret(chain, 3, 1, skip="proj-to-action-res", augment_actions=True) == pytest.approx(0, abs=1e-9)
+    assert rg.actor_regret(chain, 3, 1) > 0.3
+    with pytest.raises(ValueError, match="augment_actions=False"):
+        rg.actor_gain(chain, 3, 1, augment_actions=True)
+    with pytest.raises(ValueError, match="partially observed"):
+        rg.actor_gain(chain, 3, 1, skip="all")
+
+
 # ------------------------------------------------------------------ augmentation
 def test_augmentation_removes_the_regret_on_the_static_chain():
     m = rg.action_chain(3, target_stay=1.0)
@@ -168,6 +183,12 @@ def test_inaction_regret_proposition(n, delta):
     assert parallel == pytest.approx(float(1 - min(1, 1 / d)), abs=1e-9)      # 0 for delta <= 1
     assert sequential == pytest.approx(float(1 - min(1, 1 / (n * d))), abs=1e-9)
     assert parallel <= sequential + 1e-12
+
+
+def test_inaction_every_k_steps_closed_form():
+    m = rg.inaction_model(4, 0.3)
+    for k in range(1, 5):  # (1 - 1/k)(r* - r_beta) with the no-op as default
+        assert rg.inaction_regret(m, k, default=4) == pytest.approx(1 - 1 / k, abs=1e-9)
 
 
 def test_inaction_with_repeat_is_milder_on_a_sticky_world():
