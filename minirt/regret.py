@@ -377,7 +377,7 @@ def actor_gain(mdp: TabularMDP, num_layers: int, delta=1, skip: str = "none",
                augment_actions: bool = False) -> float:
     """Best average reward of an N-layer pipelined actor (paper section 4), exactly.
 
-    - ``skip="none"``: the actor sees ``s_{t-ceil(N delta)}`` only; its actions were computed
+    - ``skip="none"`` (or N = 1): the actor sees ``s_{t-ceil(N delta)}`` only; its actions were computed
       from observations it no longer has, so the recorded actions are not usable: the best
       memoryless policy on that state (``augment_actions`` must be False).
     - any skip variant, ``augment_actions=True``: the freshest input ``s_{t-ceil(delta)}`` and the
@@ -388,16 +388,15 @@ def actor_gain(mdp: TabularMDP, num_layers: int, delta=1, skip: str = "none",
       optimum over the whole history window is a partially observed problem.
     """
     d = pipelined_delay(num_layers, delta, skip)
-    if skip == "none" or num_layers == 1:
-        if augment_actions:
-            raise ValueError("a vanilla pipelined actor cannot use a_(t-d:t-1): pass augment_actions=False")
-        return memoryless_best(mdp, d)[0]
+    single_input = skip == "none" or num_layers == 1
     if augment_actions:
+        if skip == "none" and num_layers > 1:
+            raise ValueError("a vanilla pipelined actor cannot use a_(t-d:t-1): pass augment_actions=False")
         return delayed_gain(mdp, d, augment_actions=True)
-    if not mdp.action_independent():
-        raise ValueError("the skip-connected actor without actions on action-driven dynamics is a "
-                         "partially observed problem with no exact solver here; use augment_actions=True")
-    return memoryless_best(mdp, d)[0]
+    if single_input or mdp.action_independent():
+        return memoryless_best(mdp, d)[0]
+    raise ValueError("the skip-connected actor without actions on action-driven dynamics is a "
+                     "partially observed problem with no exact solver here; use augment_actions=True")
 
 
 def actor_regret(mdp: TabularMDP, num_layers: int, delta=1, skip: str = "none",
