@@ -4,7 +4,8 @@
 innermost first:
 
 1. the base environment (MiniGrid: the paper's 56x56x3 RGB partial view);
-2. ``RecordEpisodeStatistics``: episode return and length in *true* env steps;
+2. ``RecordEpisodeStatistics``: episode return and length in *true* env steps, and
+   :class:`EnvStepCounter`: the running total of env steps in ``info["env_steps"]``;
 3. integer delta > 1: ``RepeatAction(delta)``; the default policy repeats the agent's
    action for delta env steps, rewards summed (paper section 3.1);
 4. ``FrameStackObservation(num_frames)``, frames merged into the channel (or feature) axis;
@@ -17,6 +18,7 @@ delta = 1/m (m layers per env step) needs no wrapper: build the network with
 
 from __future__ import annotations
 
+import functools
 import warnings
 
 import gymnasium as gym
@@ -28,7 +30,7 @@ from gymnasium.wrappers import (FrameStackObservation, RecordEpisodeStatistics, 
 from .dag import as_fraction
 from .skips import check_positive_int
 
-__all__ = ["make_env", "make_vec_env", "LastActionObservation", "env_family", "repeats_for_delta",
+__all__ = ["make_env", "make_vec_env", "LastActionObservation", "EnvStepCounter", "env_family", "repeats_for_delta",
            "delta_layers_per_tick"]
 
 
@@ -139,6 +141,25 @@ class LastActionObservation(gym.ObservationWrapper):
         return np.concatenate([observation, tiles], axis=-1)
 
 
+class EnvStepCounter(gym.Wrapper):
+    """Count the base environment's steps: ``info["env_steps"]`` is the running total since the
+    wrapper was made (resets do not restart it). Sits inside ``RepeatAction``, so an agent step
+    of delta env steps adds delta (or fewer, when the episode ends inside the repeat)."""
+
+    def __init__(self, env: gym.Env):
+        super().__init__(env)
+        self.env_steps = 0
+
+    def reset(self, **kwargs):
+        obs, info = self.env.reset(**kwargs)
+        return obs, {**info, "env_steps": self.env_steps}
+
+    def step(self, action):
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        self.env_steps += 1
+        return obs, reward, terminated, truncated, {**info, "env_steps": self.env_steps}
+
+
 def _frames_to_channels(env: gym.Env, num_frames: int) -> gym.Env:
     """Stack the last ``num_frames`` observations, merged into the last axis."""
     stacked = FrameStackObservation(env, stack_size=num_frames, padding_type="zero")
@@ -165,7 +186,7 @@ def make_env(env_id: str, delta=1, num_last_actions: int = 0, num_frames: int = 
 
     Returns:
         The wrapped env. ``info["episode"]`` at episode ends holds the true return ``r`` and
-        the true number of env steps ``l``.
+        the true number of env steps ``l``; ``info["env_steps"]`` counts all env steps so far.
     """
     family = env_family(env_id)
     repeats = repeats_for_delta(delta)
@@ -183,7 +204,7 @@ def make_env(env_id: str, delta=1, num_last_actions: int = 0, num_frames: int = 
         from minigrid.wrappers import ImgObsWrapper, RGBImgPartialObsWrapper
 
         env = ImgObsWrapper(RGBImgPartialObsWrapper(env))
-    env = RecordEpisodeStatistics(env)
+    env = EnvStepCounter(RecordEpisodeStatistics(env))
     if repeats > 1:
         env = RepeatAction(env, repeats)
     if num_frames > 1:
@@ -208,8 +229,8 @@ def make_vec_env(env_id: str, num_envs: int, delta=1, num_last_actions: int = 0,
     seed = check_positive_int("seed", seed, minimum=0)
     env_family(env_id)
     repeats_for_delta(delta)
-    fns = [lambda i=i: make_env(env_id, delta, num_last_actions, num_frames, seed=None, **kwargs)
-           for i in range(num_envs)]
+    fns = [functools.partial(make_env, env_id, delta, num_last_actions, num_frames, None, **kwargs)
+           for _ in range(num_envs)]  # partials, not lambdas: the vector env can be pickled
     venv = gym.vector.SyncVectorEnv(fns, autoreset_mode=gym.vector.AutoresetMode.SAME_STEP)
     venv.reset(seed=[seed + i for i in range(num_envs)])
     venv.action_space.seed(seed)

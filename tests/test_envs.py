@@ -29,6 +29,7 @@ def test_each_family_with_delta_two(env_id, kwargs, shape):
     assert env.observation_space.contains(obs)
     agent_steps, total, info = run_episode(env, lambda t: env.action_space.sample())
     true_steps = int(info["episode"]["l"])
+    assert info["env_steps"] == true_steps  # the running total, from the first reset on
     # each agent action runs for 2 env steps, except possibly the one that ends the episode
     assert true_steps in (2 * agent_steps - 1, 2 * agent_steps)
     assert float(info["episode"]["r"]) == pytest.approx(total)

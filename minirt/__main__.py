@@ -1,0 +1,56 @@
+"""Command line: ``python -m minirt train ...``.
+
+    python -m minirt train --algo ppo --env MinAtar/Breakout-v0 --skip proj-to-action-res \\
+        --delta 1 --last-actions 1 --steps 2000000 --seed 0 --out runs/breakout-skip
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import sys
+
+from .rl import ppo
+
+ALIASES = {"env_id": "env", "total_steps": "steps", "last_actions": "last-actions"}
+
+
+def _add_config_flags(parser: argparse.ArgumentParser, config_cls) -> None:
+    for f in dataclasses.fields(config_cls):
+        flag = "--" + ALIASES.get(f.name, f.name.replace("_", "-"))
+        help_text = f"{f.metadata.get('help', '')} (default: {f.default})"
+        if f.type in ("bool", bool):
+            parser.add_argument(flag, dest=f.name, action=argparse.BooleanOptionalAction, default=f.default,
+                                help=help_text)
+        elif f.type in ("tuple", tuple):
+            parser.add_argument(flag, dest=f.name, type=int, nargs="*", default=f.default, help=help_text)
+        else:
+            kind = {"int": int, "float": float, "str": str}.get(f.type, f.type)
+            parser.add_argument(flag, dest=f.name, type=kind, default=f.default, help=help_text)
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m minirt", description="minirt: real-time RL with pipelined networks")
+    sub = parser.add_subparsers(dest="command", required=True)
+    train = sub.add_parser("train", help="train one agent", description="Train one agent; metrics go to --out.")
+    train.add_argument("--algo", choices=["ppo"], default="ppo", help="algorithm (SAC is not in this version yet)")
+    train.add_argument("--out", default=None, help="folder for metrics.csv, episodes.csv, provenance.json, checkpoint.pt")
+    train.add_argument("--resume", action="store_true", help="continue the run in --out from its checkpoint")
+    train.add_argument("--no-progress", dest="progress", action="store_false", help="no progress bar")
+    _add_config_flags(train, ppo.PPOConfig)
+    args = parser.parse_args(argv)
+    names = {f.name for f in dataclasses.fields(ppo.PPOConfig)}
+    values = {k: v for k, v in vars(args).items() if k in names}
+    for key in ("channels", "strides"):
+        values[key] = tuple(values[key])
+    cfg = ppo.PPOConfig(**values)
+    try:
+        ppo.check_config(cfg)
+        ppo.train(cfg, out=args.out, resume=args.resume, progress=args.progress)
+    except ValueError as err:
+        parser.exit(2, f"error: {err}\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,1 @@
+"""Training algorithms with pipelined actors: one readable file each."""

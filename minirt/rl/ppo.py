@@ -1,0 +1,377 @@
+"""PPO with a pipelined actor (the paper's appendix B), in one file, top to bottom.
+
+The actor is a minirt pipelined network: it acts on the delayed observations the pipeline
+gives it, and is trained by re-unrolling it over each rollout from the state it had when the
+rollout began (``net.unroll``: one batched call per layer, not a loop over time). The first
+``burn_in`` ticks of each re-unroll read activations that the old weights computed, so they
+are left out of the loss. The critic is a separate network of the same shape, *undelayed*: it
+sees the current observation, as the paper trains it. Activations reset at episode ends.
+
+Agents (``agent=``):
+
+- ``"pipelined"``: the parallel computation framework (the paper's CNN / CNN w/ skip rows);
+- ``"instantaneous"``: the same network without delay (the paper's "PPO" rows);
+- ``"sequential"``: layer after layer, one action per ``N * delta`` env steps with the default
+  policy (repeat the last action) in between, each action from the observation at the start of
+  its forward pass (the paper's "sequential" rows). Run as a one-stage pipeline
+  (``layers_per_tick=N``) on an env that repeats each action ``N * delta`` times.
+
+Hyperparameter defaults are the paper's (its table 5, and CleanRL's PPO, which its code follows).
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import json
+import math
+import os
+import pickle
+import platform
+import subprocess
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import torch
+from gymnasium import spaces
+from torch import nn
+
+from ..envs import delta_layers_per_tick, make_env, make_vec_env, repeats_for_delta
+from ..nets import SKIPS, PipelinedCNN, PipelinedMLP
+
+AGENTS = ("pipelined", "instantaneous", "sequential")
+NETS = ("auto", "cnn", "mlp")
+
+
+@dataclass
+class PPOConfig:
+    """Every setting of a run; the command line has one flag per field."""
+    env_id: str = field(default="MinAtar/Breakout-v0", metadata={"help": "environment id (see minirt.make_env)"})
+    total_steps: int = field(default=2_000_000, metadata={"help": "agent steps summed over all envs"})
+    seed: int = field(default=0, metadata={"help": "seeds torch, numpy and the envs"})
+    agent: str = field(default="pipelined", metadata={"help": f"one of {AGENTS}"})
+    skip: str = field(default="none", metadata={"help": f"skip connections of the actor, one of {SKIPS}"})
+    delta: str = field(default="1", metadata={"help": "neural execution time: an integer, or 1/m"})
+    last_actions: int = field(default=0, metadata={"help": "last actions appended to the observation"})
+    frames: int = field(default=1, metadata={"help": "stacked frames in the observation"})
+    lstm: bool = field(default=False, metadata={"help": "LSTM stage in place of the second-last layer"})
+    net: str = field(default="auto", metadata={"help": f"{NETS}: CNN for images, MLP for vectors"})
+    channels: tuple = field(default=(32, 64, 64), metadata={"help": "CNN channels"})
+    strides: tuple = field(default=(), metadata={"help": "CNN strides; default (4,2,1) for MiniGrid, else 1s"})
+    hidden: int = field(default=512, metadata={"help": "width of the fully connected layers"})
+    mlp_layers: int = field(default=3, metadata={"help": "layers of an MLP actor"})
+    num_envs: int = field(default=32, metadata={"help": "parallel environments"})
+    num_steps: int = field(default=32, metadata={"help": "rollout length per env"})
+    num_minibatches: int = field(default=4, metadata={"help": "minibatches per epoch, split over envs"})
+    update_epochs: int = field(default=4, metadata={"help": "epochs per rollout"})
+    burn_in: int = field(default=-1, metadata={"help": "ticks left out of the actor loss; -1: stages - 1"})
+    learning_rate: float = field(default=2.5e-4, metadata={"help": "Adam learning rate"})
+    anneal_lr: bool = field(default=True, metadata={"help": "anneal the learning rate linearly to 0"})
+    adam_eps: float = field(default=1e-5, metadata={"help": "Adam epsilon"})
+    gamma: float = field(default=0.99, metadata={"help": "discount"})
+    gae_lambda: float = field(default=0.95, metadata={"help": "GAE lambda"})
+    clip_coef: float = field(default=0.1, metadata={"help": "PPO clip"})
+    ent_coef: float = field(default=0.01, metadata={"help": "entropy coefficient"})
+    vf_coef: float = field(default=0.5, metadata={"help": "value loss coefficient"})
+    norm_adv: bool = field(default=True, metadata={"help": "normalise advantages per minibatch"})
+    max_grad_norm: float = field(default=0.5, metadata={"help": "gradient clipping"})
+    checkpoint_every: int = field(default=50, metadata={"help": "iterations between checkpoints (0: only at the end)"})
+
+
+def check_config(cfg: PPOConfig):
+    """Raise ``ValueError`` for a config that cannot run, before anything starts."""
+    if cfg.agent not in AGENTS:
+        raise ValueError(f"agent must be one of {AGENTS}; got {cfg.agent!r}")
+    if cfg.skip not in SKIPS:
+        raise ValueError(f"skip must be one of {', '.join(SKIPS)}; got {cfg.skip!r}")
+    if cfg.net not in NETS:
+        raise ValueError(f"net must be one of {NETS}; got {cfg.net!r}")
+    repeats_for_delta(cfg.delta)
+    for name in ("total_steps", "num_envs", "num_steps", "num_minibatches", "update_epochs", "hidden", "mlp_layers"):
+        if int(getattr(cfg, name)) < 1:
+            raise ValueError(f"{name} must be >= 1; got {getattr(cfg, name)}")
+    if cfg.num_envs % cfg.num_minibatches:
+        raise ValueError(f"num_envs ({cfg.num_envs}) must be divisible by num_minibatches ({cfg.num_minibatches})")
+    if cfg.last_actions < 0 or cfg.frames < 1:
+        raise ValueError("last_actions must be >= 0 and frames >= 1")
+    if cfg.agent == "sequential" and delta_layers_per_tick(cfg.delta) != 1:
+        raise ValueError("the sequential agent needs an integer delta")
+
+
+def make_envs(cfg: PPOConfig, num_layers: int):
+    """The vector env the agent acts in (sequential agents act once per N * delta steps)."""
+    delta = repeats_for_delta(cfg.delta)
+    if cfg.agent == "sequential":
+        delta *= num_layers
+    return make_vec_env(cfg.env_id, cfg.num_envs, delta=delta, num_last_actions=cfg.last_actions,
+                        num_frames=cfg.frames, seed=cfg.seed)
+
+
+def make_net(cfg: PPOConfig, obs_space, out_dim: int, layers_per_tick: int = 1, actor: bool = True):
+    """A pipelined CNN (image observations) or MLP (vectors) for the actor or the critic."""
+    image = len(obs_space.shape) == 3
+    kind = ("cnn" if image else "mlp") if cfg.net == "auto" else cfg.net
+    if kind == "cnn" and not image:
+        raise ValueError(f"net='cnn' needs (H, W, C) image observations; {cfg.env_id} gives shape {obs_space.shape}")
+    if kind == "mlp" and len(obs_space.shape) != 1:
+        raise ValueError(f"net='mlp' needs vector observations; {cfg.env_id} gives shape {obs_space.shape}")
+    skip = cfg.skip if actor else "none"
+    lstm = cfg.lstm and actor
+    if kind == "cnn":
+        strides = tuple(cfg.strides) or ((4, 2, 1) if obs_space.shape[0] >= 40 else (1,) * len(cfg.channels))
+        return PipelinedCNN(obs_space.shape, out_dim, skip=skip, channels=tuple(cfg.channels), strides=strides,
+                            hidden=cfg.hidden, lstm=lstm, layers_per_tick=layers_per_tick)
+    return PipelinedMLP(obs_space.shape[0], out_dim, hidden=cfg.hidden, num_layers=cfg.mlp_layers, skip=skip,
+                        lstm=lstm, layers_per_tick=layers_per_tick)
+
+
+def _provenance(cfg, out: Path) -> dict:
+    try:
+        commit = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True,
+                                cwd=Path(__file__).resolve().parent, timeout=10).stdout.strip() or "unknown"
+    except (OSError, subprocess.SubprocessError):
+        commit = "unknown"
+    import gymnasium
+
+    return {"command": " ".join([Path(sys.executable).name, "-m", "minirt"] + sys.argv[1:])
+            if sys.argv and sys.argv[0].endswith("__main__.py") else " ".join(sys.argv),
+            "algo": "ppo", "config": dataclasses.asdict(cfg), "seed": cfg.seed, "minirt_commit": commit,
+            "versions": {"python": platform.python_version(), "torch": torch.__version__,
+                         "numpy": np.__version__, "gymnasium": gymnasium.__version__},
+            "machine": platform.platform(), "out": str(out)}
+
+
+def _write_json(path: Path, data) -> None:
+    tmp = path.with_suffix(path.suffix + ".tmp")
+    tmp.write_text(json.dumps(data, indent=2, default=str))
+    tmp.replace(path)
+
+
+EPISODE_FIELDS = ["env_steps", "return", "length"]
+METRIC_FIELDS = ["iteration", "agent_steps", "env_steps", "episodes", "recent_return", "policy_loss",
+                 "value_loss", "entropy", "approx_kl", "learning_rate", "steps_per_sec"]
+
+
+def train(cfg: PPOConfig, out: str | os.PathLike | None = None, resume: bool = False, progress: bool = True,
+          stop_after: int | None = None):
+    """Train; write ``metrics.csv``, ``episodes.csv``, ``provenance.json`` and checkpoints to ``out``.
+
+    With ``resume=True`` the run continues from ``out/checkpoint.pt``; on CPU with the same
+    seed it ends with the same metrics as an uninterrupted run (steps/s aside).
+    ``stop_after`` stops after that many iterations without a final checkpoint, as an
+    interruption would. Returns the list of metric rows (dicts).
+    """
+    check_config(cfg)
+    out = Path(out) if out is not None else None
+    torch.manual_seed(cfg.seed)
+    rng = np.random.default_rng(cfg.seed)
+    gen = torch.Generator().manual_seed(cfg.seed)  # action sampling
+
+    # ----- environments and networks
+    probe = make_env(cfg.env_id, num_last_actions=cfg.last_actions, num_frames=cfg.frames)
+    obs_space, act_space = probe.observation_space, probe.action_space
+    probe.close()
+    if not isinstance(act_space, spaces.Discrete):
+        raise ValueError(f"PPO here needs discrete actions; {cfg.env_id} has {act_space}")
+    n_actions = int(act_space.n)
+    num_layers = make_net(cfg, obs_space, n_actions).num_layers
+    layers_per_tick = num_layers if cfg.agent == "sequential" else delta_layers_per_tick(cfg.delta)
+    actor = make_net(cfg, obs_space, n_actions, layers_per_tick=layers_per_tick)
+    critic = make_net(cfg, obs_space, 1, actor=False)
+    envs = make_envs(cfg, num_layers)
+    num_stages = math.ceil(actor.num_layers / actor.layers_per_tick)
+    burn_in = num_stages - 1 if cfg.burn_in < 0 else cfg.burn_in
+    if cfg.agent == "instantaneous":
+        burn_in = 0
+    if burn_in >= cfg.num_steps:
+        raise ValueError(f"burn_in ({burn_in}) must be smaller than num_steps ({cfg.num_steps})")
+    optimizer = torch.optim.Adam(list(actor.parameters()) + list(critic.parameters()), lr=cfg.learning_rate,
+                                 eps=cfg.adam_eps)
+    batch_steps = cfg.num_envs * cfg.num_steps
+    iterations = max(1, cfg.total_steps // batch_steps)
+    envs_per_mb = cfg.num_envs // cfg.num_minibatches
+
+    # ----- run state (everything a checkpoint must hold)
+    obs_np, info = envs.reset(seed=[cfg.seed + i for i in range(cfg.num_envs)])
+    next_obs = torch.as_tensor(obs_np)
+    next_reset = torch.zeros(cfg.num_envs, dtype=torch.bool)
+    with torch.no_grad():
+        actor_state = actor.initial_state(cfg.num_envs, obs=next_obs)  # instantaneous pass, as the paper
+    env_steps_seen = np.asarray(info.get("env_steps", np.zeros(cfg.num_envs)), dtype=np.int64)
+    state = dict(iteration=0, agent_steps=0, episodes=[], rows=[])
+    if out is not None:
+        out.mkdir(parents=True, exist_ok=True)
+    ckpt_path = out / "checkpoint.pt" if out is not None else None
+    if resume:
+        if ckpt_path is None or not ckpt_path.exists():
+            raise ValueError(f"--resume given but there is no checkpoint in {out}")
+        ck = torch.load(ckpt_path, weights_only=False)
+        if ck["config"] != dataclasses.asdict(cfg):
+            raise ValueError("the checkpoint was made with a different config; resume with the same flags")
+        actor.load_state_dict(ck["actor"])
+        critic.load_state_dict(ck["critic"])
+        optimizer.load_state_dict(ck["optimizer"])
+        torch.set_rng_state(ck["torch_rng"])
+        gen.set_state(ck["gen"])
+        rng.bit_generator.state = ck["numpy_rng"]
+        envs = pickle.loads(ck["envs"])
+        next_obs, next_reset, actor_state = ck["next_obs"], ck["next_reset"], ck["actor_state"]
+        env_steps_seen, state = ck["env_steps_seen"], ck["state"]
+        # drop whatever was written after the checkpoint: those iterations run again
+        for name, fields, rows in (("metrics.csv", METRIC_FIELDS, state["rows"]),
+                                   ("episodes.csv", EPISODE_FIELDS, _episode_rows(state["episodes"]))):
+            (out / name).unlink(missing_ok=True)
+            _append_csv(out / name, fields, rows)
+    elif out is not None:
+        for name in ("metrics.csv", "episodes.csv"):
+            (out / name).unlink(missing_ok=True)
+        _write_json(out / "provenance.json", _provenance(cfg, out))
+
+    def save_checkpoint():
+        if ckpt_path is None:
+            return
+        tmp = ckpt_path.with_suffix(".pt.tmp")
+        torch.save(dict(config=dataclasses.asdict(cfg), actor=actor.state_dict(), critic=critic.state_dict(),
+                        optimizer=optimizer.state_dict(), torch_rng=torch.get_rng_state(), gen=gen.get_state(),
+                        numpy_rng=rng.bit_generator.state, envs=pickle.dumps(envs), next_obs=next_obs,
+                        next_reset=next_reset, actor_state=actor_state, env_steps_seen=env_steps_seen,
+                        state=state), tmp)
+        tmp.replace(ckpt_path)
+
+    def act_logits(obs_seq, start_state, resets):
+        """Actor outputs over a (T, B) sequence: delayed, or instantaneous for the baseline."""
+        if cfg.agent == "instantaneous":
+            return actor.instantaneous(obs_seq.flatten(0, 1)).unflatten(0, obs_seq.shape[:2]), start_state
+        return actor.unroll(obs_seq, start_state, resets=resets)
+
+    bar = None
+    if progress:
+        from tqdm.auto import tqdm
+
+        bar = tqdm(total=iterations * batch_steps, initial=state["agent_steps"], unit="step", dynamic_ncols=True)
+    t_start = time.perf_counter()
+    while state["iteration"] < iterations:
+        if stop_after is not None and state["iteration"] >= stop_after:
+            break
+        it_start = time.perf_counter()
+        if cfg.anneal_lr:
+            optimizer.param_groups[0]["lr"] = cfg.learning_rate * (1 - state["iteration"] / iterations)
+        # ----- rollout
+        T, B = cfg.num_steps, cfg.num_envs
+        obs_buf = torch.zeros((T, B, *next_obs.shape[1:]), dtype=next_obs.dtype)
+        resets = torch.zeros((T, B), dtype=torch.bool)
+        actions = torch.zeros((T, B), dtype=torch.long)
+        logprobs = torch.zeros((T, B))
+        rewards = torch.zeros((T, B))
+        dones = torch.zeros((T, B))
+        values = torch.zeros((T, B))
+        start_state = {k: v.clone() for k, v in actor_state.items()}
+        with torch.no_grad():
+            for t in range(T):
+                obs_buf[t], resets[t] = next_obs, next_reset
+                logits, actor_state = act_logits(next_obs[None], actor_state, next_reset[None])
+                logits = logits[0]
+                dist = torch.distributions.Categorical(logits=logits)
+                action = torch.multinomial(dist.probs, 1, generator=gen).squeeze(1)
+                actions[t], logprobs[t] = action, dist.log_prob(action)
+                values[t] = critic.instantaneous(next_obs).squeeze(-1)
+                obs_np, reward, term, trunc, info = envs.step(action.numpy())
+                done = np.logical_or(term, trunc)
+                rewards[t] = torch.as_tensor(reward, dtype=torch.float32)
+                dones[t] = torch.as_tensor(done, dtype=torch.float32)
+                next_obs, next_reset = torch.as_tensor(obs_np), torch.as_tensor(done)
+                if "env_steps" in info:
+                    env_steps_seen = np.asarray(info["env_steps"], dtype=np.int64)
+                if "final_info" in info and "episode" in info["final_info"]:
+                    ep = info["final_info"]["episode"]
+                    for i in np.nonzero(info["final_info"]["_episode"])[0]:
+                        state["episodes"].append((int(env_steps_seen.sum()), float(ep["r"][i]), int(ep["l"][i])))
+            next_value = critic.instantaneous(next_obs).squeeze(-1)
+            # ----- GAE on the undelayed critic
+            advantages = torch.zeros((T, B))
+            last = torch.zeros(B)
+            for t in reversed(range(T)):
+                nxt = next_value if t == T - 1 else values[t + 1]
+                nonterminal = 1.0 - dones[t]
+                delta_t = rewards[t] + cfg.gamma * nxt * nonterminal - values[t]
+                last = delta_t + cfg.gamma * cfg.gae_lambda * nonterminal * last
+                advantages[t] = last
+            returns = advantages + values
+        state["agent_steps"] += T * B
+        # ----- update: minibatches over environments, the actor re-unrolled over the rollout
+        stats = []
+        loss_mask = torch.zeros(T, 1)
+        loss_mask[burn_in:] = 1.0
+        for _ in range(cfg.update_epochs):
+            order = rng.permutation(B)
+            for k in range(cfg.num_minibatches):
+                mb = torch.as_tensor(order[k * envs_per_mb:(k + 1) * envs_per_mb])
+                mb_state = {key: v[mb] for key, v in start_state.items()}
+                logits, _ = act_logits(obs_buf[:, mb], mb_state, resets[:, mb])
+                dist = torch.distributions.Categorical(logits=logits)
+                new_logprob = dist.log_prob(actions[:, mb])
+                ratio = (new_logprob - logprobs[:, mb]).exp()
+                adv = advantages[:, mb]
+                used = loss_mask.expand_as(adv)
+                if cfg.norm_adv:
+                    sel = adv[burn_in:]
+                    adv = (adv - sel.mean()) / (sel.std() + 1e-8)
+                pg = torch.max(-adv * ratio, -adv * ratio.clamp(1 - cfg.clip_coef, 1 + cfg.clip_coef))
+                pg_loss = (pg * used).sum() / used.sum()
+                entropy = (dist.entropy() * used).sum() / used.sum()
+                new_value = critic.instantaneous(obs_buf[:, mb].flatten(0, 1)).view(T, -1)
+                v_loss = 0.5 * ((new_value - returns[:, mb]) ** 2).mean()
+                loss = pg_loss - cfg.ent_coef * entropy + cfg.vf_coef * v_loss
+                optimizer.zero_grad()
+                loss.backward()
+                nn.utils.clip_grad_norm_(list(actor.parameters()) + list(critic.parameters()), cfg.max_grad_norm)
+                optimizer.step()
+                with torch.no_grad():
+                    approx_kl = ((((ratio - 1) - (new_logprob - logprobs[:, mb])) * used).sum() / used.sum())
+                stats.append((pg_loss.item(), v_loss.item(), entropy.item(), approx_kl.item()))
+        state["iteration"] += 1
+        recent = [r for _, r, _ in state["episodes"][-20:]]
+        pg_l, v_l, ent, kl = np.mean(stats, axis=0)
+        row = dict(iteration=state["iteration"], agent_steps=state["agent_steps"], env_steps=int(env_steps_seen.sum()),
+                   episodes=len(state["episodes"]), recent_return=float(np.mean(recent)) if recent else float("nan"),
+                   policy_loss=float(pg_l), value_loss=float(v_l), entropy=float(ent), approx_kl=float(kl),
+                   learning_rate=optimizer.param_groups[0]["lr"],
+                   steps_per_sec=T * B / (time.perf_counter() - it_start))
+        state["rows"].append(row)
+        if out is not None:
+            _append_csv(out / "metrics.csv", METRIC_FIELDS, [row])
+            _append_csv(out / "episodes.csv", EPISODE_FIELDS,
+                        _episode_rows(state["episodes"][state.get("episodes_written", 0):]))
+            state["episodes_written"] = len(state["episodes"])
+            last_one = state["iteration"] == iterations
+            if last_one or (cfg.checkpoint_every and state["iteration"] % cfg.checkpoint_every == 0):
+                save_checkpoint()
+        if bar is not None:
+            bar.update(T * B)
+            bar.set_postfix(steps_per_s=f"{row['steps_per_sec']:.0f}", ret=f"{row['recent_return']:.2f}")
+    if bar is not None:
+        bar.close()
+    if out is not None and state["iteration"] == iterations:
+        prov = json.loads((out / "provenance.json").read_text())
+        prov["wall_time_s"] = prov.get("wall_time_s", 0.0) + (time.perf_counter() - t_start)
+        prov.update(steps=state["agent_steps"], env_steps=int(env_steps_seen.sum()), finished=True)
+        _write_json(out / "provenance.json", prov)
+    envs.close()
+    return state["rows"]
+
+
+def _episode_rows(episodes):
+    return [{"env_steps": e, "return": r, "length": ln} for e, r, ln in episodes]
+
+
+def _append_csv(path: Path, fields, rows) -> None:
+    new = not path.exists()
+    with path.open("a", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=fields)
+        if new:
+            writer.writeheader()
+        writer.writerows(rows)
+        f.flush()
