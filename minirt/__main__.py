@@ -1,7 +1,8 @@
-"""Command line: ``python -m minirt train ...``.
+"""Command line: ``python -m minirt train ...`` and ``python -m minirt sweep FILE``.
 
     python -m minirt train --algo ppo --env MinAtar/Breakout-v0 --skip proj-to-action-res \\
         --delta 1 --last-actions 1 --steps 2000000 --seed 0 --out runs/breakout-skip
+    python -m minirt sweep configs/minigrid_small.yaml
 """
 
 from __future__ import annotations
@@ -38,7 +39,24 @@ def main(argv=None) -> int:
     train.add_argument("--resume", action="store_true", help="continue the run in --out from its checkpoint")
     train.add_argument("--no-progress", dest="progress", action="store_false", help="no progress bar")
     _add_config_flags(train, ppo.PPOConfig)
+    sweep = sub.add_parser("sweep", help="run a grid of trainings through submitit and aggregate them",
+                           description="Run every run of a sweep file (see minirt.sweep), then write results/<name>.csv.")
+    sweep.add_argument("file", help="the sweep's YAML file, e.g. configs/minigrid_small.yaml")
+    sweep.add_argument("--executor", choices=["local", "slurm"], default="local",
+                       help="submitit executor: this machine, or a SLURM cluster")
+    sweep.add_argument("--partition", default=None, help="SLURM partition (with --executor slurm)")
+    sweep.add_argument("--max-parallel", type=int, default=None, help="local runs at once (default: all cores)")
+    sweep.add_argument("--runs-dir", default="runs", help="where the runs write (default: runs)")
+    sweep.add_argument("--results-dir", default="results", help="where the summary CSV goes (default: results)")
+    sweep.add_argument("--aggregate-only", action="store_true", help="only aggregate the finished runs")
     args = parser.parse_args(argv)
+    if args.command == "sweep":
+        from .sweep import main_sweep
+
+        try:
+            return main_sweep(args)
+        except ValueError as err:
+            parser.exit(2, f"error: {err}\n")
     names = {f.name for f in dataclasses.fields(ppo.PPOConfig)}
     values = {k: v for k, v in vars(args).items() if k in names}
     for key in ("channels", "strides"):

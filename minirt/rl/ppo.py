@@ -129,9 +129,13 @@ def make_net(cfg: PPOConfig, obs_space, out_dim: int, layers_per_tick: int = 1, 
 
 
 def _provenance(cfg, out: Path) -> dict:
+    here = Path(__file__).resolve().parent
     try:
-        commit = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True,
-                                cwd=Path(__file__).resolve().parent, timeout=10).stdout.strip() or "unknown"
+        commit = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, cwd=here,
+                                timeout=10).stdout.strip() or "unknown"
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], capture_output=True,
+                               text=True, cwd=here, timeout=10).stdout.strip()
+        commit += "-dirty" if dirty and commit != "unknown" else ""
     except (OSError, subprocess.SubprocessError):
         commit = "unknown"
     import gymnasium
