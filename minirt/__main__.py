@@ -11,7 +11,9 @@ import argparse
 import dataclasses
 import sys
 
-from .rl import ppo
+from .rl import ppo, sac
+
+CONFIGS = {"ppo": ppo, "sac": sac}
 
 ALIASES = {"env_id": "env", "total_steps": "steps", "last_actions": "last-actions"}
 
@@ -31,14 +33,18 @@ def _add_config_flags(parser: argparse.ArgumentParser, config_cls) -> None:
 
 
 def main(argv=None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
     parser = argparse.ArgumentParser(prog="python -m minirt", description="minirt: real-time RL with pipelined networks")
     sub = parser.add_subparsers(dest="command", required=True)
-    train = sub.add_parser("train", help="train one agent", description="Train one agent; metrics go to --out.")
-    train.add_argument("--algo", choices=["ppo"], default="ppo", help="algorithm (SAC is not in this version yet)")
+    algo = argv[argv.index("--algo") + 1] if argv and "--algo" in argv[:-1] else "ppo"
+    module = CONFIGS.get(algo, ppo)
+    train = sub.add_parser("train", help="train one agent", description="Train one agent; metrics go to --out. "
+                           "The flags below are those of --algo (pass --algo first to see SAC's).")
+    train.add_argument("--algo", choices=sorted(CONFIGS), default="ppo", help="ppo (discrete actions) or sac (continuous)")
     train.add_argument("--out", default=None, help="folder for metrics.csv, episodes.csv, provenance.json, checkpoint.pt")
     train.add_argument("--resume", action="store_true", help="continue the run in --out from its checkpoint")
     train.add_argument("--no-progress", dest="progress", action="store_false", help="no progress bar")
-    _add_config_flags(train, ppo.PPOConfig)
+    _add_config_flags(train, module.PPOConfig if module is ppo else module.SACConfig)
     sweep = sub.add_parser("sweep", help="run a grid of trainings through submitit and aggregate them",
                            description="Run every run of a sweep file (see minirt.sweep), then write results/<name>.csv.")
     sweep.add_argument("file", help="the sweep's YAML file, e.g. configs/minigrid_small.yaml")
@@ -57,14 +63,16 @@ def main(argv=None) -> int:
             return main_sweep(args)
         except ValueError as err:
             parser.exit(2, f"error: {err}\n")
-    names = {f.name for f in dataclasses.fields(ppo.PPOConfig)}
+    config_cls = module.PPOConfig if module is ppo else module.SACConfig
+    names = {f.name for f in dataclasses.fields(config_cls)}
     values = {k: v for k, v in vars(args).items() if k in names}
     for key in ("channels", "strides"):
-        values[key] = tuple(values[key])
-    cfg = ppo.PPOConfig(**values)
+        if key in values:
+            values[key] = tuple(values[key])
+    cfg = config_cls(**values)
     try:
-        ppo.check_config(cfg)
-        ppo.train(cfg, out=args.out, resume=args.resume, progress=args.progress)
+        module.check_config(cfg)
+        module.train(cfg, out=args.out, resume=args.resume, progress=args.progress)
     except ValueError as err:
         parser.exit(2, f"error: {err}\n")
     return 0

@@ -38,9 +38,9 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from .rl import ppo
+from .rl import ppo, sac
 
-ALGOS = {"ppo": (ppo.PPOConfig, ppo.train)}
+ALGOS = {"ppo": (ppo.PPOConfig, ppo.train, ppo.check_config), "sac": (sac.SACConfig, sac.train, sac.check_config)}
 RESULT_FIELDS = ["env_id", "variant", "delta", "n_seeds", "seeds", "steps", "final_return_mean",
                  "final_return_se", "wall_time_s", "minirt_commit", "command"]
 
@@ -75,7 +75,7 @@ def load_sweep(path) -> dict:
 
 def expand(spec: dict) -> list[Run]:
     """Every run of the grid, with its full config (checked before anything starts)."""
-    config_cls, _ = ALGOS[spec.get("algo", "ppo")]
+    config_cls, _, check = ALGOS[spec.get("algo", "ppo")]
     names = {f.name for f in dataclasses.fields(config_cls)}
     grid = spec["grid"]
     variants = grid.get("variant") or {"default": {}}
@@ -91,7 +91,7 @@ def expand(spec: dict) -> list[Run]:
             if key in values:
                 values[key] = tuple(values[key])
         config = config_cls(**values)
-        ppo.check_config(config)
+        check(config)
         slug = re.sub(r"[^A-Za-z0-9]+", "-", f"{env_id}_{variant}_d{delta}").strip("-").lower()
         runs.append(Run(f"{slug}_s{seed}", env_id, variant, delta, int(seed), config))
     return runs
@@ -99,7 +99,7 @@ def expand(spec: dict) -> list[Run]:
 
 def _run_one(algo: str, config, out: str) -> str:
     """The job submitit runs: train, resuming from a checkpoint if one exists."""
-    _, train = ALGOS[algo]
+    _, train, _ = ALGOS[algo]
     out_path = Path(out)
     prov = out_path / "provenance.json"
     if prov.exists() and json.loads(prov.read_text()).get("finished"):

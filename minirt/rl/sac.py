@@ -1,0 +1,392 @@
+"""SAC with a pipelined actor (the paper's algorithm 1), in one file, top to bottom.
+
+The actor is a minirt pipelined MLP with a tanh-Gaussian head; it acts on the delayed
+observations the pipeline gives it. For training, the replay buffer returns sub-trajectories
+long enough for the pipeline: the ``L = stages + 1 + history`` observations up to step t, and
+the observation after it. The actor is unrolled over them from zero activations (as the
+paper's SAC), in one batched call per layer; its output at t trains the actor, its output at
+t+1 gives the critic's target action. A sub-trajectory never crosses an episode boundary: the
+activations are reset at the episode's first observation, so nothing before it reaches t.
+
+The critics are ordinary (undelayed) Q-networks on the true current observation, as the paper
+trains them. Baselines: ``agent="instantaneous"`` (the paper's "SAC") and ``"sequential"``
+(one action per N * delta env steps). Defaults are the paper's table 5 and CleanRL's SAC.
+"""
+
+from __future__ import annotations
+
+import copy
+import csv
+import dataclasses
+import json
+import math
+import os
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+from gymnasium import spaces
+from torch import nn
+
+from ..envs import delta_layers_per_tick, make_env, repeats_for_delta
+from ..nets import SKIPS, PipelinedMLP
+from .ppo import AGENTS, _append_csv, _episode_rows, _provenance, _write_json, EPISODE_FIELDS
+
+LOG_STD_MIN, LOG_STD_MAX = -5.0, 2.0
+
+
+@dataclass
+class SACConfig:
+    """Every setting of a run; the command line has one flag per field."""
+    env_id: str = field(default="Hopper-v4", metadata={"help": "environment id with a Box action space"})
+    total_steps: int = field(default=1_000_000, metadata={"help": "agent steps"})
+    seed: int = field(default=0, metadata={"help": "seeds torch, numpy and the env"})
+    agent: str = field(default="pipelined", metadata={"help": f"one of {AGENTS}"})
+    skip: str = field(default="none", metadata={"help": f"skip connections of the actor, one of {SKIPS}"})
+    delta: str = field(default="1", metadata={"help": "neural execution time: an integer, or 1/m"})
+    last_actions: int = field(default=0, metadata={"help": "last actions appended to the observation"})
+    frames: int = field(default=1, metadata={"help": "stacked frames in the observation"})
+    lstm: bool = field(default=False, metadata={"help": "LSTM stage in place of the second-last layer"})
+    num_layers: int = field(default=3, metadata={"help": "actor layers"})
+    hidden: int = field(default=256, metadata={"help": "actor and critic width"})
+    history: int = field(default=0, metadata={"help": "extra observations before the pipeline's own"})
+    buffer_size: int = field(default=1_000_000, metadata={"help": "replay capacity"})
+    batch_size: int = field(default=256, metadata={"help": "sub-trajectories per update"})
+    learning_starts: int = field(default=10_000, metadata={"help": "random-action steps before learning"})
+    gamma: float = field(default=0.99, metadata={"help": "discount"})
+    tau: float = field(default=0.005, metadata={"help": "target smoothing"})
+    policy_lr: float = field(default=3e-4, metadata={"help": "actor learning rate"})
+    q_lr: float = field(default=1e-3, metadata={"help": "critic learning rate"})
+    policy_frequency: int = field(default=2, metadata={"help": "critic updates per actor update"})
+    target_frequency: int = field(default=1, metadata={"help": "steps between target updates"})
+    autotune: bool = field(default=True, metadata={"help": "tune the entropy temperature (target -|A|)"})
+    alpha: float = field(default=0.2, metadata={"help": "temperature when not tuned"})
+    log_every: int = field(default=1000, metadata={"help": "steps between metric rows"})
+    checkpoint_every: int = field(default=50_000, metadata={"help": "steps between checkpoints (0: only at the end)"})
+
+
+def check_config(cfg: SACConfig):
+    """Raise ``ValueError`` for a config that cannot run, before anything starts."""
+    if cfg.agent not in AGENTS:
+        raise ValueError(f"agent must be one of {AGENTS}; got {cfg.agent!r}")
+    if cfg.skip not in SKIPS:
+        raise ValueError(f"skip must be one of {', '.join(SKIPS)}; got {cfg.skip!r}")
+    repeats_for_delta(cfg.delta)
+    for name in ("total_steps", "num_layers", "hidden", "buffer_size", "batch_size", "policy_frequency",
+                 "target_frequency", "log_every"):
+        if int(getattr(cfg, name)) < 1:
+            raise ValueError(f"{name} must be >= 1; got {getattr(cfg, name)}")
+    if cfg.history < 0 or cfg.learning_starts < 0 or cfg.last_actions < 0 or cfg.frames < 1:
+        raise ValueError("history, learning_starts and last_actions must be >= 0, frames >= 1")
+    if cfg.agent == "sequential" and delta_layers_per_tick(cfg.delta) != 1:
+        raise ValueError("the sequential agent needs an integer delta")
+
+
+class QNetwork(nn.Module):
+    """Q(s, a): two hidden layers, undelayed."""
+
+    def __init__(self, obs_dim: int, act_dim: int, hidden: int):
+        super().__init__()
+        self.net = nn.Sequential(nn.Linear(obs_dim + act_dim, hidden), nn.ReLU(), nn.Linear(hidden, hidden),
+                                 nn.ReLU(), nn.Linear(hidden, 1))
+
+    def forward(self, obs, act):
+        return self.net(torch.cat([obs, act], dim=-1)).squeeze(-1)
+
+
+class ReplayBuffer:
+    """Transitions of one env, with what a sub-trajectory needs: the step's absolute index and
+    the absolute index of its episode's first step."""
+
+    def __init__(self, capacity: int, obs_dim: int, act_dim: int):
+        self.capacity = capacity
+        self.obs = np.zeros((capacity, obs_dim), np.float32)
+        self.next_obs = np.zeros((capacity, obs_dim), np.float32)
+        self.actions = np.zeros((capacity, act_dim), np.float32)
+        self.rewards = np.zeros(capacity, np.float32)
+        self.terminated = np.zeros(capacity, np.float32)
+        self.episode_start = np.zeros(capacity, np.int64)
+        self.size = 0  # absolute number of steps stored so far
+
+    def add(self, obs, next_obs, action, reward, terminated, episode_start):
+        i = self.size % self.capacity
+        self.obs[i], self.next_obs[i], self.actions[i] = obs, next_obs, action
+        self.rewards[i], self.terminated[i], self.episode_start[i] = reward, terminated, episode_start
+        self.size += 1
+
+    def sample(self, batch: int, length: int, rng: np.random.Generator):
+        """``length`` observations ending at a uniformly drawn step t, plus the one after t.
+
+        Returns ``obs (length+1, B, D)``, ``resets (length+1, B)`` (true at the episode's first
+        step, if it lies in the window), and the transition at t.
+        """
+        oldest = max(0, self.size - self.capacity)
+        t = rng.integers(oldest + length - 1, self.size, size=batch) if self.size - oldest >= length \
+            else rng.integers(oldest, self.size, size=batch)
+        offsets = np.arange(-length + 1, 1)
+        absolute = t[None, :] + offsets[:, None]                          # (length, B)
+        start = self.episode_start[t % self.capacity]
+        valid = absolute >= np.maximum(start, oldest)[None, :]            # inside t's episode
+        idx = np.where(valid, absolute, t[None, :]) % self.capacity       # outside: any stored row
+        obs = np.concatenate([self.obs[idx], self.next_obs[t % self.capacity][None]], axis=0)
+        resets = np.zeros((length + 1, batch), bool)
+        first = np.argmax(valid, axis=0)                                  # first position in the episode
+        resets[first, np.arange(batch)] = True
+        j = t % self.capacity
+        return (torch.as_tensor(obs), torch.as_tensor(resets), torch.as_tensor(self.obs[j]),
+                torch.as_tensor(self.actions[j]), torch.as_tensor(self.rewards[j]),
+                torch.as_tensor(self.next_obs[j]), torch.as_tensor(self.terminated[j]))
+
+
+def squash(out: torch.Tensor, scale, bias, generator=None, deterministic=False):
+    """tanh-Gaussian from the actor's output ``(..., 2 * A)``: action, log-probability."""
+    mean, log_std = out.chunk(2, dim=-1)
+    log_std = LOG_STD_MIN + 0.5 * (LOG_STD_MAX - LOG_STD_MIN) * (torch.tanh(log_std) + 1)
+    std = log_std.exp()
+    if deterministic:
+        x = mean
+    else:
+        noise = torch.randn(mean.shape, generator=generator) if generator is not None else torch.randn_like(mean)
+        x = mean + std * noise
+    y = torch.tanh(x)
+    log_prob = (-0.5 * ((x - mean) / std) ** 2 - log_std - 0.5 * math.log(2 * math.pi)).sum(-1)
+    log_prob = log_prob - torch.log(scale * (1 - y.pow(2)) + 1e-6).sum(-1)
+    return y * scale + bias, log_prob
+
+
+# --------------------------------------------------------------------------- env state (exact resume)
+def get_env_state(env) -> list:
+    """Everything that changes while an env runs, wrapper by wrapper (MuJoCo physics included)."""
+    layers, layer = [], env
+    while True:
+        own = {k: copy.deepcopy(v) for k, v in vars(layer).items()
+               if k not in ("env", "_env", "model", "data", "mujoco_renderer", "spec", "_cached_spec")}
+        if hasattr(layer, "data") and hasattr(layer.data, "qpos"):
+            d = layer.data
+            own["__mujoco__"] = dict(qpos=d.qpos.copy(), qvel=d.qvel.copy(), act=d.act.copy(), time=d.time,
+                                     qacc_warmstart=d.qacc_warmstart.copy())
+        layers.append(own)
+        if not hasattr(layer, "env"):
+            return layers
+        layer = layer.env
+
+
+def set_env_state(env, layers: list) -> None:
+    layer = env
+    for own in layers:
+        own = dict(own)
+        physics = own.pop("__mujoco__", None)
+        for k, v in own.items():
+            setattr(layer, k, copy.deepcopy(v))
+        if physics is not None:
+            import mujoco
+
+            d = layer.data
+            d.qpos[:], d.qvel[:], d.act[:] = physics["qpos"], physics["qvel"], physics["act"]
+            d.qacc_warmstart[:] = physics["qacc_warmstart"]
+            d.time = physics["time"]
+            mujoco.mj_forward(layer.model, d)
+        if not hasattr(layer, "env"):
+            return
+        layer = layer.env
+
+
+METRIC_FIELDS = ["agent_steps", "env_steps", "episodes", "recent_return", "q_loss", "actor_loss", "alpha",
+                 "steps_per_sec"]
+
+
+def train(cfg: SACConfig, out: str | os.PathLike | None = None, resume: bool = False, progress: bool = True,
+          stop_after: int | None = None):
+    """Train; write ``metrics.csv``, ``episodes.csv``, ``provenance.json`` and checkpoints to ``out``.
+
+    ``resume=True`` continues from ``out/checkpoint.pt`` and ends with the same metrics as an
+    uninterrupted run on CPU (steps/s aside). ``stop_after`` stops after that many agent steps
+    without a final checkpoint, as an interruption would. Returns the metric rows.
+    """
+    check_config(cfg)
+    out = Path(out) if out is not None else None
+    torch.manual_seed(cfg.seed)
+    rng = np.random.default_rng(cfg.seed)
+    gen = torch.Generator().manual_seed(cfg.seed)
+
+    # ----- environment and networks
+    probe = make_env(cfg.env_id, num_last_actions=cfg.last_actions, num_frames=cfg.frames)
+    obs_space, act_space = probe.observation_space, probe.action_space
+    probe.close()
+    if not isinstance(act_space, spaces.Box) or len(act_space.shape) != 1:
+        raise ValueError(f"SAC here needs a 1-D Box action space; {cfg.env_id} has {act_space}")
+    if len(obs_space.shape) != 1:
+        raise ValueError(f"SAC here needs vector observations; {cfg.env_id} gives shape {obs_space.shape}")
+    obs_dim, act_dim = obs_space.shape[0], act_space.shape[0]
+    repeats = repeats_for_delta(cfg.delta) * (cfg.num_layers if cfg.agent == "sequential" else 1)
+    layers_per_tick = cfg.num_layers if cfg.agent == "sequential" else delta_layers_per_tick(cfg.delta)
+    env = make_env(cfg.env_id, delta=repeats, num_last_actions=cfg.last_actions, num_frames=cfg.frames, seed=cfg.seed)
+    actor = PipelinedMLP(obs_dim, 2 * act_dim, hidden=cfg.hidden, num_layers=cfg.num_layers, skip=cfg.skip,
+                         lstm=cfg.lstm, layers_per_tick=layers_per_tick)
+    qs = nn.ModuleList([QNetwork(obs_dim, act_dim, cfg.hidden) for _ in range(2)])
+    q_targets = copy.deepcopy(qs)
+    actor_opt = torch.optim.Adam(actor.parameters(), lr=cfg.policy_lr)
+    q_opt = torch.optim.Adam(qs.parameters(), lr=cfg.q_lr)
+    log_alpha = torch.zeros(1, requires_grad=True)
+    alpha_opt = torch.optim.Adam([log_alpha], lr=cfg.q_lr)
+    target_entropy = -float(act_dim)
+    scale = torch.as_tensor((act_space.high - act_space.low) / 2, dtype=torch.float32)
+    bias = torch.as_tensor((act_space.high + act_space.low) / 2, dtype=torch.float32)
+    stages = math.ceil(actor.num_layers / actor.layers_per_tick)
+    length = 1 if cfg.agent == "instantaneous" else stages + 1 + cfg.history
+    buffer = ReplayBuffer(min(cfg.buffer_size, cfg.total_steps), obs_dim, act_dim)
+
+    def actor_outputs(obs_seq, resets):
+        if cfg.agent == "instantaneous":
+            return actor.instantaneous(obs_seq.flatten(0, 1)).unflatten(0, obs_seq.shape[:2])
+        return actor.unroll(obs_seq, actor.initial_state(obs_seq.shape[1]), resets=resets)[0]
+
+    # ----- run state
+    obs, _ = env.reset(seed=cfg.seed)
+    run = dict(step=0, episode_start=0, new_episode=True, episodes=[], rows=[], episodes_written=0,
+               act_state=actor.initial_state(1), obs=obs, losses=[])
+    if out is not None:
+        out.mkdir(parents=True, exist_ok=True)
+    ckpt_path = out / "checkpoint.pt" if out is not None else None
+    if resume:
+        if ckpt_path is None or not ckpt_path.exists():
+            raise ValueError(f"--resume given but there is no checkpoint in {out}")
+        ck = torch.load(ckpt_path, weights_only=False)
+        if ck["config"] != dataclasses.asdict(cfg):
+            raise ValueError("the checkpoint was made with a different config; resume with the same flags")
+        for module, key in ((actor, "actor"), (qs, "qs"), (q_targets, "q_targets"), (actor_opt, "actor_opt"),
+                            (q_opt, "q_opt"), (alpha_opt, "alpha_opt")):
+            module.load_state_dict(ck[key])
+        with torch.no_grad():
+            log_alpha.copy_(ck["log_alpha"])
+        torch.set_rng_state(ck["torch_rng"])
+        gen.set_state(ck["gen"])
+        rng.bit_generator.state = ck["numpy_rng"]
+        buffer, run = ck["buffer"], ck["run"]
+        set_env_state(env, ck["env"])
+        for name, fields, rows in (("metrics.csv", METRIC_FIELDS, run["rows"]),
+                                   ("episodes.csv", EPISODE_FIELDS, _episode_rows(run["episodes"]))):
+            (out / name).unlink(missing_ok=True)
+            _append_csv(out / name, fields, rows)
+    elif out is not None:
+        for name in ("metrics.csv", "episodes.csv"):
+            (out / name).unlink(missing_ok=True)
+        prov = _provenance(cfg, out)
+        prov["algo"] = "sac"
+        _write_json(out / "provenance.json", prov)
+
+    def save_checkpoint():
+        if ckpt_path is None:
+            return
+        tmp = ckpt_path.with_suffix(".pt.tmp")
+        torch.save(dict(config=dataclasses.asdict(cfg), actor=actor.state_dict(), qs=qs.state_dict(),
+                        q_targets=q_targets.state_dict(), actor_opt=actor_opt.state_dict(), q_opt=q_opt.state_dict(),
+                        alpha_opt=alpha_opt.state_dict(), log_alpha=log_alpha.detach().clone(),
+                        torch_rng=torch.get_rng_state(), gen=gen.get_state(), numpy_rng=rng.bit_generator.state,
+                        buffer=buffer, run=run, env=get_env_state(env)), tmp)
+        tmp.replace(ckpt_path)
+
+    bar = None
+    if progress:
+        from tqdm.auto import tqdm
+
+        bar = tqdm(total=cfg.total_steps, initial=run["step"], unit="step", dynamic_ncols=True)
+    t_start = time.perf_counter()
+    t_log, env_steps = time.perf_counter(), 0
+    while run["step"] < cfg.total_steps:
+        if stop_after is not None and run["step"] >= stop_after:
+            break
+        step = run["step"]
+        # ----- act (the pipeline runs in every case, so its state is right when learning starts)
+        with torch.no_grad():
+            x = torch.as_tensor(run["obs"], dtype=torch.float32)[None]
+            if cfg.agent == "instantaneous":
+                out_now = actor.instantaneous(x)
+            else:
+                out_now, run["act_state"] = actor(x, run["act_state"], reset=torch.tensor([run["new_episode"]]))
+            if step < cfg.learning_starts:
+                action = torch.as_tensor(rng.uniform(act_space.low, act_space.high), dtype=torch.float32)
+            else:
+                action = squash(out_now, scale, bias, generator=gen)[0][0]
+        next_obs, reward, term, trunc, info = env.step(action.numpy())
+        env_steps = int(info.get("env_steps", env_steps))
+        buffer.add(run["obs"], next_obs, action.numpy(), reward, float(term), run["episode_start"])
+        run["new_episode"] = bool(term or trunc)
+        if run["new_episode"]:
+            run["episodes"].append((env_steps, float(info["episode"]["r"]), int(info["episode"]["l"])))
+            next_obs, _ = env.reset()
+            run["episode_start"] = step + 1
+        run["obs"] = next_obs
+        run["step"] = step + 1
+        # ----- learn
+        if run["step"] > cfg.learning_starts:
+            seq, resets, o, a, r, o2, done = buffer.sample(cfg.batch_size, length, rng)
+            alpha = log_alpha.exp().detach() if cfg.autotune else torch.tensor(cfg.alpha)
+            with torch.no_grad():
+                nxt = actor_outputs(seq[1:], resets[1:])[-1] if length > 1 else actor.instantaneous(o2)
+                a2, logp2 = squash(nxt, scale, bias, generator=gen)
+                q_next = torch.min(q_targets[0](o2, a2), q_targets[1](o2, a2)) - alpha * logp2
+                target = r + cfg.gamma * (1 - done) * q_next
+            q_loss = sum(F.mse_loss(q(o, a), target) for q in qs)
+            q_opt.zero_grad()
+            q_loss.backward()
+            q_opt.step()
+            actor_loss = torch.tensor(float("nan"))
+            if run["step"] % cfg.policy_frequency == 0:
+                for _ in range(cfg.policy_frequency):  # as CleanRL: catch up on the skipped updates
+                    now = actor_outputs(seq[:-1], resets[:-1])[-1]
+                    a_pi, logp = squash(now, scale, bias, generator=gen)
+                    q_pi = torch.min(qs[0](o, a_pi), qs[1](o, a_pi))
+                    actor_loss = (alpha * logp - q_pi).mean()
+                    actor_opt.zero_grad()
+                    actor_loss.backward()
+                    actor_opt.step()
+                    if cfg.autotune:
+                        alpha_loss = -(log_alpha.exp() * (logp.detach() + target_entropy)).mean()
+                        alpha_opt.zero_grad()
+                        alpha_loss.backward()
+                        alpha_opt.step()
+                        alpha = log_alpha.exp().detach()
+            if run["step"] % cfg.target_frequency == 0:
+                with torch.no_grad():
+                    for q, qt in zip(qs, q_targets):
+                        for p, pt in zip(q.parameters(), qt.parameters()):
+                            pt.lerp_(p, cfg.tau)
+            run["losses"].append((q_loss.item(), actor_loss.item(), float(alpha)))
+        # ----- log and checkpoint
+        if run["step"] % cfg.log_every == 0 or run["step"] == cfg.total_steps:
+            recent = [ret for _, ret, _ in run["episodes"][-10:]]
+            losses = np.array(run["losses"]) if run["losses"] else np.full((1, 3), np.nan)
+            actor_losses = losses[np.isfinite(losses[:, 1]), 1]
+            now = time.perf_counter()
+            row = dict(agent_steps=run["step"], env_steps=env_steps, episodes=len(run["episodes"]),
+                       recent_return=float(np.mean(recent)) if recent else float("nan"),
+                       q_loss=float(losses[:, 0].mean()),
+                       actor_loss=float(actor_losses.mean()) if actor_losses.size else float("nan"),
+                       alpha=float(losses[-1, 2]), steps_per_sec=cfg.log_every / max(now - t_log, 1e-9))
+            t_log = now
+            run["losses"] = []
+            run["rows"].append(row)
+            if out is not None:
+                _append_csv(out / "metrics.csv", METRIC_FIELDS, [row])
+                _append_csv(out / "episodes.csv", EPISODE_FIELDS, _episode_rows(run["episodes"][run["episodes_written"]:]))
+                run["episodes_written"] = len(run["episodes"])
+                last = run["step"] == cfg.total_steps
+                if last or (cfg.checkpoint_every and run["step"] % cfg.checkpoint_every == 0):
+                    save_checkpoint()
+            if bar is not None:
+                bar.set_postfix(steps_per_s=f"{row['steps_per_sec']:.0f}", ret=f"{row['recent_return']:.1f}")
+        if bar is not None:
+            bar.update(1)
+    if bar is not None:
+        bar.close()
+    if out is not None and run["step"] == cfg.total_steps:
+        prov = json.loads((out / "provenance.json").read_text())
+        prov["wall_time_s"] = prov.get("wall_time_s", 0.0) + (time.perf_counter() - t_start)
+        prov.update(steps=run["step"], env_steps=env_steps, finished=True)
+        _write_json(out / "provenance.json", prov)
+    env.close()
+    return run["rows"]

@@ -1,0 +1,102 @@
+import csv
+
+import numpy as np
+import pytest
+import torch
+
+from minirt.__main__ import main
+from minirt.rl import sac
+
+TINY = dict(total_steps=120, learning_starts=60, batch_size=8, hidden=16, log_every=40)
+
+
+def cfg(**kw):
+    base = dict(env_id="Hopper-v4", **TINY)
+    base.update(kw)
+    return sac.SACConfig(**base)
+
+
+def strip_timing(rows):
+    """Rows without the timing column, NaN made comparable."""
+    return [{k: ("nan" if v != v else v) for k, v in r.items() if k != "steps_per_sec"} for r in rows]
+
+
+@pytest.mark.parametrize("kwargs", [
+    dict(skip="proj-from-obs", last_actions=2),
+    dict(skip="all", delta="2"),
+    dict(agent="instantaneous"),
+    dict(agent="sequential", last_actions=2),
+    dict(skip="proj-to-action-res", lstm=True, history=2),
+    dict(env_id="Hopper-v5", skip="proj-to-action", delta="1/2"),
+])
+def test_short_runs(kwargs):
+    rows = sac.train(cfg(**kwargs), progress=False)
+    assert [r["agent_steps"] for r in rows] == [40, 80, 120]
+    assert np.isfinite(rows[-1]["q_loss"]) and np.isfinite(rows[-1]["actor_loss"])
+
+
+def test_same_seed_same_metrics():
+    a = sac.train(cfg(skip="proj-from-obs", seed=1), progress=False)
+    b = sac.train(cfg(skip="proj-from-obs", seed=1), progress=False)
+    c = sac.train(cfg(skip="proj-from-obs", seed=2), progress=False)
+    assert strip_timing(a) == strip_timing(b) != strip_timing(c)
+
+
+def read_csv(path):
+    with open(path) as f:
+        return [{k: v for k, v in r.items() if k != "steps_per_sec"} for r in csv.DictReader(f)]
+
+
+def test_resume_matches_an_uninterrupted_run(tmp_path):
+    config = cfg(skip="proj-from-obs", last_actions=2, total_steps=160, checkpoint_every=80)
+    sac.train(config, out=tmp_path / "full", progress=False)
+    sac.train(config, out=tmp_path / "cut", progress=False, stop_after=110)  # checkpoint at 80
+    sac.train(config, out=tmp_path / "cut", progress=False, resume=True)
+    for name in ("metrics.csv", "episodes.csv"):
+        assert read_csv(tmp_path / "cut" / name) == read_csv(tmp_path / "full" / name)
+
+
+def test_replay_windows_never_cross_an_episode_boundary():
+    buf = sac.ReplayBuffer(50, obs_dim=1, act_dim=1)
+    episode, start = 0, 0
+    for step in range(120):  # episodes of length 7; obs = episode id; capacity wraps twice
+        if step and step % 7 == 0:
+            episode, start = episode + 1, step
+        buf.add([episode], [episode], [0.0], 0.0, 0.0, start)
+    rng = np.random.default_rng(0)
+    obs, resets, o, *_ = buf.sample(500, length=5, rng=rng)
+    ids = obs[:-1, :, 0]                                   # (length, B), last = step t
+    for b in range(500):
+        first = int(np.nonzero(resets[:-1, b].numpy())[0][0])
+        assert (ids[first:, b] == o[b, 0]).all()          # from the reset on: t's episode only
+        assert resets[:-1, b].sum() == 1
+
+
+def test_window_masking_hides_the_previous_episode():
+    """What precedes the reset cannot reach the actor's output at t."""
+    net = sac.PipelinedMLP(1, 2, hidden=4, num_layers=3, skip="all").double()
+    seq = torch.randn(5, 1, 1, dtype=torch.float64)
+    resets = torch.tensor([[False], [False], [True], [False], [False]])
+    out, _ = net.unroll(seq, net.initial_state(1), resets=resets)
+    seq2 = seq.clone()
+    seq2[:2] = 100.0
+    out2, _ = net.unroll(seq2, net.initial_state(1), resets=resets)
+    torch.testing.assert_close(out[-1], out2[-1])
+
+
+@pytest.mark.parametrize("kwargs,word", [
+    (dict(env_id="MinAtar/Breakout-v0"), "Box"),
+    (dict(skip="residual"), "skip"),
+    (dict(delta="0.4"), "delta"),
+    (dict(agent="sequential", delta="1/2"), "integer delta"),
+    (dict(batch_size=0), "batch_size"),
+])
+def test_bad_configs(kwargs, word):
+    with pytest.raises(ValueError, match=word):
+        sac.train(cfg(**kwargs), progress=False)
+
+
+def test_cli_trains_sac(tmp_path):
+    code = main(["train", "--algo", "sac", "--env", "Hopper-v4", "--steps", "60", "--learning-starts", "30",
+                 "--batch-size", "8", "--hidden", "16", "--log-every", "30", "--out", str(tmp_path), "--no-progress"])
+    assert code == 0 and len(read_csv(tmp_path / "metrics.csv")) == 2
