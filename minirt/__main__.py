@@ -32,6 +32,12 @@ def _add_config_flags(parser: argparse.ArgumentParser, config_cls) -> None:
             parser.add_argument(flag, dest=f.name, type=kind, default=f.default, help=help_text)
 
 
+def _cuda() -> bool:
+    import torch
+
+    return torch.cuda.is_available()
+
+
 def main(argv=None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     parser = argparse.ArgumentParser(prog="python -m minirt", description="minirt: real-time RL with pipelined networks")
@@ -55,7 +61,28 @@ def main(argv=None) -> int:
     sweep.add_argument("--runs-dir", default="runs", help="where the runs write (default: runs)")
     sweep.add_argument("--results-dir", default="results", help="where the summary CSV goes (default: results)")
     sweep.add_argument("--aggregate-only", action="store_true", help="only aggregate the finished runs")
+    bench = sub.add_parser("bench-inference", help="time sequential against pipelined inference",
+                           description="Time one action of an N-layer MLP four ways (minirt.speedup) and write JSON.")
+    bench.add_argument("--layers", type=int, nargs="+", default=[1, 2, 3, 5, 10, 20, 30, 50, 100])
+    bench.add_argument("--batches", type=int, nargs="+", default=[1, 64])
+    bench.add_argument("--threads", type=int, nargs="+", default=[1, 2], help="CPU threads to try")
+    bench.add_argument("--hidden", type=int, default=256)
+    bench.add_argument("--skip", choices=["none", "proj-to-action"], default="none")
+    bench.add_argument("--device", default="cuda" if _cuda() else "cpu")
+    bench.add_argument("--cuda-graph", action="store_true", help="replay CUDA graphs (both sides)")
+    bench.add_argument("--repeats", type=int, default=7)
+    bench.add_argument("--out", default=None, help="JSON file to write (atomically)")
     args = parser.parse_args(argv)
+    if args.command == "bench-inference":
+        from . import speedup
+
+        data = speedup.benchmark(layers=args.layers, batches=args.batches, threads=args.threads, hidden=args.hidden,
+                                 skip=args.skip, device=args.device, repeats=args.repeats, cuda_graph=args.cuda_graph)
+        data["command"] = "python -m minirt bench-inference " + " ".join(argv[1:])
+        print(speedup.summary_table(data, layers=args.layers, batch=args.batches[0], threads=args.threads[0]))
+        if args.out:
+            speedup.write_results(data, args.out)
+        return 0
     if args.command == "sweep":
         from .sweep import main_sweep
 

@@ -1,0 +1,343 @@
+"""Inference speed-up of pipelined layers: one action, computed four ways, timed.
+
+For an N-layer MLP of width H (ReLU; the paper's figure 1a uses H = 256, batch 1):
+
+(a) ``sequential``: the ordinary forward pass, layer after layer (N small matmuls);
+(b) ``stacked``: one pipeline tick of all layers as a single ``torch.baddbmm`` over the stacked
+    weights ``(N, H, H)``: layer j reads the latched output of layer j-1;
+(c) ``blockdiag``: the paper's method: the latched inputs concatenated into one ``(B, N*H)``
+    row, times one ``(N*H, N*H)`` block matrix (block-diagonal without skips);
+(d) ``blocksparse``: the same block matrix as a sparse (BSR) tensor.
+
+With ``skip="proj-to-action"`` the output layer also reads the observation and every hidden
+layer: (b) adds one matmul of the concatenated latches with the stacked projections, (c) and
+(d) get the extra blocks in their last block row.
+
+A pipelined *action* is one tick (all layers at once); a sequential action is N layers one after
+the other. Speed-up % = (t_sequential / t_method - 1) * 100 (the paper's measure); the ideal is
+(N - 1) * 100 %. The roofline is the least time a tick can take on this machine: every weight
+must be read once (bytes / measured memory bandwidth) and every multiply-add done (flops /
+measured matmul throughput).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import platform
+import statistics
+import time
+from dataclasses import dataclass
+
+import torch
+
+METHODS = ("sequential", "stacked", "blockdiag", "blocksparse")
+MAX_BLOCK_ELEMENTS = 2 ** 26
+"""Block methods are skipped (recorded as null) when the (N*H)^2 block matrix has more elements
+than this (256 MB in float32): at H=256 that is N > 32."""
+SPEEDUP_SKIPS = ("none", "proj-to-action")
+
+__all__ = ["METHODS", "PipelineWeights", "machine_description", "measure_bandwidth", "measure_matmul",
+           "run_method", "time_method", "benchmark", "summary_table", "write_results"]
+
+
+@dataclass
+class PipelineWeights:
+    """Weights of an N-layer, width-H MLP in the layouts each method needs.
+
+    ``W[j]`` is ``(H, H)`` (out x in) for layer j+1, ``b[j]`` ``(H,)``; ``P`` (with skips) is the
+    output layer's projections of the observation and hidden layers 1..N-2, ``(N-1, H, H)``.
+    """
+    W: torch.Tensor
+    b: torch.Tensor
+    P: torch.Tensor | None
+    skip: str
+
+    @classmethod
+    def random(cls, num_layers: int, hidden: int = 256, skip: str = "none", seed: int = 0, device="cpu",
+               dtype=torch.float32) -> "PipelineWeights":
+        if skip not in SPEEDUP_SKIPS:
+            raise ValueError(f"skip must be one of {SPEEDUP_SKIPS} for the speed-up methods; got {skip!r}")
+        if num_layers < 1 or hidden < 1:
+            raise ValueError(f"num_layers and hidden must be >= 1; got {num_layers}, {hidden}")
+        g = torch.Generator().manual_seed(seed)
+        scale = hidden ** -0.5
+        W = (torch.randn(num_layers, hidden, hidden, generator=g) * scale).to(device, dtype)
+        b = (torch.randn(num_layers, hidden, generator=g) * 0.1).to(device, dtype)
+        P = None
+        if skip == "proj-to-action" and num_layers > 1:
+            P = (torch.randn(num_layers - 1, hidden, hidden, generator=g) * scale).to(device, dtype)
+        return cls(W, b, P, skip)
+
+    @classmethod
+    def from_net(cls, net) -> "PipelineWeights":
+        """Take the weights of a :class:`minirt.PipelinedMLP` whose layers all have width H."""
+        ops = [layer.op for layer in net.layers]
+        H = ops[0].weight.shape[0]
+        W = torch.stack([op.weight[:, :H] for op in ops]).detach()
+        b = torch.stack([op.bias for op in ops]).detach()
+        if net.skip not in SPEEDUP_SKIPS:
+            raise ValueError(f"from_net supports skip in {SPEEDUP_SKIPS}; got {net.skip!r}")
+        P = None
+        if net.skip == "proj-to-action" and net.num_layers > 1:
+            P = ops[-1].weight[:, H:].detach().reshape(H, net.num_layers - 1, H).permute(1, 0, 2).contiguous()
+        return cls(W, b, P, net.skip)
+
+    @property
+    def num_layers(self) -> int:
+        return self.W.shape[0]
+
+    @property
+    def hidden(self) -> int:
+        return self.W.shape[1]
+
+    def block_matrix(self) -> torch.Tensor:
+        """``(N*H, N*H)``: row block j holds layer j+1's weights on the column blocks it reads."""
+        N, H = self.num_layers, self.hidden
+        M = torch.zeros(N * H, N * H, dtype=self.W.dtype, device=self.W.device)
+        for j in range(N):
+            M[j * H:(j + 1) * H, j * H:(j + 1) * H] = self.W[j]
+        if self.P is not None:
+            for i in range(N - 1):  # output layer reads latch i (0 = observation, i = hidden i)
+                M[(N - 1) * H:, i * H:(i + 1) * H] += self.P[i]
+        return M
+
+
+# ----------------------------------------------------------------------------- the four methods
+def sequential_action(w: PipelineWeights, x: torch.Tensor) -> torch.Tensor:
+    """(a) The ordinary forward pass on observation ``x`` ``(B, H)``: all N layers in turn."""
+    h = x
+    hidden = [x]
+    N = w.num_layers
+    for j in range(N - 1):
+        h = torch.relu(torch.addmm(w.b[j], h, w.W[j].T))
+        hidden.append(h)
+    out = torch.addmm(w.b[N - 1], h, w.W[N - 1].T)
+    if w.P is not None:
+        out = out + sum(hidden[i] @ w.P[i].T for i in range(N - 1))
+    return out
+
+
+def stacked_tick(w: PipelineWeights, latches: torch.Tensor, Wt: torch.Tensor) -> torch.Tensor:
+    """(b) One tick: ``latches`` ``(N, B, H)`` (observation, h1..h_{N-1}) -> new outputs ``(N, B, H)``
+    (h1..h_{N-1}, then the action). ``Wt`` is ``W.transpose(1, 2)``, prepared once."""
+    y = torch.baddbmm(w.b.unsqueeze(1), latches, Wt)
+    if w.P is not None:
+        y[-1] += latches[:-1].transpose(0, 1).reshape(latches.shape[1], -1) @ w._P_flat
+    y[:-1].relu_()
+    return y
+
+
+def block_tick(w: PipelineWeights, row: torch.Tensor, M, bias_row: torch.Tensor, sparse: bool) -> torch.Tensor:
+    """(c, d) One tick: ``row`` ``(B, N*H)`` latches side by side, times the block matrix
+    (``M`` transposed and dense for (c); ``M`` itself, sparse, for (d))."""
+    if sparse:
+        import warnings
+
+        with warnings.catch_warnings():
+            warnings.filterwarnings("ignore", message="Sparse CSR tensor support is in beta")
+            y = torch.sparse.mm(M, row.T).T + bias_row
+    else:
+        y = torch.addmm(bias_row, row, M)
+    H = w.hidden
+    y[:, :-H].relu_()
+    return y
+
+
+def prepare(w: PipelineWeights, method: str):
+    """Precompute the layouts a method needs (not timed)."""
+    if method == "stacked":
+        if w.P is not None:
+            w._P_flat = w.P.permute(0, 2, 1).reshape(-1, w.hidden).contiguous()  # (N-1)*H x H
+        return w.W.transpose(1, 2).contiguous()
+    if method in ("blockdiag", "blocksparse"):
+        M = w.block_matrix()
+        if method == "blockdiag":
+            return M.T.contiguous()
+        import warnings
+
+        with warnings.catch_warnings():
+            warnings.filterwarnings("ignore", message="Sparse CSR tensor support is in beta")
+            return M.to_sparse_bsr((w.hidden, w.hidden)) if w.W.device.type == "cuda" else M.to_sparse_csr()
+    return None
+
+
+def run_method(w: PipelineWeights, method: str, latches: torch.Tensor, prepared=None) -> torch.Tensor:
+    """One action of ``method``.
+
+    ``latches`` ``(N, B, H)`` holds what the layers read: the observation, then h1..h_{N-1}.
+    Pipelined methods return the tick's new outputs ``(N, B, H)`` (h1..h_{N-1}, then the action);
+    ``sequential`` returns the action ``(B, H)`` of a full forward pass on ``latches[0]``.
+    """
+    if method not in METHODS:
+        raise ValueError(f"method must be one of {METHODS}; got {method!r}")
+    if method == "sequential":
+        return sequential_action(w, latches[0])
+    prepared = prepare(w, method) if prepared is None else prepared
+    N, B, H = latches.shape
+    if method == "stacked":
+        return stacked_tick(w, latches, prepared)
+    row = latches.transpose(0, 1).reshape(B, N * H)
+    y = block_tick(w, row, prepared, w.b.reshape(-1), sparse=method == "blocksparse")
+    return y.reshape(B, N, H).transpose(0, 1)
+
+
+# ----------------------------------------------------------------------------- timing
+def machine_description() -> dict:
+    """CPU model, cores, torch version, GPU name (if any)."""
+    cpu = platform.processor() or platform.machine()
+    try:
+        with open("/proc/cpuinfo") as f:
+            for line in f:
+                if line.startswith("model name"):
+                    cpu = line.split(":", 1)[1].strip()
+                    break
+    except OSError:
+        pass
+    gpu = torch.cuda.get_device_name(0) if torch.cuda.is_available() else None
+    return {"cpu": cpu, "cores": os.cpu_count(), "torch": torch.__version__, "gpu": gpu,
+            "platform": platform.platform(), "python": platform.python_version()}
+
+
+def _timeit(fn, repeats: int, min_time: float, device) -> list[float]:
+    """Seconds per call, one number per repeat (each repeat loops until ``min_time`` has passed)."""
+    for _ in range(10):
+        fn()
+    if device.type == "cuda":
+        torch.cuda.synchronize()
+    # calibrate the loop length
+    n = 1
+    while True:
+        t0 = time.perf_counter()
+        for _ in range(n):
+            fn()
+        if device.type == "cuda":
+            torch.cuda.synchronize()
+        if time.perf_counter() - t0 >= min_time or n >= 1 << 20:
+            break
+        n *= 2
+    out = []
+    for _ in range(repeats):
+        if device.type == "cuda":
+            start, end = torch.cuda.Event(enable_timing=True), torch.cuda.Event(enable_timing=True)
+            start.record()
+            for _ in range(n):
+                fn()
+            end.record()
+            torch.cuda.synchronize()
+            out.append(start.elapsed_time(end) / 1000 / n)
+        else:
+            t0 = time.perf_counter()
+            for _ in range(n):
+                fn()
+            out.append((time.perf_counter() - t0) / n)
+    return out
+
+
+def measure_bandwidth(device="cpu", megabytes: int = 256, repeats: int = 5) -> float:
+    """Memory bandwidth in GB/s: a large tensor copied (read + write counted)."""
+    device = torch.device(device)
+    n = megabytes * 2 ** 20 // 4
+    a, b = torch.ones(n, device=device), torch.empty(n, device=device)
+    times = _timeit(lambda: b.copy_(a), repeats, 0.2, device)
+    return 2 * n * 4 / min(times) / 1e9
+
+
+def measure_matmul(device="cpu", size: int = 1024, repeats: int = 5) -> float:
+    """Matmul throughput in GFLOP/s on ``size x size`` float32 matrices."""
+    device = torch.device(device)
+    a, b = torch.randn(size, size, device=device), torch.randn(size, size, device=device)
+    times = _timeit(lambda: a @ b, repeats, 0.2, device)
+    return 2 * size ** 3 / min(times) / 1e9
+
+
+def time_method(w: PipelineWeights, method: str, batch: int, repeats: int = 7, min_time: float = 0.05,
+                cuda_graph: bool = False) -> list[float]:
+    """Seconds per action of ``method`` (a list, one per repeat)."""
+    device = w.W.device
+    N, H = w.num_layers, w.hidden
+    latches = torch.randn(N, batch, H, device=device, dtype=w.W.dtype)
+    prepared = prepare(w, method)
+    with torch.no_grad():
+        fn = lambda: run_method(w, method, latches, prepared)  # noqa: E731
+        if cuda_graph and device.type == "cuda":
+            for _ in range(3):
+                fn()
+            graph = torch.cuda.CUDAGraph()
+            with torch.cuda.graph(graph):
+                fn()
+            fn = graph.replay
+        return _timeit(fn, repeats, min_time, device)
+
+
+def benchmark(layers=(1, 2, 3, 5, 10, 20, 30, 50, 100), batches=(1, 64), threads=(1, 2), hidden: int = 256,
+              methods=METHODS, skip: str = "none", device="cpu", repeats: int = 7, min_time: float = 0.05,
+              cuda_graph: bool = False, progress: bool = True) -> dict:
+    """Time every method over the grid; returns a JSON-ready dict with the machine and roofline."""
+    device = torch.device(device)
+    old_threads = torch.get_num_threads()
+    rows = []
+    grid = [(t, b, n) for t in (threads if device.type == "cpu" else (old_threads,)) for b in batches for n in layers]
+    bar = None
+    if progress:
+        from tqdm.auto import tqdm
+
+        bar = tqdm(total=len(grid), unit="config")
+    roof = {}
+    try:
+        for t, b, n in grid:
+            torch.set_num_threads(t)
+            if t not in roof:
+                roof[t] = {"bandwidth_gbs": measure_bandwidth(device), "matmul_gflops": measure_matmul(device)}
+            w = PipelineWeights.random(n, hidden, skip=skip, device=device)
+            weight_bytes = (w.W.numel() + (w.P.numel() if w.P is not None else 0)) * 4
+            flops = 2 * b * (w.W.numel() + (w.P.numel() if w.P is not None else 0))
+            least = max(weight_bytes / (roof[t]["bandwidth_gbs"] * 1e9), flops / (roof[t]["matmul_gflops"] * 1e9))
+            row = {"threads": t, "batch": b, "layers": n, "hidden": hidden, "skip": skip,
+                   "roofline_tick_s": least, "weight_bytes": weight_bytes}
+            for m in methods:
+                if m.startswith("block") and (n * hidden) ** 2 > MAX_BLOCK_ELEMENTS:
+                    row[m] = None  # the block matrix would not fit comfortably
+                    continue
+                times = time_method(w, m, b, repeats=repeats, min_time=min_time, cuda_graph=cuda_graph)
+                row[m] = {"median_s": statistics.median(times), "min_s": min(times), "max_s": max(times)}
+            t_seq = row["sequential"]["median_s"] if row.get("sequential") else None
+            for m in methods:
+                if row[m] is None:
+                    continue
+                if m != "sequential" and t_seq:
+                    row[m]["speedup_pct"] = (t_seq / row[m]["median_s"] - 1) * 100
+                row[m]["roofline_fraction"] = least / row[m]["median_s"] * (n if m == "sequential" else 1)
+            row["ideal_speedup_pct"] = (n - 1) * 100
+            rows.append(row)
+            if bar is not None:
+                bar.update(1)
+    finally:
+        torch.set_num_threads(old_threads)
+        if bar is not None:
+            bar.close()
+    return {"machine": machine_description(), "device": str(device), "cuda_graph": cuda_graph,
+            "roofline": {str(k): v for k, v in roof.items()}, "results": rows}
+
+
+def summary_table(data: dict, layers=(3, 10, 30, 100), batch: int = 1, threads: int = 1) -> str:
+    """A text table of median time per action (us) and speed-up % for the chosen rows."""
+    lines = [f"{'N':>4} " + " ".join(f"{m + ' us':>16}" for m in METHODS) + "  stacked speed-up  ideal  roofline us"]
+    for r in data["results"]:
+        if r["layers"] in layers and r["batch"] == batch and r["threads"] == threads:
+            cells = [f"{r[m]['median_s'] * 1e6:16.1f}" if r.get(m) else f"{'-':>16}" for m in METHODS]
+            sp = r["stacked"].get("speedup_pct") if r.get("stacked") else None
+            lines.append(f"{r['layers']:>4} " + " ".join(cells) +
+                         f"  {sp:15.0f}% {r['ideal_speedup_pct']:5d}%  {r['roofline_tick_s'] * 1e6:11.1f}")
+    return "\n".join(lines)
+
+
+def write_results(data: dict, path) -> None:
+    """Write the benchmark JSON atomically (temp file, then rename)."""
+    from pathlib import Path
+
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(path.suffix + ".tmp")
+    tmp.write_text(json.dumps(data, indent=2))
+    tmp.replace(path)

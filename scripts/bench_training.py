@@ -1,0 +1,53 @@
+"""Training throughput: env steps/s of minirt PPO and SAC, pipelined actor against instantaneous.
+
+    python scripts/bench_training.py [--ppo-steps 8192] [--sac-steps 3000]
+
+PPO: MinAtar/Breakout-v0, the paper's CNN with proj-to-action-res, 32 envs x 32 steps.
+SAC: Hopper-v4, 3-layer MLP with proj-from-obs, learning from step 1000 on.
+Both are run with the pipelined actor and, in the same process, with an instantaneous actor of
+the same size; the ratio is what to read. Steps/s is the mean over the measured part (PPO: all
+iterations after the first; SAC: the steps after learning starts).
+"""
+import argparse
+import os
+import platform
+import time
+
+import torch
+
+from minirt.rl import ppo, sac
+
+
+def ppo_rate(agent, steps):
+    cfg = ppo.PPOConfig(env_id="MinAtar/Breakout-v0", total_steps=steps, skip="proj-to-action-res", agent=agent)
+    rows = ppo.train(cfg, progress=False)
+    rates = [r["steps_per_sec"] for r in rows[1:]] or [rows[0]["steps_per_sec"]]
+    return sum(rates) / len(rates)
+
+
+def sac_rate(agent, steps):
+    cfg = sac.SACConfig(env_id="Hopper-v4", total_steps=steps, skip="proj-from-obs", agent=agent,
+                        learning_starts=1000, log_every=500)
+    rows = sac.train(cfg, progress=False)
+    learn = [r["steps_per_sec"] for r in rows if r["agent_steps"] > 1000]
+    return sum(learn) / len(learn)
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--ppo-steps", type=int, default=8192)
+    parser.add_argument("--sac-steps", type=int, default=3000)
+    args = parser.parse_args()
+    print(f"# {platform.processor() or platform.machine()}, {os.cpu_count()} cores, torch {torch.__version__}, "
+          f"{torch.get_num_threads()} threads")
+    for name, fn, steps in (("PPO MinAtar Breakout, CNN proj-to-action-res", ppo_rate, args.ppo_steps),
+                            ("SAC Hopper-v4, MLP proj-from-obs", sac_rate, args.sac_steps)):
+        t0 = time.perf_counter()
+        pipelined = fn("pipelined", steps)
+        instant = fn("instantaneous", steps)
+        print(f"{name}: pipelined {pipelined:.0f} steps/s, instantaneous {instant:.0f} steps/s, "
+              f"ratio {pipelined / instant:.2f} ({time.perf_counter() - t0:.0f} s)", flush=True)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,46 @@
+import json
+
+import pytest
+import torch
+
+import minirt
+from minirt import speedup as sp
+
+
+@pytest.mark.parametrize("skip", sp.SPEEDUP_SKIPS)
+@pytest.mark.parametrize("n", [1, 2, 3, 6])
+def test_pipelined_methods_equal_the_pipelined_net(skip, n):
+    H, B = 12, 3
+    net = minirt.PipelinedMLP(H, H, hidden=H, num_layers=n, skip=skip)
+    w = sp.PipelineWeights.from_net(net)
+    state = {k: torch.randn_like(v) for k, v in net.initial_state(B).items()}
+    out, new = net(torch.randn(B, H), state)
+    latches = torch.stack([state["obs"]] + [state[f"h{j}"] for j in range(1, n)])
+    expected = torch.stack([new[f"h{j}"] for j in range(1, n)] + [out])
+    for method in ("stacked", "blockdiag", "blocksparse"):
+        torch.testing.assert_close(sp.run_method(w, method, latches), expected, rtol=0, atol=1e-5)
+    x = torch.randn(B, H)
+    torch.testing.assert_close(sp.run_method(w, "sequential", x.expand(n, B, H)), net.instantaneous(x),
+                               rtol=0, atol=1e-5)
+
+
+def test_benchmark_json_shape(tmp_path):
+    data = sp.benchmark(layers=(1, 3), batches=(1,), threads=(1,), hidden=16, repeats=2, min_time=0.001,
+                        progress=False)
+    assert data["machine"]["cores"] >= 1 and "roofline" in data
+    row = data["results"][1]
+    assert row["layers"] == 3 and row["ideal_speedup_pct"] == 200
+    for m in sp.METHODS:
+        assert row[m]["median_s"] > 0
+    assert "speedup_pct" in row["stacked"] and "speedup_pct" not in row["sequential"]
+    sp.write_results(data, tmp_path / "x.json")
+    assert json.loads((tmp_path / "x.json").read_text())["results"][0]["layers"] == 1
+    assert not list(tmp_path.glob("*.tmp"))
+    assert "stacked" in sp.summary_table(data, layers=(3,))
+
+
+def test_bad_arguments():
+    with pytest.raises(ValueError, match="skip"):
+        sp.PipelineWeights.random(3, 8, skip="all")
+    with pytest.raises(ValueError, match="method"):
+        sp.run_method(sp.PipelineWeights.random(2, 4), "magic", torch.zeros(2, 1, 4))
