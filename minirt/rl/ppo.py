@@ -28,8 +28,6 @@ import math
 import os
 import pickle
 import platform
-import subprocess
-import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -41,6 +39,7 @@ from torch import nn
 
 from ..envs import delta_layers_per_tick, make_env, make_vec_env, repeats_for_delta
 from ..nets import SKIPS, PipelinedCNN, PipelinedMLP
+from ..provenance import command_line, git_commit
 
 AGENTS = ("pipelined", "instantaneous", "sequential")
 NETS = ("auto", "cnn", "mlp")
@@ -129,20 +128,10 @@ def make_net(cfg: PPOConfig, obs_space, out_dim: int, layers_per_tick: int = 1, 
 
 
 def _provenance(cfg, out: Path) -> dict:
-    here = Path(__file__).resolve().parent
-    try:
-        commit = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, cwd=here,
-                                timeout=10).stdout.strip() or "unknown"
-        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], capture_output=True,
-                               text=True, cwd=here, timeout=10).stdout.strip()
-        commit += "-dirty" if dirty and commit != "unknown" else ""
-    except (OSError, subprocess.SubprocessError):
-        commit = "unknown"
     import gymnasium
 
-    return {"command": " ".join([Path(sys.executable).name, "-m", "minirt"] + sys.argv[1:])
-            if sys.argv and sys.argv[0].endswith("__main__.py") else " ".join(sys.argv),
-            "algo": "ppo", "config": dataclasses.asdict(cfg), "seed": cfg.seed, "minirt_commit": commit,
+    return {"command": command_line(), "algo": "ppo", "config": dataclasses.asdict(cfg), "seed": cfg.seed,
+            "minirt_commit": git_commit(),
             "versions": {"python": platform.python_version(), "torch": torch.__version__,
                          "numpy": np.__version__, "gymnasium": gymnasium.__version__},
             "machine": platform.platform(), "out": str(out)}

@@ -1,0 +1,29 @@
+"""Where a stored result came from: the minirt commit, the command, versions."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+
+def git_commit() -> str:
+    """The minirt checkout's commit, with ``-dirty`` if tracked files differ; ``unknown`` outside git."""
+    here = Path(__file__).resolve().parent
+    try:
+        commit = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, cwd=here,
+                                timeout=10).stdout.strip()
+        if not commit:
+            return "unknown"
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], capture_output=True,
+                               text=True, cwd=here, timeout=10).stdout.strip()
+        return commit + ("-dirty" if dirty else "")
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+
+
+def command_line() -> str:
+    """The command that is running, as a user would type it."""
+    if sys.argv and sys.argv[0].endswith("__main__.py"):
+        return " ".join(["python -m minirt"] + sys.argv[1:])
+    return " ".join(sys.argv)
