@@ -6,3 +6,6 @@ parts:
       - file: notebooks/01_pipelining
       - file: notebooks/02_delay_regret
       - file: notebooks/03_markov_augmentation
+  - caption: Hardware
+    chapters:
+      - file: notebooks/05_speedup

@@ -14,7 +14,7 @@ from nbclient import NotebookClient
 def run(path: Path) -> float:
     nb = nbformat.read(path, as_version=4)
     start = time.perf_counter()
-    NotebookClient(nb, timeout=600, kernel_name="python3", store_widget_state=True,
+    NotebookClient(nb, timeout=int(os.environ.get("MINIRT_CELL_TIMEOUT", "600")), kernel_name="python3", store_widget_state=True,
                    resources={"metadata": {"path": str(path.parent)}}).execute()
     elapsed = time.perf_counter() - start
     tmp = path.with_suffix(".ipynb.tmp")
