@@ -160,13 +160,18 @@ class EnvStepCounter(gym.Wrapper):
         return obs, reward, terminated, truncated, {**info, "env_steps": self.env_steps}
 
 
+def _merge_frames(frames):
+    """``(k, ..., C)`` stacked frames -> ``(..., k * C)``, oldest first (a module function: picklable)."""
+    frames = np.asarray(frames)
+    return np.moveaxis(frames, 0, -2).reshape(*frames.shape[1:-1], -1)
+
+
 def _frames_to_channels(env: gym.Env, num_frames: int) -> gym.Env:
     """Stack the last ``num_frames`` observations, merged into the last axis."""
     stacked = FrameStackObservation(env, stack_size=num_frames, padding_type="zero")
     space = stacked.observation_space  # (k, *shape)
-    move = lambda a: np.moveaxis(np.asarray(a), 0, -2).reshape(*a.shape[1:-1], -1)  # noqa: E731
-    new_space = spaces.Box(move(space.low), move(space.high), dtype=space.dtype)
-    return TransformObservation(stacked, move, new_space)
+    new_space = spaces.Box(_merge_frames(space.low), _merge_frames(space.high), dtype=space.dtype)
+    return TransformObservation(stacked, _merge_frames, new_space)
 
 
 def make_env(env_id: str, delta=1, num_last_actions: int = 0, num_frames: int = 1,

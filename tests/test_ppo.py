@@ -68,6 +68,14 @@ def test_resume_matches_an_uninterrupted_run(tmp_path):
     assert len(read_csv(tmp_path / "full" / "metrics.csv")) == 4
 
 
+def test_resume_with_stacked_frames(tmp_path):
+    config = cfg(env_id="MiniGrid-Empty-Random-5x5-v0", frames=2, total_steps=3 * 32, checkpoint_every=1)
+    ppo.train(config, out=tmp_path / "full", progress=False)
+    ppo.train(config, out=tmp_path / "cut", progress=False, stop_after=2)
+    ppo.train(config, out=tmp_path / "cut", progress=False, resume=True)
+    assert read_csv(tmp_path / "cut" / "metrics.csv") == read_csv(tmp_path / "full" / "metrics.csv")
+
+
 def test_outputs_and_provenance(tmp_path):
     import json
 

@@ -21,16 +21,11 @@ Hyperparameter defaults are the paper's (its table 5, and CleanRL's PPO, which i
 
 from __future__ import annotations
 
-import csv
-import dataclasses
-import json
 import math
 import os
 import pickle
-import platform
 import time
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import numpy as np
 import torch
@@ -38,25 +33,17 @@ from gymnasium import spaces
 from torch import nn
 
 from ..envs import delta_layers_per_tick, make_env, make_vec_env, repeats_for_delta
-from ..nets import SKIPS, PipelinedCNN, PipelinedMLP
-from ..provenance import command_line, git_commit
+from ..nets import PipelinedCNN, PipelinedMLP
+from .common import RunConfig, RunFiles, check_run_config
 
-AGENTS = ("pipelined", "instantaneous", "sequential")
 NETS = ("auto", "cnn", "mlp")
 
 
 @dataclass
-class PPOConfig:
-    """Every setting of a run; the command line has one flag per field."""
+class PPOConfig(RunConfig):
+    """Every setting of a run (the shared ones in :class:`RunConfig`); one flag per field."""
     env_id: str = field(default="MinAtar/Breakout-v0", metadata={"help": "environment id (see minirt.make_env)"})
     total_steps: int = field(default=2_000_000, metadata={"help": "agent steps summed over all envs"})
-    seed: int = field(default=0, metadata={"help": "seeds torch, numpy and the envs"})
-    agent: str = field(default="pipelined", metadata={"help": f"one of {AGENTS}"})
-    skip: str = field(default="none", metadata={"help": f"skip connections of the actor, one of {SKIPS}"})
-    delta: str = field(default="1", metadata={"help": "neural execution time: an integer, or 1/m"})
-    last_actions: int = field(default=0, metadata={"help": "last actions appended to the observation"})
-    frames: int = field(default=1, metadata={"help": "stacked frames in the observation"})
-    lstm: bool = field(default=False, metadata={"help": "LSTM stage in place of the second-last layer"})
     net: str = field(default="auto", metadata={"help": f"{NETS}: CNN for images, MLP for vectors"})
     channels: tuple = field(default=(32, 64, 64), metadata={"help": "CNN channels"})
     strides: tuple = field(default=(), metadata={"help": "CNN strides; default (4,2,1) for MiniGrid, else 1s"})
@@ -82,22 +69,12 @@ class PPOConfig:
 
 def check_config(cfg: PPOConfig):
     """Raise ``ValueError`` for a config that cannot run, before anything starts."""
-    if cfg.agent not in AGENTS:
-        raise ValueError(f"agent must be one of {AGENTS}; got {cfg.agent!r}")
-    if cfg.skip not in SKIPS:
-        raise ValueError(f"skip must be one of {', '.join(SKIPS)}; got {cfg.skip!r}")
+    check_run_config(cfg, positive=("num_envs", "num_steps", "num_minibatches", "update_epochs", "hidden",
+                                    "mlp_layers"))
     if cfg.net not in NETS:
         raise ValueError(f"net must be one of {NETS}; got {cfg.net!r}")
-    repeats_for_delta(cfg.delta)
-    for name in ("total_steps", "num_envs", "num_steps", "num_minibatches", "update_epochs", "hidden", "mlp_layers"):
-        if int(getattr(cfg, name)) < 1:
-            raise ValueError(f"{name} must be >= 1; got {getattr(cfg, name)}")
     if cfg.num_envs % cfg.num_minibatches:
         raise ValueError(f"num_envs ({cfg.num_envs}) must be divisible by num_minibatches ({cfg.num_minibatches})")
-    if cfg.last_actions < 0 or cfg.frames < 1:
-        raise ValueError("last_actions must be >= 0 and frames >= 1")
-    if cfg.agent == "sequential" and delta_layers_per_tick(cfg.delta) != 1:
-        raise ValueError("the sequential agent needs an integer delta")
 
 
 def make_envs(cfg: PPOConfig, num_layers: int):
@@ -127,23 +104,6 @@ def make_net(cfg: PPOConfig, obs_space, out_dim: int, layers_per_tick: int = 1, 
                         lstm=lstm, layers_per_tick=layers_per_tick)
 
 
-def _provenance(cfg, out: Path) -> dict:
-    import gymnasium
-
-    return {"command": command_line(), "algo": "ppo", "config": dataclasses.asdict(cfg), "seed": cfg.seed,
-            "minirt_commit": git_commit(),
-            "versions": {"python": platform.python_version(), "torch": torch.__version__,
-                         "numpy": np.__version__, "gymnasium": gymnasium.__version__},
-            "machine": platform.platform(), "out": str(out)}
-
-
-def _write_json(path: Path, data) -> None:
-    tmp = path.with_suffix(path.suffix + ".tmp")
-    tmp.write_text(json.dumps(data, indent=2, default=str))
-    tmp.replace(path)
-
-
-EPISODE_FIELDS = ["env_steps", "return", "length"]
 METRIC_FIELDS = ["iteration", "agent_steps", "env_steps", "episodes", "recent_return", "policy_loss",
                  "value_loss", "entropy", "approx_kl", "learning_rate", "steps_per_sec"]
 
@@ -158,7 +118,7 @@ def train(cfg: PPOConfig, out: str | os.PathLike | None = None, resume: bool = F
     interruption would. Returns the list of metric rows (dicts).
     """
     check_config(cfg)
-    out = Path(out) if out is not None else None
+    files = RunFiles(out, cfg, "ppo", METRIC_FIELDS)
     torch.manual_seed(cfg.seed)
     rng = np.random.default_rng(cfg.seed)
     gen = torch.Generator().manual_seed(cfg.seed)  # action sampling
@@ -194,16 +154,9 @@ def train(cfg: PPOConfig, out: str | os.PathLike | None = None, resume: bool = F
     with torch.no_grad():
         actor_state = actor.initial_state(cfg.num_envs, obs=next_obs)  # instantaneous pass, as the paper
     env_steps_seen = np.asarray(info.get("env_steps", np.zeros(cfg.num_envs)), dtype=np.int64)
-    state = dict(iteration=0, agent_steps=0, episodes=[], rows=[])
-    if out is not None:
-        out.mkdir(parents=True, exist_ok=True)
-    ckpt_path = out / "checkpoint.pt" if out is not None else None
+    state = dict(iteration=0, agent_steps=0, episodes=[], rows=[], wall_time_s=0.0)
     if resume:
-        if ckpt_path is None or not ckpt_path.exists():
-            raise ValueError(f"--resume given but there is no checkpoint in {out}")
-        ck = torch.load(ckpt_path, weights_only=False)
-        if ck["config"] != dataclasses.asdict(cfg):
-            raise ValueError("the checkpoint was made with a different config; resume with the same flags")
+        ck = files.load()
         actor.load_state_dict(ck["actor"])
         critic.load_state_dict(ck["critic"])
         optimizer.load_state_dict(ck["optimizer"])
@@ -213,26 +166,17 @@ def train(cfg: PPOConfig, out: str | os.PathLike | None = None, resume: bool = F
         envs = pickle.loads(ck["envs"])
         next_obs, next_reset, actor_state = ck["next_obs"], ck["next_reset"], ck["actor_state"]
         env_steps_seen, state = ck["env_steps_seen"], ck["state"]
-        # drop whatever was written after the checkpoint: those iterations run again
-        for name, fields, rows in (("metrics.csv", METRIC_FIELDS, state["rows"]),
-                                   ("episodes.csv", EPISODE_FIELDS, _episode_rows(state["episodes"]))):
-            (out / name).unlink(missing_ok=True)
-            _append_csv(out / name, fields, rows)
-    elif out is not None:
-        for name in ("metrics.csv", "episodes.csv"):
-            (out / name).unlink(missing_ok=True)
-        _write_json(out / "provenance.json", _provenance(cfg, out))
+    else:
+        files.start()
 
     def save_checkpoint():
-        if ckpt_path is None:
+        if files.checkpoint is None:
             return
-        tmp = ckpt_path.with_suffix(".pt.tmp")
-        torch.save(dict(config=dataclasses.asdict(cfg), actor=actor.state_dict(), critic=critic.state_dict(),
-                        optimizer=optimizer.state_dict(), torch_rng=torch.get_rng_state(), gen=gen.get_state(),
-                        numpy_rng=rng.bit_generator.state, envs=pickle.dumps(envs), next_obs=next_obs,
-                        next_reset=next_reset, actor_state=actor_state, env_steps_seen=env_steps_seen,
-                        state=state), tmp)
-        tmp.replace(ckpt_path)
+        files.save(state["rows"], state["episodes"], actor=actor.state_dict(), critic=critic.state_dict(),
+                   optimizer=optimizer.state_dict(), torch_rng=torch.get_rng_state(), gen=gen.get_state(),
+                   numpy_rng=rng.bit_generator.state, envs=pickle.dumps(envs), next_obs=next_obs,
+                   next_reset=next_reset, actor_state=actor_state, env_steps_seen=env_steps_seen,
+                   state={**state, "wall_time_s": state["wall_time_s"] + time.perf_counter() - t_start})
 
     def act_logits(obs_seq, start_state, resets):
         """Actor outputs over a (T, B) sequence: delayed, or instantaneous for the baseline."""
@@ -334,37 +278,17 @@ def train(cfg: PPOConfig, out: str | os.PathLike | None = None, resume: bool = F
                    learning_rate=optimizer.param_groups[0]["lr"],
                    steps_per_sec=T * B / (time.perf_counter() - it_start))
         state["rows"].append(row)
-        if out is not None:
-            _append_csv(out / "metrics.csv", METRIC_FIELDS, [row])
-            _append_csv(out / "episodes.csv", EPISODE_FIELDS,
-                        _episode_rows(state["episodes"][state.get("episodes_written", 0):]))
-            state["episodes_written"] = len(state["episodes"])
-            last_one = state["iteration"] == iterations
-            if last_one or (cfg.checkpoint_every and state["iteration"] % cfg.checkpoint_every == 0):
-                save_checkpoint()
+        files.log(row, state["episodes"][state.get("episodes_written", 0):])
+        state["episodes_written"] = len(state["episodes"])
+        if state["iteration"] == iterations or (cfg.checkpoint_every and state["iteration"] % cfg.checkpoint_every == 0):
+            save_checkpoint()
         if bar is not None:
             bar.update(T * B)
             bar.set_postfix(steps_per_s=f"{row['steps_per_sec']:.0f}", ret=f"{row['recent_return']:.2f}")
     if bar is not None:
         bar.close()
-    if out is not None and state["iteration"] == iterations:
-        prov = json.loads((out / "provenance.json").read_text())
-        prov["wall_time_s"] = prov.get("wall_time_s", 0.0) + (time.perf_counter() - t_start)
-        prov.update(steps=state["agent_steps"], env_steps=int(env_steps_seen.sum()), finished=True)
-        _write_json(out / "provenance.json", prov)
+    if state["iteration"] == iterations:
+        files.finish(state["wall_time_s"] + time.perf_counter() - t_start, state["agent_steps"],
+                     int(env_steps_seen.sum()))
     envs.close()
     return state["rows"]
-
-
-def _episode_rows(episodes):
-    return [{"env_steps": e, "return": r, "length": ln} for e, r, ln in episodes]
-
-
-def _append_csv(path: Path, fields, rows) -> None:
-    new = not path.exists()
-    with path.open("a", newline="") as f:
-        writer = csv.DictWriter(f, fieldnames=fields)
-        if new:
-            writer.writeheader()
-        writer.writerows(rows)
-        f.flush()

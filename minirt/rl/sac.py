@@ -16,14 +16,10 @@ trains them. Baselines: ``agent="instantaneous"`` (the paper's "SAC") and ``"seq
 from __future__ import annotations
 
 import copy
-import csv
-import dataclasses
-import json
 import math
 import os
 import time
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import numpy as np
 import torch
@@ -32,24 +28,17 @@ from gymnasium import spaces
 from torch import nn
 
 from ..envs import delta_layers_per_tick, make_env, repeats_for_delta
-from ..nets import SKIPS, PipelinedMLP
-from .ppo import AGENTS, _append_csv, _episode_rows, _provenance, _write_json, EPISODE_FIELDS
+from ..nets import PipelinedMLP
+from .common import RunConfig, RunFiles, check_run_config
 
 LOG_STD_MIN, LOG_STD_MAX = -5.0, 2.0
 
 
 @dataclass
-class SACConfig:
-    """Every setting of a run; the command line has one flag per field."""
+class SACConfig(RunConfig):
+    """Every setting of a run (the shared ones in :class:`RunConfig`); one flag per field."""
     env_id: str = field(default="Hopper-v4", metadata={"help": "environment id with a Box action space"})
     total_steps: int = field(default=1_000_000, metadata={"help": "agent steps"})
-    seed: int = field(default=0, metadata={"help": "seeds torch, numpy and the env"})
-    agent: str = field(default="pipelined", metadata={"help": f"one of {AGENTS}"})
-    skip: str = field(default="none", metadata={"help": f"skip connections of the actor, one of {SKIPS}"})
-    delta: str = field(default="1", metadata={"help": "neural execution time: an integer, or 1/m"})
-    last_actions: int = field(default=0, metadata={"help": "last actions appended to the observation"})
-    frames: int = field(default=1, metadata={"help": "stacked frames in the observation"})
-    lstm: bool = field(default=False, metadata={"help": "LSTM stage in place of the second-last layer"})
     num_layers: int = field(default=3, metadata={"help": "actor layers"})
     hidden: int = field(default=256, metadata={"help": "actor and critic width"})
     history: int = field(default=0, metadata={"help": "extra observations before the pipeline's own"})
@@ -70,19 +59,10 @@ class SACConfig:
 
 def check_config(cfg: SACConfig):
     """Raise ``ValueError`` for a config that cannot run, before anything starts."""
-    if cfg.agent not in AGENTS:
-        raise ValueError(f"agent must be one of {AGENTS}; got {cfg.agent!r}")
-    if cfg.skip not in SKIPS:
-        raise ValueError(f"skip must be one of {', '.join(SKIPS)}; got {cfg.skip!r}")
-    repeats_for_delta(cfg.delta)
-    for name in ("total_steps", "num_layers", "hidden", "buffer_size", "batch_size", "policy_frequency",
-                 "target_frequency", "log_every"):
-        if int(getattr(cfg, name)) < 1:
-            raise ValueError(f"{name} must be >= 1; got {getattr(cfg, name)}")
-    if cfg.history < 0 or cfg.learning_starts < 0 or cfg.last_actions < 0 or cfg.frames < 1:
-        raise ValueError("history, learning_starts and last_actions must be >= 0, frames >= 1")
-    if cfg.agent == "sequential" and delta_layers_per_tick(cfg.delta) != 1:
-        raise ValueError("the sequential agent needs an integer delta")
+    check_run_config(cfg, positive=("num_layers", "hidden", "buffer_size", "batch_size", "policy_frequency",
+                                    "target_frequency", "log_every"))
+    if cfg.history < 0 or cfg.learning_starts < 0:
+        raise ValueError("history and learning_starts must be >= 0")
 
 
 class QNetwork(nn.Module):
@@ -207,7 +187,7 @@ def train(cfg: SACConfig, out: str | os.PathLike | None = None, resume: bool = F
     without a final checkpoint, as an interruption would. Returns the metric rows.
     """
     check_config(cfg)
-    out = Path(out) if out is not None else None
+    files = RunFiles(out, cfg, "sac", METRIC_FIELDS)
     torch.manual_seed(cfg.seed)
     rng = np.random.default_rng(cfg.seed)
     gen = torch.Generator().manual_seed(cfg.seed)
@@ -247,16 +227,9 @@ def train(cfg: SACConfig, out: str | os.PathLike | None = None, resume: bool = F
     # ----- run state
     obs, _ = env.reset(seed=cfg.seed)
     run = dict(step=0, episode_start=0, new_episode=True, episodes=[], rows=[], episodes_written=0,
-               act_state=actor.initial_state(1), obs=obs, losses=[])
-    if out is not None:
-        out.mkdir(parents=True, exist_ok=True)
-    ckpt_path = out / "checkpoint.pt" if out is not None else None
+               act_state=actor.initial_state(1), obs=obs, losses=[], wall_time_s=0.0)
     if resume:
-        if ckpt_path is None or not ckpt_path.exists():
-            raise ValueError(f"--resume given but there is no checkpoint in {out}")
-        ck = torch.load(ckpt_path, weights_only=False)
-        if ck["config"] != dataclasses.asdict(cfg):
-            raise ValueError("the checkpoint was made with a different config; resume with the same flags")
+        ck = files.load()
         for module, key in ((actor, "actor"), (qs, "qs"), (q_targets, "q_targets"), (actor_opt, "actor_opt"),
                             (q_opt, "q_opt"), (alpha_opt, "alpha_opt")):
             module.load_state_dict(ck[key])
@@ -267,27 +240,18 @@ def train(cfg: SACConfig, out: str | os.PathLike | None = None, resume: bool = F
         rng.bit_generator.state = ck["numpy_rng"]
         buffer, run = ck["buffer"], ck["run"]
         set_env_state(env, ck["env"])
-        for name, fields, rows in (("metrics.csv", METRIC_FIELDS, run["rows"]),
-                                   ("episodes.csv", EPISODE_FIELDS, _episode_rows(run["episodes"]))):
-            (out / name).unlink(missing_ok=True)
-            _append_csv(out / name, fields, rows)
-    elif out is not None:
-        for name in ("metrics.csv", "episodes.csv"):
-            (out / name).unlink(missing_ok=True)
-        prov = _provenance(cfg, out)
-        prov["algo"] = "sac"
-        _write_json(out / "provenance.json", prov)
+    else:
+        files.start()
 
     def save_checkpoint():
-        if ckpt_path is None:
+        if files.checkpoint is None:
             return
-        tmp = ckpt_path.with_suffix(".pt.tmp")
-        torch.save(dict(config=dataclasses.asdict(cfg), actor=actor.state_dict(), qs=qs.state_dict(),
-                        q_targets=q_targets.state_dict(), actor_opt=actor_opt.state_dict(), q_opt=q_opt.state_dict(),
-                        alpha_opt=alpha_opt.state_dict(), log_alpha=log_alpha.detach().clone(),
-                        torch_rng=torch.get_rng_state(), gen=gen.get_state(), numpy_rng=rng.bit_generator.state,
-                        buffer=buffer, run=run, env=get_env_state(env)), tmp)
-        tmp.replace(ckpt_path)
+        files.save(run["rows"], run["episodes"], actor=actor.state_dict(), qs=qs.state_dict(),
+                   q_targets=q_targets.state_dict(), actor_opt=actor_opt.state_dict(), q_opt=q_opt.state_dict(),
+                   alpha_opt=alpha_opt.state_dict(), log_alpha=log_alpha.detach().clone(),
+                   torch_rng=torch.get_rng_state(), gen=gen.get_state(), numpy_rng=rng.bit_generator.state,
+                   buffer=buffer, env=get_env_state(env),
+                   run={**run, "wall_time_s": run["wall_time_s"] + time.perf_counter() - t_start})
 
     bar = None
     if progress:
@@ -370,23 +334,17 @@ def train(cfg: SACConfig, out: str | os.PathLike | None = None, resume: bool = F
             t_log = now
             run["losses"] = []
             run["rows"].append(row)
-            if out is not None:
-                _append_csv(out / "metrics.csv", METRIC_FIELDS, [row])
-                _append_csv(out / "episodes.csv", EPISODE_FIELDS, _episode_rows(run["episodes"][run["episodes_written"]:]))
-                run["episodes_written"] = len(run["episodes"])
-                last = run["step"] == cfg.total_steps
-                if last or (cfg.checkpoint_every and run["step"] % cfg.checkpoint_every == 0):
-                    save_checkpoint()
+            files.log(row, run["episodes"][run["episodes_written"]:])
+            run["episodes_written"] = len(run["episodes"])
+            if run["step"] == cfg.total_steps or (cfg.checkpoint_every and run["step"] % cfg.checkpoint_every == 0):
+                save_checkpoint()
             if bar is not None:
                 bar.set_postfix(steps_per_s=f"{row['steps_per_sec']:.0f}", ret=f"{row['recent_return']:.1f}")
         if bar is not None:
             bar.update(1)
     if bar is not None:
         bar.close()
-    if out is not None and run["step"] == cfg.total_steps:
-        prov = json.loads((out / "provenance.json").read_text())
-        prov["wall_time_s"] = prov.get("wall_time_s", 0.0) + (time.perf_counter() - t_start)
-        prov.update(steps=run["step"], env_steps=env_steps, finished=True)
-        _write_json(out / "provenance.json", prov)
+    if run["step"] == cfg.total_steps:
+        files.finish(run["wall_time_s"] + time.perf_counter() - t_start, run["step"], env_steps)
     env.close()
     return run["rows"]

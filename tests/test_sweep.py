@@ -1,0 +1,52 @@
+import csv
+import json
+
+import pytest
+
+from minirt import sweep
+
+SPEC = """
+name: tiny
+algo: ppo
+base: {total_steps: 64, num_envs: 4, num_steps: 8, num_minibatches: 2, update_epochs: 1,
+       channels: [4, 8, 8], hidden: 16}
+grid:
+  env_id: [MinAtar/Breakout-v0]
+  variant:
+    PPO: {agent: instantaneous}
+  delta: ["1"]
+  seed: [0, 1]
+"""
+
+
+def test_sweep_on_the_local_executor(tmp_path):
+    path = tmp_path / "tiny.yaml"
+    path.write_text(SPEC)
+    target = sweep.run_sweep(path, max_parallel=2, runs_dir=tmp_path / "runs", results_dir=tmp_path / "results")
+    rows = list(csv.DictReader(target.open()))
+    assert len(rows) == 1
+    row = rows[0]
+    assert row["variant"] == "PPO" and row["n_seeds"] == "2" and row["seeds"] == "0 1" and row["steps"] == "64"
+    assert row["minirt_commit"] and row["command"].startswith("python -m minirt sweep")
+    assert float(row["wall_time_s"]) > 0
+    # every run has its provenance, and a second sweep skips finished runs
+    for run in sweep.expand(sweep.load_sweep(path)):
+        assert json.loads((tmp_path / "runs" / "tiny" / run.name / "provenance.json").read_text())["finished"]
+    mtime = target.stat().st_mtime_ns
+    sweep.run_sweep(path, max_parallel=2, runs_dir=tmp_path / "runs", results_dir=tmp_path / "results")
+    assert list(csv.DictReader(target.open())) == rows and target.stat().st_mtime_ns >= mtime
+
+
+@pytest.mark.parametrize("text,word", [
+    ("grid: {env_id: [x], seed: [0]}", "name"),
+    ("name: a b\ngrid: {env_id: [x], seed: [0]}", "name must"),
+    ("name: x\nalgo: dqn\ngrid: {env_id: [x], seed: [0]}", "algo"),
+    ("name: x\ngrid: {env_id: [], seed: [0]}", "env_id"),
+    ("name: x\ngrid: {env_id: [MinAtar/Breakout-v0], seed: [0], variant: {v: {colour: red}}}", "unknown config"),
+    ("name: x\ngrid: {env_id: [MinAtar/Breakout-v0], seed: [0], variant: {v: {skip: bad}}}", "skip"),
+])
+def test_bad_sweep_files(tmp_path, text, word):
+    path = tmp_path / "bad.yaml"
+    path.write_text(text)
+    with pytest.raises(ValueError, match=word):
+        sweep.expand(sweep.load_sweep(path))
