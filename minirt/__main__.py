@@ -42,10 +42,15 @@ def main(argv=None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     parser = argparse.ArgumentParser(prog="python -m minirt", description="minirt: real-time RL with pipelined networks")
     sub = parser.add_subparsers(dest="command", required=True)
-    algo = argv[argv.index("--algo") + 1] if argv and "--algo" in argv[:-1] else "ppo"
+    algo = "ppo"
+    for i, arg in enumerate(argv):  # the train flags depend on --algo
+        if arg == "--algo" and i + 1 < len(argv):
+            algo = argv[i + 1]
+        elif arg.startswith("--algo="):
+            algo = arg.split("=", 1)[1]
     module = CONFIGS.get(algo, ppo)
     train = sub.add_parser("train", help="train one agent", description="Train one agent; metrics go to --out. "
-                           "The flags below are those of --algo (pass --algo first to see SAC's).")
+                           "The flags below are those of the chosen --algo (see --algo sac --help for SAC's).")
     train.add_argument("--algo", choices=sorted(CONFIGS), default="ppo", help="ppo (discrete actions) or sac (continuous)")
     train.add_argument("--out", default=None, help="folder for metrics.csv, episodes.csv, provenance.json, checkpoint.pt")
     train.add_argument("--resume", action="store_true", help="continue the run in --out from its checkpoint")
