@@ -85,10 +85,11 @@ def main(argv=None) -> int:
         import time
 
         start = time.perf_counter()
-        data = speedup.benchmark(layers=args.layers, batches=args.batches, threads=args.threads, hidden=args.hidden,
-                                 skip=args.skip, device=args.device, repeats=args.repeats, cuda_graph=args.cuda_graph)
-        data.update(command="python -m minirt bench-inference " + " ".join(argv[1:]), minirt_commit=git_commit(),
-                    seed=0, repeats=args.repeats, wall_time_s=round(time.perf_counter() - start, 1))
+        measured = speedup.benchmark(layers=args.layers, batches=args.batches, threads=args.threads,
+                                     hidden=args.hidden, skip=args.skip, device=args.device, repeats=args.repeats,
+                                     cuda_graph=args.cuda_graph)
+        data = {"command": "python -m minirt bench-inference " + " ".join(argv[1:]), "minirt_commit": git_commit(),
+                "seed": 0, "repeats": args.repeats, "wall_time_s": round(time.perf_counter() - start, 1), **measured}
         print(speedup.summary_table(data, layers=args.layers, batch=args.batches[0], threads=args.threads[0]))
         if args.out:
             speedup.write_results(data, args.out)
