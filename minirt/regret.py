@@ -546,21 +546,17 @@ def transition_given_delayed_state(mdp: TabularMDP, delay: int, behaviour, augme
     X = delayed.num_states
     lagged = np.arange(X) // A ** delay                                 # s_{t-d} of each x
     pol = behaviour[lagged]                                              # (X, A)
-    # chain on x under the behaviour policy
-    def step(mu):
-        flow = mu[:, None] * pol                                         # (X, A)
-        return np.einsum("xa,xay->y", flow, _aug_next(delayed, X, A))
+    moves = delayed.to_tabular().P                                       # P(x' | x, a), dense (small d)
+
+    def step(mu):  # the chain on x under the behaviour policy
+        return np.einsum("xa,xay->y", mu[:, None] * pol, moves)
+
     mu = _lazy_limit(delayed.start, step)
     joint = np.zeros((S, A, S))
     np.add.at(joint, lagged, (mu[:, None] * pol)[..., None] * next_state)
     total = joint.sum(axis=2, keepdims=True)
     with np.errstate(invalid="ignore", divide="ignore"):
         return np.where(total > 0, joint / total, np.nan)
-
-
-def _aug_next(delayed, X, A):
-    """Dense ``P(x' | x, a)`` of a small delayed MDP."""
-    return delayed.to_tabular().P
 
 
 # ----------------------------------------------------------------------------- learning
