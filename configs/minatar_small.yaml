@@ -1,0 +1,18 @@
+# MinAtar at small scale (500k agent steps per run; the paper trains 10M), v0 as the paper,
+# sticky actions 0.1 (MinAtar's default). Run: python -m minirt sweep configs/minatar_small.yaml
+# About 50 min per run on one core of the 2-core CI machine: plan several sessions (runs resume).
+name: minatar_small
+algo: ppo
+base:
+  total_steps: 500000
+  checkpoint_every: 20
+grid:
+  env_id: [MinAtar/Breakout-v0, MinAtar/Freeway-v0, MinAtar/SpaceInvaders-v0]
+  variant:
+    PPO: {agent: instantaneous}
+    CNN: {}
+    CNN w/ skip: {skip: proj-to-action-res}
+    CNN w/ skip & aug: {skip: proj-to-action-res, last_actions: 1}
+    Sequential CNN w/ aug: {agent: sequential, last_actions: 1}
+  delta: ["1"]
+  seed: [0, 1, 2]
