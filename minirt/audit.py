@@ -104,6 +104,9 @@ def measure_paths(net: nn.Module, horizon: int | None = None, seed: int = 0) -> 
         found = _measure(net, horizon, budget, seed)
         if found is not None:
             return found
+        if budget >= cap:
+            raise ValueError("a path crosses more weight layers than the net has per tick; the audit "
+                             "supports each weight module applied at most once per tick")
         budget = min(cap, 2 * budget)
 
 

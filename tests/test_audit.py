@@ -148,6 +148,21 @@ def test_audit_needs_a_dag_for_undeclared_nets():
                                      recurrent_layers=())
 
 
+def test_audit_refuses_a_layer_applied_twice_per_tick():
+    class Twice(LeakyMLP):
+        def forward(self, obs, state):
+            x = obs.to(self.l1.weight.dtype)
+            h = self.l1(x)
+            for _ in range(10):  # the same layer ten times in one tick: deeper than any budget
+                h = self.l2(h)
+            return self.l3(h), {"obs": x, "h1": h, "h2": h}
+
+    net = Twice("previous-tick")
+    net.l2 = nn.Linear(4, 4)
+    with pytest.raises(ValueError, match="at most once per tick"):
+        minirt.measure_paths(net, horizon=2)
+
+
 def test_audit_bad_horizon():
     with pytest.raises(ValueError, match="horizon"):
         minirt.measure_paths(PipelinedMLP(3, 2), horizon=0)
