@@ -55,6 +55,25 @@ def check_run_config(cfg: RunConfig, positive=()) -> None:
         raise ValueError("the sequential agent needs an integer delta")
 
 
+def make_rngs(seed: int):
+    """Seed torch and return the run's two other random streams: a torch generator (sampling
+    actions) and a numpy generator (minibatches, replay)."""
+    torch.manual_seed(seed)
+    return torch.Generator().manual_seed(seed), np.random.default_rng(seed)
+
+
+def rng_state(gen: torch.Generator, rng: np.random.Generator) -> dict:
+    """The three random streams of a run, for a checkpoint."""
+    return {"torch_rng": torch.get_rng_state(), "gen": gen.get_state(), "numpy_rng": rng.bit_generator.state}
+
+
+def restore_rng(ck: dict, gen: torch.Generator, rng: np.random.Generator) -> None:
+    """Put the streams saved by :func:`rng_state` back."""
+    torch.set_rng_state(ck["torch_rng"])
+    gen.set_state(ck["gen"])
+    rng.bit_generator.state = ck["numpy_rng"]
+
+
 def episode_rows(episodes):
     return [{"env_steps": e, "return": r, "length": ln} for e, r, ln in episodes]
 

@@ -34,7 +34,7 @@ from torch import nn
 
 from ..envs import delta_layers_per_tick, make_env, make_vec_env, repeats_for_delta
 from ..nets import PipelinedCNN, PipelinedMLP
-from .common import RunConfig, RunFiles, check_run_config
+from .common import RunConfig, RunFiles, check_run_config, make_rngs, restore_rng, rng_state
 
 NETS = ("auto", "cnn", "mlp")
 
@@ -119,9 +119,7 @@ def train(cfg: PPOConfig, out: str | os.PathLike | None = None, resume: bool = F
     """
     check_config(cfg)
     files = RunFiles(out, cfg, "ppo", METRIC_FIELDS)
-    torch.manual_seed(cfg.seed)
-    rng = np.random.default_rng(cfg.seed)
-    gen = torch.Generator().manual_seed(cfg.seed)  # action sampling
+    gen, rng = make_rngs(cfg.seed)  # gen: action sampling; rng: minibatches / replay
 
     # ----- environments and networks
     probe = make_env(cfg.env_id, num_last_actions=cfg.last_actions, num_frames=cfg.frames)
@@ -160,9 +158,7 @@ def train(cfg: PPOConfig, out: str | os.PathLike | None = None, resume: bool = F
         actor.load_state_dict(ck["actor"])
         critic.load_state_dict(ck["critic"])
         optimizer.load_state_dict(ck["optimizer"])
-        torch.set_rng_state(ck["torch_rng"])
-        gen.set_state(ck["gen"])
-        rng.bit_generator.state = ck["numpy_rng"]
+        restore_rng(ck, gen, rng)
         envs = pickle.loads(ck["envs"])
         next_obs, next_reset, actor_state = ck["next_obs"], ck["next_reset"], ck["actor_state"]
         env_steps_seen, state = ck["env_steps_seen"], ck["state"]
@@ -172,9 +168,8 @@ def train(cfg: PPOConfig, out: str | os.PathLike | None = None, resume: bool = F
     def save_checkpoint():
         if files.checkpoint is None:
             return
-        files.save(state["rows"], state["episodes"], actor=actor.state_dict(), critic=critic.state_dict(),
-                   optimizer=optimizer.state_dict(), torch_rng=torch.get_rng_state(), gen=gen.get_state(),
-                   numpy_rng=rng.bit_generator.state, envs=pickle.dumps(envs), next_obs=next_obs,
+        files.save(state["rows"], state["episodes"], **rng_state(gen, rng), actor=actor.state_dict(), critic=critic.state_dict(),
+                   optimizer=optimizer.state_dict(), envs=pickle.dumps(envs), next_obs=next_obs,
                    next_reset=next_reset, actor_state=actor_state, env_steps_seen=env_steps_seen,
                    state={**state, "wall_time_s": state["wall_time_s"] + time.perf_counter() - t_start})
 

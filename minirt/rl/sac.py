@@ -29,7 +29,7 @@ from torch import nn
 
 from ..envs import delta_layers_per_tick, make_env, repeats_for_delta
 from ..nets import PipelinedMLP
-from .common import RunConfig, RunFiles, check_run_config
+from .common import RunConfig, RunFiles, check_run_config, make_rngs, restore_rng, rng_state
 
 LOG_STD_MIN, LOG_STD_MAX = -5.0, 2.0
 
@@ -188,9 +188,7 @@ def train(cfg: SACConfig, out: str | os.PathLike | None = None, resume: bool = F
     """
     check_config(cfg)
     files = RunFiles(out, cfg, "sac", METRIC_FIELDS)
-    torch.manual_seed(cfg.seed)
-    rng = np.random.default_rng(cfg.seed)
-    gen = torch.Generator().manual_seed(cfg.seed)
+    gen, rng = make_rngs(cfg.seed)  # gen: action sampling; rng: minibatches / replay
 
     # ----- environment and networks
     probe = make_env(cfg.env_id, num_last_actions=cfg.last_actions, num_frames=cfg.frames)
@@ -235,9 +233,7 @@ def train(cfg: SACConfig, out: str | os.PathLike | None = None, resume: bool = F
             module.load_state_dict(ck[key])
         with torch.no_grad():
             log_alpha.copy_(ck["log_alpha"])
-        torch.set_rng_state(ck["torch_rng"])
-        gen.set_state(ck["gen"])
-        rng.bit_generator.state = ck["numpy_rng"]
+        restore_rng(ck, gen, rng)
         buffer, run = ck["buffer"], ck["run"]
         set_env_state(env, ck["env"])
     else:
@@ -246,10 +242,9 @@ def train(cfg: SACConfig, out: str | os.PathLike | None = None, resume: bool = F
     def save_checkpoint():
         if files.checkpoint is None:
             return
-        files.save(run["rows"], run["episodes"], actor=actor.state_dict(), qs=qs.state_dict(),
+        files.save(run["rows"], run["episodes"], **rng_state(gen, rng), actor=actor.state_dict(), qs=qs.state_dict(),
                    q_targets=q_targets.state_dict(), actor_opt=actor_opt.state_dict(), q_opt=q_opt.state_dict(),
                    alpha_opt=alpha_opt.state_dict(), log_alpha=log_alpha.detach().clone(),
-                   torch_rng=torch.get_rng_state(), gen=gen.get_state(), numpy_rng=rng.bit_generator.state,
                    buffer=buffer, env=get_env_state(env),
                    run={**run, "wall_time_s": run["wall_time_s"] + time.perf_counter() - t_start})
 
