@@ -1,11 +1,14 @@
 # MinAtar at small scale (500k agent steps per run; the paper trains 10M), v0 as the paper,
 # sticky actions 0.1 (MinAtar's default). Run: python -m minirt sweep configs/minatar_small.yaml
 # About 50 min per run on one core of the 2-core CI machine: plan several sessions (runs resume).
+# Evaluation every 100k steps: 16 episodes with the greedy action, in the delayed setting.
 name: minatar_small
 algo: ppo
 base:
   total_steps: 500000
   checkpoint_every: 20
+  eval_every: 100000
+  eval_episodes: 16
 grid:
   env_id: [MinAtar/Breakout-v0, MinAtar/Freeway-v0, MinAtar/SpaceInvaders-v0]
   variant:

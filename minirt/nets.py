@@ -255,6 +255,42 @@ class _PipelinedNet(nn.Module):
         Returns:
             ``(outs, state)`` with ``outs`` of shape ``(T, B, out_dim)``.
         """
+        x, keep, acts = self._check_inputs(obs_seq, state, resets, last_actions)
+        T = x.shape[0]
+        seqs, new_cells = self._run(x, state, keep, acts, {j: (0, T) for j in range(1, self.num_layers + 1)})
+        new_state = {self._key(i): seqs[i][-1] for i in range(self.num_layers)}
+        new_state.update({f"c{j}": c for j, c in new_cells.items()})
+        return seqs[self.num_layers], new_state
+
+    def last_output(self, obs_seq: torch.Tensor, state: State, resets: torch.Tensor | None = None,
+                    last_actions: torch.Tensor | None = None) -> torch.Tensor:
+        """``unroll(...)[0][-1]``, the output at the last tick only, computing only what it needs.
+
+        Layer j is evaluated only at the ticks whose values reach the last output (for a
+        vanilla N-layer net: one tick per layer instead of T), which is what SAC's actor and
+        target need from a replayed sub-trajectory. Same arguments as :meth:`unroll`;
+        returns ``(B, out_dim)``.
+        """
+        x, keep, acts = self._check_inputs(obs_seq, state, resets, last_actions)
+        T, n = x.shape[0], self.num_layers
+        windows = {n: (T - 1, T)}  # layer -> [lo, hi): the ticks it is evaluated at
+        for i in range(n - 1, 0, -1):
+            lo, hi = T, 0
+            for j in range(i + 1, n + 1):
+                if i not in self.sources[j - 1]:
+                    continue
+                shift = 0 if self.stage_of[i] == self.stage_of[j] else 1
+                lo, hi = min(lo, windows[j][0] - shift), max(hi, windows[j][1] - shift)
+            if i in self.recurrent_layers:
+                lo = 0  # a recurrent stage carries its cell through every tick
+            lo = min(max(lo, 0), T - 1)
+            windows[i] = (lo, max(hi, lo + 1))
+        seqs, _ = self._run(x, state, keep, acts, windows)
+        return seqs[n][-1]
+
+    def _check_inputs(self, obs_seq, state, resets, last_actions):
+        """Validate :meth:`unroll`'s arguments; return ``x (T, B, ...)``, ``keep (T, B)`` or None,
+        and the last actions ``(T, B, A)`` (zeroed at resets) or None."""
         x = self._prepare(obs_seq, batch_dims=2)
         T, B = x.shape[:2]
         missing = set(self.state_keys()) - set(state)
@@ -277,30 +313,39 @@ class _PipelinedNet(nn.Module):
             acts = last_actions.to(x.dtype)
             if keep is not None:
                 acts = acts * keep.unsqueeze(-1)
-            acts = acts.flatten(0, 1)
         elif last_actions is not None:
             raise ValueError("last_actions given, but the net was built with last_action_dim=0")
+        return x, keep, acts
 
-        seqs = {0: x}  # layer -> (T, B, ...) outputs over the T ticks
-        new_cells = {}
+    def _run(self, x, state, keep, acts, windows):
+        """Evaluate layer j at the ticks ``windows[j] = (lo, hi)``; ``x`` is ``(T, B, ...)``.
+
+        ``seqs[j]`` holds layer j's values at ticks lo..hi-1. A window must contain every tick
+        its readers need (the previous tick for a latched read, the same tick within a macro
+        layer); :meth:`unroll` uses ``(0, T)`` everywhere.
+        """
+        T, B = x.shape[:2]
+        seqs, new_cells = {0: x}, {}
+        windows = {0: (0, T), **windows}
         for j in range(1, self.num_layers + 1):
             layer = self.layers[j - 1]
+            lo, hi = windows[j]
             srcs = []
             for i in self.sources[j - 1]:
+                src_lo = windows[i][0]
                 if i > 0 and self.stage_of[i] == self.stage_of[j]:
-                    srcs.append(seqs[i])  # same macro layer: this tick's value
+                    srcs.append(seqs[i][lo - src_lo:hi - src_lo])  # same macro layer: this tick's value
                 else:
-                    srcs.append(_latched(seqs[i], state[self._key(i)], keep))
-            act = acts if j in self._fc_layers else None
+                    srcs.append(_latched(seqs[i], state[self._key(i)], None if keep is None else keep[lo:hi],
+                                         lo - src_lo, hi - lo))
+            act = acts[lo:hi].flatten(0, 1) if acts is not None and j in self._fc_layers else None
             if j in self.recurrent_layers:
-                seqs[j], new_cells[j] = self._unroll_lstm(layer, srcs, act, state[f"h{j}"],
-                                                          state[f"c{j}"], keep)
+                seqs[j], new_cells[j] = self._unroll_lstm(layer, srcs, act, state[f"h{j}"], state[f"c{j}"],
+                                                          None if keep is None else keep[lo:hi])
             else:
                 out = layer([s.flatten(0, 1) for s in srcs], act)
-                seqs[j] = out.unflatten(0, (T, B))
-        new_state = {self._key(i): seqs[i][-1] for i in range(self.num_layers)}
-        new_state.update({f"c{j}": c for j, c in new_cells.items()})
-        return seqs[self.num_layers], new_state
+                seqs[j] = out.unflatten(0, (hi - lo, B))
+        return seqs, new_cells
 
     @staticmethod
     def _unroll_lstm(layer, srcs, act, h, c, keep):
@@ -447,13 +492,20 @@ def _pool_to(size: Sequence[int], target: Sequence[int]) -> nn.Module:
     return nn.AdaptiveMaxPool2d(tuple(target))
 
 
-def _latched(seq: torch.Tensor, init: torch.Tensor, keep: torch.Tensor | None) -> torch.Tensor:
+def _latched(seq: torch.Tensor, init: torch.Tensor, keep: torch.Tensor | None, start: int = 0,
+             length: int | None = None) -> torch.Tensor:
     """What a reader sees at each tick: the previous tick's value, zero after a reset.
 
-    seq: ``(T, B, ...)`` values written at ticks 0..T-1; init: ``(B, ...)`` value latched
-    before tick 0; keep: ``(T, B)`` 0 where the state is reset before that tick.
+    seq: ``(T', B, ...)`` values written at consecutive ticks; init: ``(B, ...)`` value latched
+    before ``seq[0]``'s tick. The reader's ticks are those of ``seq[start:start + length]``
+    (default: all), so it sees ``seq[start-1 : start-1+length]``, with ``init`` in place of
+    ``seq[-1]``. keep: ``(length, B)``, 0 where the state is reset before that tick.
     """
-    shifted = torch.cat([init.unsqueeze(0), seq[:-1]], dim=0)
+    length = seq.shape[0] - start if length is None else length
+    if start == 0:
+        shifted = torch.cat([init.unsqueeze(0), seq[:length - 1]], dim=0)
+    else:
+        shifted = seq[start - 1:start - 1 + length]
     if keep is None:
         return shifted
     return shifted * keep.view(*keep.shape, *([1] * (seq.dim() - 2)))

@@ -17,7 +17,8 @@ A sweep file (YAML) names a base config and a grid::
 submitit: its local executor on this machine (at most ``--max-parallel`` runs at once,
 default: all cores), or SLURM with ``--executor slurm --partition NAME``. Each run writes to
 ``runs/<name>/<run>/`` and resumes from its checkpoint if it was cut off; finished runs are
-skipped. Then :func:`aggregate` writes ``results/<name>.csv`` (atomically): per env, variant
+skipped. Runs start seed by seed (seed 0 of every variant first), so a sweep that is cut off
+leaves every variant with the same number of seeds. Then :func:`aggregate` writes ``results/<name>.csv`` (atomically): per env, variant
 and delta, the mean and standard error over seeds of the final-10% return, with the command,
 steps, seeds, minirt commit and wall time on every row.
 """
@@ -130,7 +131,7 @@ def run_sweep(path, executor: str = "local", partition: str | None = None, max_p
     else:
         raise ValueError(f"executor must be 'local' or 'slurm'; got {executor!r}")
     limit = max_parallel or os.cpu_count() or 1
-    pending, running = list(runs), []
+    pending, running = sorted(runs, key=lambda r: r.seed), []  # seed 0 of every variant first
     os.environ.setdefault("OMP_NUM_THREADS", "1")  # one core per run
     while pending or running:
         while pending and (executor == "slurm" or len(running) < limit):

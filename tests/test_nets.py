@@ -53,6 +53,29 @@ def test_mlp_unroll_equals_stepping(skip, lstm, last_action_dim, m):
 
 
 @pytest.mark.parametrize("skip,lstm,last_action_dim,m", VARIANTS)
+def test_last_output_equals_last_tick_of_unroll(skip, lstm, last_action_dim, m):
+    for net, obs_fn in ((small_mlp(skip=skip, lstm=lstm, last_action_dim=last_action_dim, layers_per_tick=m),
+                         lambda T, B: torch.randn(T, B, 3, dtype=torch.float64)),
+                        (small_cnn(skip=skip, lstm=lstm, last_action_dim=last_action_dim, layers_per_tick=m),
+                         lambda T, B: torch.rand(T, B, 10, 10, 3) > 0.5)):
+        for T in (1, 2, 6):
+            obs, resets, acts = random_inputs(net, T, 3, obs_fn)
+            for state in (net.initial_state(3), net.initial_state(3, obs=obs[0])):
+                outs, _ = net.unroll(obs, state, resets=resets, last_actions=acts)
+                torch.testing.assert_close(net.last_output(obs, state, resets=resets, last_actions=acts),
+                                           outs[-1], rtol=0, atol=1e-9)
+
+
+def test_last_output_evaluates_one_tick_per_layer_of_a_vanilla_net():
+    net = small_mlp(num_layers=4)
+    seen = []
+    for layer in net.layers:
+        layer.register_forward_hook(lambda mod, inp, out: seen.append(out.shape[0]))
+    net.last_output(torch.randn(10, 5, 3, dtype=torch.float64), net.initial_state(5))
+    assert seen == [5, 5, 5, 5]  # B rows each, not T * B
+
+
+@pytest.mark.parametrize("skip,lstm,last_action_dim,m", VARIANTS)
 def test_cnn_unroll_equals_stepping(skip, lstm, last_action_dim, m):
     net = small_cnn(skip=skip, lstm=lstm, last_action_dim=last_action_dim, layers_per_tick=m)
     obs, resets, acts = random_inputs(net, 7, 2, lambda T, B: torch.rand(T, B, 10, 10, 3) > 0.5)

@@ -58,14 +58,26 @@ def read_csv(path):
 
 
 def test_resume_matches_an_uninterrupted_run(tmp_path):
-    config = cfg(skip="proj-to-action-res", last_actions=1, total_steps=4 * 32, checkpoint_every=2)
+    config = cfg(skip="proj-to-action-res", last_actions=1, total_steps=4 * 32, checkpoint_every=2,
+                 eval_every=32, eval_episodes=2)
     ppo.train(config, out=tmp_path / "full", progress=False)
     ppo.train(config, out=tmp_path / "cut", progress=False, stop_after=3)  # stops after iteration 3
     assert len(read_csv(tmp_path / "cut" / "metrics.csv")) == 3          # checkpoint is from iteration 2
     ppo.train(config, out=tmp_path / "cut", progress=False, resume=True)
-    for name in ("metrics.csv", "episodes.csv"):
+    for name in ("metrics.csv", "episodes.csv", "eval.csv"):
         assert read_csv(tmp_path / "cut" / name) == read_csv(tmp_path / "full" / name)
     assert len(read_csv(tmp_path / "full" / "metrics.csv")) == 4
+
+
+def test_evaluation_is_greedy_and_leaves_training_untouched(tmp_path):
+    config = cfg(skip="proj-to-action-res", total_steps=3 * 32, eval_every=64, eval_episodes=3)
+    with_eval = ppo.train(config, out=tmp_path / "a", progress=False)
+    ppo.train(config, out=tmp_path / "b", progress=False)
+    without = ppo.train(cfg(skip="proj-to-action-res", total_steps=3 * 32, eval_episodes=0), progress=False)
+    assert strip_timing(with_eval) == strip_timing(without)  # evaluation draws from no training stream
+    rows = read_csv(tmp_path / "a" / "eval.csv")
+    assert rows == read_csv(tmp_path / "b" / "eval.csv")
+    assert [int(r["agent_steps"]) for r in rows] == [64, 96] and all(r["episodes"] == "3" for r in rows)
 
 
 def test_resume_with_stacked_frames(tmp_path):
@@ -95,6 +107,7 @@ def test_outputs_and_provenance(tmp_path):
     (dict(num_envs=3), "divisible"),
     (dict(agent="sequential", delta="1/2"), "integer delta"),
     (dict(num_steps=4), "burn_in"),
+    (dict(eval_every=-1), "eval_every"),
 ])
 def test_bad_configs_fail_before_training(kwargs, word):
     with pytest.raises(ValueError, match=word):

@@ -48,12 +48,27 @@ def read_csv(path):
 
 
 def test_resume_matches_an_uninterrupted_run(tmp_path):
-    config = cfg(skip="proj-from-obs", last_actions=2, total_steps=160, checkpoint_every=80)
+    config = cfg(skip="proj-from-obs", last_actions=2, total_steps=160, checkpoint_every=80, eval_every=50,
+                 eval_episodes=2)
     sac.train(config, out=tmp_path / "full", progress=False)
     sac.train(config, out=tmp_path / "cut", progress=False, stop_after=110)  # checkpoint at 80
     sac.train(config, out=tmp_path / "cut", progress=False, resume=True)
-    for name in ("metrics.csv", "episodes.csv"):
+    assert [r["agent_steps"] for r in read_csv(tmp_path / "full" / "eval.csv")] == ["50", "100", "150", "160"]
+    for name in ("metrics.csv", "episodes.csv", "eval.csv"):
         assert read_csv(tmp_path / "cut" / name) == read_csv(tmp_path / "full" / name)
+
+
+def test_evaluation_uses_the_mean_action_and_leaves_training_untouched(tmp_path):
+    with_eval = sac.train(cfg(skip="proj-from-obs", eval_every=60, eval_episodes=2), out=tmp_path / "a",
+                          progress=False)
+    sac.train(cfg(skip="proj-from-obs", eval_every=60, eval_episodes=2), out=tmp_path / "b", progress=False)
+    without = sac.train(cfg(skip="proj-from-obs", eval_episodes=0), progress=False)
+    assert strip_timing(with_eval) == strip_timing(without)
+    assert read_csv(tmp_path / "a" / "eval.csv") == read_csv(tmp_path / "b" / "eval.csv")
+    out = torch.zeros(1, 6)
+    out[0, :3] = torch.tensor([0.3, -2.0, 0.0])
+    action, _ = sac.squash(out, torch.ones(3), torch.zeros(3), deterministic=True)
+    torch.testing.assert_close(action[0], torch.tanh(out[0, :3]))
 
 
 def test_replay_windows_never_cross_an_episode_boundary():

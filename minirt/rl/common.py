@@ -1,6 +1,6 @@
 """What PPO and SAC share: the run settings every agent has, and a run's files.
 
-A run folder holds ``metrics.csv`` and ``episodes.csv`` (appended as training goes),
+A run folder holds ``metrics.csv``, ``episodes.csv`` and ``eval.csv`` (appended as training goes),
 ``provenance.json`` (command, config, seed, minirt commit, versions; steps and wall time
 when finished) and ``checkpoint.pt`` (everything needed to resume exactly).
 """
@@ -23,6 +23,8 @@ from ..provenance import command_line, git_commit
 
 AGENTS = ("pipelined", "instantaneous", "sequential")
 EPISODE_FIELDS = ["env_steps", "return", "length"]
+EVAL_FIELDS = ["agent_steps", "episodes", "return_mean", "return_se", "length_mean", "unfinished"]
+EVAL_SEED_OFFSET = 1_000_003  # evaluation envs never share a seed with the training envs
 
 
 @dataclass
@@ -37,6 +39,8 @@ class RunConfig:
     last_actions: int = field(default=0, metadata={"help": "last actions appended to the observation"})
     frames: int = field(default=1, metadata={"help": "stacked frames in the observation"})
     lstm: bool = field(default=False, metadata={"help": "LSTM stage in place of the second-last layer"})
+    eval_every: int = field(default=0, metadata={"help": "agent steps between evaluations (0: only at the end)"})
+    eval_episodes: int = field(default=8, metadata={"help": "episodes per evaluation, mean/greedy actions (0: none)"})
 
 
 def check_run_config(cfg: RunConfig, positive=()) -> None:
@@ -51,6 +55,8 @@ def check_run_config(cfg: RunConfig, positive=()) -> None:
             raise ValueError(f"{name} must be >= 1; got {getattr(cfg, name)}")
     if cfg.last_actions < 0 or cfg.frames < 1:
         raise ValueError("last_actions must be >= 0 and frames >= 1")
+    if cfg.eval_every < 0 or cfg.eval_episodes < 0:
+        raise ValueError(f"eval_every and eval_episodes must be >= 0; got {cfg.eval_every}, {cfg.eval_episodes}")
     if cfg.agent == "sequential" and delta_layers_per_tick(cfg.delta) != 1:
         raise ValueError("the sequential agent needs an integer delta")
 
@@ -72,6 +78,53 @@ def restore_rng(ck: dict, gen: torch.Generator, rng: np.random.Generator) -> Non
     torch.set_rng_state(ck["torch_rng"])
     gen.set_state(ck["gen"])
     rng.bit_generator.state = ck["numpy_rng"]
+
+
+def due_for_eval(cfg: RunConfig, before: int, after: int, total: int) -> bool:
+    """Whether an evaluation falls in the agent steps ``(before, after]`` (always at the end)."""
+    if cfg.eval_episodes == 0:
+        return False
+    if after >= total:
+        return True
+    return cfg.eval_every > 0 and after // cfg.eval_every > before // cfg.eval_every
+
+
+@torch.no_grad()
+def evaluate(envs, policy, state, seed: int, max_steps: int = 27_000) -> dict:
+    """Play one episode in each env of ``envs`` with a deterministic ``policy``, in the delayed setting.
+
+    Args:
+        envs: a gymnasium vector env (``minirt.make_vec_env``, same wrappers as training).
+        policy: ``policy(obs (B, ...) tensor, state, reset (B,) bool tensor) -> (actions array, state)``,
+            e.g. the pipelined actor stepped one tick with its greedy / mean action.
+        state: the policy's initial state for ``B`` envs, or a function of the first observation.
+        seed: the envs are reset with ``seed, seed + 1, ...``; they draw from no training stream.
+        max_steps: agent steps after which an episode still running is cut off (counted in
+            ``unfinished``, its return so far used).
+
+    Returns a row of :data:`EVAL_FIELDS` (without ``agent_steps``).
+    """
+    obs, _ = envs.reset(seed=[seed + i for i in range(envs.num_envs)])
+    obs = torch.as_tensor(obs)
+    if callable(state):
+        state = state(obs)
+    n = envs.num_envs
+    returns, lengths = np.zeros(n), np.zeros(n, dtype=np.int64)
+    running = np.ones(n, dtype=bool)
+    reset = torch.zeros(n, dtype=torch.bool)
+    for _ in range(max_steps):
+        actions, state = policy(obs, state, reset)
+        obs_np, reward, term, trunc, _ = envs.step(actions)
+        returns += np.where(running, reward, 0.0)
+        lengths += running
+        running &= ~np.logical_or(term, trunc)
+        if not running.any():
+            break
+        obs, reset = torch.as_tensor(obs_np), torch.as_tensor(np.logical_or(term, trunc))
+    envs.close()
+    return dict(episodes=n, return_mean=float(returns.mean()),
+                return_se=float(returns.std(ddof=1) / np.sqrt(n)) if n > 1 else float("nan"),
+                length_mean=float(lengths.mean()), unfinished=int(running.sum()))
 
 
 def episode_rows(episodes):
@@ -113,7 +166,7 @@ class RunFiles:
         """A fresh run: clear old metrics, write the provenance."""
         if self.out is None:
             return
-        for name in ("metrics.csv", "episodes.csv"):
+        for name in ("metrics.csv", "episodes.csv", "eval.csv"):
             (self.out / name).unlink(missing_ok=True)
         import gymnasium
 
@@ -124,24 +177,26 @@ class RunFiles:
                          "numpy": np.__version__, "gymnasium": gymnasium.__version__}})
 
     def load(self) -> dict:
-        """The checkpoint to resume from; metrics written after it are dropped (they run again)."""
+        """The checkpoint to resume from; metrics and evaluations written after it are dropped
+        (they run again)."""
         if self.checkpoint is None or not self.checkpoint.exists():
             raise ValueError(f"--resume given but there is no checkpoint in {self.out}")
         ck = torch.load(self.checkpoint, weights_only=False)
         if ck["config"] != self.config:
             raise ValueError("the checkpoint was made with a different config; resume with the same flags")
         for name, fields, rows in (("metrics.csv", self.metric_fields, ck["rows"]),
-                                   ("episodes.csv", EPISODE_FIELDS, episode_rows(ck["episodes"]))):
+                                   ("episodes.csv", EPISODE_FIELDS, episode_rows(ck["episodes"])),
+                                   ("eval.csv", EVAL_FIELDS, ck.get("evals", []))):
             (self.out / name).unlink(missing_ok=True)
             append_csv(self.out / name, fields, rows)
         return ck
 
-    def save(self, rows, episodes, **state) -> None:
+    def save(self, rows, episodes, evals, **state) -> None:
         """Write a checkpoint atomically."""
         if self.checkpoint is None:
             return
         tmp = self.checkpoint.with_suffix(".pt.tmp")
-        torch.save(dict(config=self.config, rows=rows, episodes=episodes, **state), tmp)
+        torch.save(dict(config=self.config, rows=rows, episodes=episodes, evals=evals, **state), tmp)
         tmp.replace(self.checkpoint)
 
     def log(self, row, new_episodes) -> None:
@@ -150,6 +205,11 @@ class RunFiles:
             return
         append_csv(self.out / "metrics.csv", self.metric_fields, [row])
         append_csv(self.out / "episodes.csv", EPISODE_FIELDS, episode_rows(new_episodes))
+
+    def log_eval(self, row) -> None:
+        """Append one evaluation row (:data:`EVAL_FIELDS`)."""
+        if self.out is not None:
+            append_csv(self.out / "eval.csv", EVAL_FIELDS, [row])
 
     def finish(self, wall_time_s: float, steps: int, env_steps: int) -> None:
         """Mark the run finished in its provenance, with its steps and wall time."""

@@ -34,7 +34,8 @@ from torch import nn
 
 from ..envs import delta_layers_per_tick, make_env, make_vec_env, repeats_for_delta
 from ..nets import PipelinedCNN, PipelinedMLP
-from .common import RunConfig, RunFiles, check_run_config, make_rngs, restore_rng, rng_state
+from .common import (EVAL_SEED_OFFSET, RunConfig, RunFiles, check_run_config, due_for_eval, evaluate, make_rngs,
+                     restore_rng, rng_state)
 
 NETS = ("auto", "cnn", "mlp")
 
@@ -77,13 +78,13 @@ def check_config(cfg: PPOConfig):
         raise ValueError(f"num_envs ({cfg.num_envs}) must be divisible by num_minibatches ({cfg.num_minibatches})")
 
 
-def make_envs(cfg: PPOConfig, num_layers: int):
+def make_envs(cfg: PPOConfig, num_layers: int, num_envs: int | None = None, seed: int | None = None):
     """The vector env the agent acts in (sequential agents act once per N * delta steps)."""
     delta = repeats_for_delta(cfg.delta)
     if cfg.agent == "sequential":
         delta *= num_layers
-    return make_vec_env(cfg.env_id, cfg.num_envs, delta=delta, num_last_actions=cfg.last_actions,
-                        num_frames=cfg.frames, seed=cfg.seed)
+    return make_vec_env(cfg.env_id, num_envs or cfg.num_envs, delta=delta, num_last_actions=cfg.last_actions,
+                        num_frames=cfg.frames, seed=cfg.seed if seed is None else seed)
 
 
 def make_net(cfg: PPOConfig, obs_space, out_dim: int, layers_per_tick: int = 1, actor: bool = True):
@@ -140,7 +141,7 @@ def train(cfg: PPOConfig, out: str | os.PathLike | None = None, resume: bool = F
     if burn_in >= cfg.num_steps:
         raise ValueError(f"burn_in ({burn_in}) must be smaller than num_steps ({cfg.num_steps})")
     optimizer = torch.optim.Adam(list(actor.parameters()) + list(critic.parameters()), lr=cfg.learning_rate,
-                                 eps=cfg.adam_eps)
+                                 eps=cfg.adam_eps, foreach=True)
     batch_steps = cfg.num_envs * cfg.num_steps
     iterations = max(1, cfg.total_steps // batch_steps)
     envs_per_mb = cfg.num_envs // cfg.num_minibatches
@@ -152,7 +153,7 @@ def train(cfg: PPOConfig, out: str | os.PathLike | None = None, resume: bool = F
     with torch.no_grad():
         actor_state = actor.initial_state(cfg.num_envs, obs=next_obs)  # instantaneous pass, as the paper
     env_steps_seen = np.asarray(info.get("env_steps", np.zeros(cfg.num_envs)), dtype=np.int64)
-    state = dict(iteration=0, agent_steps=0, episodes=[], rows=[], wall_time_s=0.0)
+    state = dict(iteration=0, agent_steps=0, episodes=[], rows=[], evals=[], wall_time_s=0.0)
     if resume:
         ck = files.load()
         actor.load_state_dict(ck["actor"])
@@ -168,8 +169,8 @@ def train(cfg: PPOConfig, out: str | os.PathLike | None = None, resume: bool = F
     def save_checkpoint():
         if files.checkpoint is None:
             return
-        files.save(state["rows"], state["episodes"], **rng_state(gen, rng), actor=actor.state_dict(), critic=critic.state_dict(),
-                   optimizer=optimizer.state_dict(), envs=pickle.dumps(envs), next_obs=next_obs,
+        files.save(state["rows"], state["episodes"], state["evals"], **rng_state(gen, rng), actor=actor.state_dict(),
+                   critic=critic.state_dict(), optimizer=optimizer.state_dict(), envs=pickle.dumps(envs), next_obs=next_obs,
                    next_reset=next_reset, actor_state=actor_state, env_steps_seen=env_steps_seen,
                    state={**state, "wall_time_s": state["wall_time_s"] + time.perf_counter() - t_start})
 
@@ -178,6 +179,20 @@ def train(cfg: PPOConfig, out: str | os.PathLike | None = None, resume: bool = F
         if cfg.agent == "instantaneous":
             return actor.instantaneous(obs_seq.flatten(0, 1)).unflatten(0, obs_seq.shape[:2]), start_state
         return actor.unroll(obs_seq, start_state, resets=resets)
+
+    def greedy(obs, actor_state, reset):
+        """The evaluation policy: the most likely action, the actor stepped one tick."""
+        logits, actor_state = act_logits(obs[None], actor_state, reset[None])
+        return logits[0].argmax(-1).numpy(), actor_state
+
+    def run_evaluation():
+        seed = cfg.seed + EVAL_SEED_OFFSET + len(state["evals"]) * cfg.eval_episodes
+        row = evaluate(make_envs(cfg, num_layers, cfg.eval_episodes, seed), greedy,
+                       lambda obs: actor.initial_state(obs.shape[0], obs=obs), seed)
+        row = {"agent_steps": state["agent_steps"], **row}
+        state["evals"].append(row)
+        files.log_eval(row)
+        return row
 
     bar = None
     if progress:
@@ -275,6 +290,10 @@ def train(cfg: PPOConfig, out: str | os.PathLike | None = None, resume: bool = F
         state["rows"].append(row)
         files.log(row, state["episodes"][state.get("episodes_written", 0):])
         state["episodes_written"] = len(state["episodes"])
+        if due_for_eval(cfg, state["agent_steps"] - T * B, state["agent_steps"], iterations * batch_steps):
+            ev = run_evaluation()
+            if bar is not None:
+                bar.write(f"eval at {ev['agent_steps']} steps: return {ev['return_mean']:.3f} +- {ev['return_se']:.3f}")
         if state["iteration"] == iterations or (cfg.checkpoint_every and state["iteration"] % cfg.checkpoint_every == 0):
             save_checkpoint()
         if bar is not None:

@@ -4,8 +4,8 @@ The actor is a minirt pipelined MLP with a tanh-Gaussian head; it acts on the de
 observations the pipeline gives it. For training, the replay buffer returns sub-trajectories
 long enough for the pipeline: the ``L = stages + 1 + history`` observations up to step t, and
 the observation after it. The actor is unrolled over them from zero activations (as the
-paper's SAC), in one batched call per layer; its output at t trains the actor, its output at
-t+1 gives the critic's target action. A sub-trajectory never crosses an episode boundary: the
+paper's SAC), computing only the ticks that reach the last output (``net.last_output``); its
+output at t trains the actor, its output at t+1 gives the critic's target action. A sub-trajectory never crosses an episode boundary: the
 activations are reset at the episode's first observation, so nothing before it reaches t.
 
 The critics are ordinary (undelayed) Q-networks on the true current observation, as the paper
@@ -27,9 +27,10 @@ import torch.nn.functional as F
 from gymnasium import spaces
 from torch import nn
 
-from ..envs import delta_layers_per_tick, make_env, repeats_for_delta
+from ..envs import delta_layers_per_tick, make_env, make_vec_env, repeats_for_delta
 from ..nets import PipelinedMLP
-from .common import RunConfig, RunFiles, check_run_config, make_rngs, restore_rng, rng_state
+from .common import (EVAL_SEED_OFFSET, RunConfig, RunFiles, check_run_config, due_for_eval, evaluate, make_rngs,
+                     restore_rng, rng_state)
 
 LOG_STD_MIN, LOG_STD_MAX = -5.0, 2.0
 
@@ -206,8 +207,8 @@ def train(cfg: SACConfig, out: str | os.PathLike | None = None, resume: bool = F
                          lstm=cfg.lstm, layers_per_tick=layers_per_tick)
     qs = nn.ModuleList([QNetwork(obs_dim, act_dim, cfg.hidden) for _ in range(2)])
     q_targets = copy.deepcopy(qs)
-    actor_opt = torch.optim.Adam(actor.parameters(), lr=cfg.policy_lr)
-    q_opt = torch.optim.Adam(qs.parameters(), lr=cfg.q_lr)
+    actor_opt = torch.optim.Adam(actor.parameters(), lr=cfg.policy_lr, foreach=True)
+    q_opt = torch.optim.Adam(qs.parameters(), lr=cfg.q_lr, foreach=True)
     log_alpha = torch.zeros(1, requires_grad=True)
     alpha_opt = torch.optim.Adam([log_alpha], lr=cfg.q_lr)
     target_entropy = -float(act_dim)
@@ -217,15 +218,16 @@ def train(cfg: SACConfig, out: str | os.PathLike | None = None, resume: bool = F
     length = 1 if cfg.agent == "instantaneous" else stages + 1 + cfg.history
     buffer = ReplayBuffer(min(cfg.buffer_size, cfg.total_steps), obs_dim, act_dim)
 
-    def actor_outputs(obs_seq, resets):
+    def actor_last(obs_seq, resets):
+        """The actor's output at the last step of replayed ``(L, B, D)`` sub-trajectories."""
         if cfg.agent == "instantaneous":
-            return actor.instantaneous(obs_seq.flatten(0, 1)).unflatten(0, obs_seq.shape[:2])
-        return actor.unroll(obs_seq, actor.initial_state(obs_seq.shape[1]), resets=resets)[0]
+            return actor.instantaneous(obs_seq[-1])
+        return actor.last_output(obs_seq, actor.initial_state(obs_seq.shape[1]), resets=resets)
 
     # ----- run state
     obs, _ = env.reset(seed=cfg.seed)
     run = dict(step=0, episode_start=0, new_episode=True, episodes=[], rows=[], episodes_written=0,
-               act_state=actor.initial_state(1), obs=obs, losses=[], wall_time_s=0.0)
+               act_state=actor.initial_state(1), obs=obs, losses=[], evals=[], wall_time_s=0.0)
     if resume:
         ck = files.load()
         for module, key in ((actor, "actor"), (qs, "qs"), (q_targets, "q_targets"), (actor_opt, "actor_opt"),
@@ -242,11 +244,29 @@ def train(cfg: SACConfig, out: str | os.PathLike | None = None, resume: bool = F
     def save_checkpoint():
         if files.checkpoint is None:
             return
-        files.save(run["rows"], run["episodes"], **rng_state(gen, rng), actor=actor.state_dict(), qs=qs.state_dict(),
+        files.save(run["rows"], run["episodes"], run["evals"], **rng_state(gen, rng), actor=actor.state_dict(), qs=qs.state_dict(),
                    q_targets=q_targets.state_dict(), actor_opt=actor_opt.state_dict(), q_opt=q_opt.state_dict(),
                    alpha_opt=alpha_opt.state_dict(), log_alpha=log_alpha.detach().clone(),
                    buffer=buffer, env=get_env_state(env),
                    run={**run, "wall_time_s": run["wall_time_s"] + time.perf_counter() - t_start})
+
+    def mean_action(obs, act_state, reset):
+        """The evaluation policy: the mean action, the actor stepped one tick (or undelayed)."""
+        obs = obs.to(torch.float32)
+        if cfg.agent == "instantaneous":
+            out = actor.instantaneous(obs)
+        else:
+            out, act_state = actor(obs, act_state, reset=reset)
+        return squash(out, scale, bias, deterministic=True)[0].numpy(), act_state
+
+    def run_evaluation():
+        seed = cfg.seed + EVAL_SEED_OFFSET + len(run["evals"]) * cfg.eval_episodes
+        envs = make_vec_env(cfg.env_id, cfg.eval_episodes, delta=repeats, num_last_actions=cfg.last_actions,
+                            num_frames=cfg.frames, seed=seed)
+        row = {"agent_steps": run["step"], **evaluate(envs, mean_action, actor.initial_state(cfg.eval_episodes), seed)}
+        run["evals"].append(row)
+        files.log_eval(row)
+        return row
 
     bar = None
     if progress:
@@ -285,7 +305,7 @@ def train(cfg: SACConfig, out: str | os.PathLike | None = None, resume: bool = F
             seq, resets, o, a, r, o2, done = buffer.sample(cfg.batch_size, length, rng)
             alpha = log_alpha.exp().detach() if cfg.autotune else torch.tensor(cfg.alpha)
             with torch.no_grad():
-                nxt = actor_outputs(seq[1:], resets[1:])[-1] if length > 1 else actor.instantaneous(o2)
+                nxt = actor_last(seq[1:], resets[1:])
                 a2, logp2 = squash(nxt, scale, bias, generator=gen)
                 q_next = torch.min(q_targets[0](o2, a2), q_targets[1](o2, a2)) - alpha * logp2
                 target = r + cfg.gamma * (1 - done) * q_next
@@ -296,7 +316,7 @@ def train(cfg: SACConfig, out: str | os.PathLike | None = None, resume: bool = F
             actor_loss = torch.tensor(float("nan"))
             if run["step"] % cfg.policy_frequency == 0:
                 for _ in range(cfg.policy_frequency):  # as CleanRL: catch up on the skipped updates
-                    now = actor_outputs(seq[:-1], resets[:-1])[-1]
+                    now = actor_last(seq[:-1], resets[:-1])
                     a_pi, logp = squash(now, scale, bias, generator=gen)
                     q_pi = torch.min(qs[0](o, a_pi), qs[1](o, a_pi))
                     actor_loss = (alpha * logp - q_pi).mean()
@@ -331,6 +351,13 @@ def train(cfg: SACConfig, out: str | os.PathLike | None = None, resume: bool = F
             run["rows"].append(row)
             files.log(row, run["episodes"][run["episodes_written"]:])
             run["episodes_written"] = len(run["episodes"])
+        if due_for_eval(cfg, run["step"] - 1, run["step"], cfg.total_steps):
+            t_eval = time.perf_counter()
+            ev = run_evaluation()
+            t_log += time.perf_counter() - t_eval  # steps/s counts training only
+            if bar is not None:
+                bar.write(f"eval at {ev['agent_steps']} steps: return {ev['return_mean']:.1f} +- {ev['return_se']:.1f}")
+        if run["step"] % cfg.log_every == 0 or run["step"] == cfg.total_steps:
             if run["step"] == cfg.total_steps or (cfg.checkpoint_every and run["step"] % cfg.checkpoint_every == 0):
                 save_checkpoint()
             if bar is not None:
