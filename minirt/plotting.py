@@ -9,7 +9,7 @@ import matplotlib as mpl
 import matplotlib.pyplot as plt
 from matplotlib.patches import FancyArrowPatch
 
-__all__ = ["STYLE", "COLORS", "SKIP_COLORS", "use_style", "style", "draw_dag"]
+__all__ = ["STYLE", "COLORS", "SKIP_COLORS", "use_style", "style", "draw_dag", "plot_curves", "LiveCurves"]
 
 STYLE = {
     "figure.dpi": 100,
@@ -113,3 +113,93 @@ def draw_dag(dag, ax=None, step=None, window=None, title=None):
                  f"{dag.mode}, N={n}, δ={dag.delta}, skip={dag.skip}: action at step {t_action} sees lag {lags[0]}")
     ax.set_title(title)
     return ax
+
+
+def plot_curves(curves, env_id: str, delta: str = "1", variants=None, ax=None, paper: bool = True):
+    """Learning curves of one env and delta: mean return over seeds with a +-1 SE band.
+
+    ``curves`` come from :func:`minirt.results.load_curves`. With ``paper=True`` the paper's
+    final result of each variant (at its own, larger scale) is marked on the right edge.
+    """
+    import numpy as np
+
+    from .paper import paper_result
+
+    rows = [r for r in curves if r["env_id"] == env_id and str(r["delta"]) == str(delta)]
+    if not rows:
+        raise ValueError(f"no curves for env_id={env_id!r}, delta={delta!r}")
+    names = list(dict.fromkeys(r["variant"] for r in rows)) if variants is None else list(variants)
+    if ax is None:
+        _, ax = plt.subplots()
+    palette = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    for k, name in enumerate(names):
+        pts = [r for r in rows if r["variant"] == name]
+        if not pts:
+            continue
+        x = np.array([r["env_steps"] for r in pts], dtype=float)
+        y = np.array([r["return_mean"] for r in pts], dtype=float)
+        se = np.nan_to_num(np.array([r["return_se"] for r in pts], dtype=float))
+        colour = palette[k % len(palette)]
+        ax.plot(x, y, color=colour, label=f"{name} ({max(r['n_seeds'] for r in pts)} seeds)")
+        ax.fill_between(x, y - se, y + se, color=colour, alpha=0.2, linewidth=0)
+        ref = paper_result(env_id, name, delta) if paper else None
+        if ref is not None:
+            ax.plot([1.0], [ref["mean"]], marker="<", color=colour, transform=ax.get_yaxis_transform(),
+                    clip_on=False, markersize=7)
+    ax.set_xlabel("environment steps")
+    ax.set_ylabel("episode return")
+    title = f"{env_id}, δ = {delta}"
+    if paper:
+        title += "   (◀ the paper's final result, at its own scale)"
+    ax.set_title(title)
+    ax.legend(fontsize=8)
+    return ax
+
+
+class LiveCurves:
+    """A learning-curve figure that redraws while training runs (in Jupyter or anywhere).
+
+    ``curves.callback("label")`` returns a function for the ``callback=`` argument of
+    :func:`minirt.rl.ppo.train` / :func:`minirt.rl.sac.train`: each metrics row adds a point
+    (``x`` against ``y``, by default agent steps against the recent training return).
+    """
+
+    def __init__(self, title: str = "", x: str = "agent_steps", y: str = "recent_return",
+                 xlabel: str = "agent steps", ylabel: str = "episode return (last episodes)", every: int = 1):
+        self.x, self.y, self.every = x, y, every
+        self.series: dict[str, tuple[list, list]] = {}
+        self.fig, self.ax = plt.subplots()
+        self.ax.set_title(title)
+        self.ax.set_xlabel(xlabel)
+        self.ax.set_ylabel(ylabel)
+        self._handle = None
+        self._calls = 0
+        plt.close(self.fig)  # shown through the display handle only, not again at the cell's end
+
+    def callback(self, label: str):
+        xs, ys = self.series.setdefault(label, ([], []))
+        (line,) = self.ax.plot([], [], label=label)
+        self.ax.legend(fontsize=8)
+
+        def add(row):
+            xs.append(row[self.x])
+            ys.append(row[self.y])
+            line.set_data(xs, ys)
+            self._calls += 1
+            if self._calls % self.every == 0:
+                self.show()
+
+        return add
+
+    def show(self):
+        """Draw the figure now (a display handle that updates in place under IPython)."""
+        self.ax.relim()
+        self.ax.autoscale_view()
+        try:
+            from IPython.display import display
+        except ImportError:  # plain Python: nothing to update
+            return
+        if self._handle is None:
+            self._handle = display(self.fig, display_id=True)
+        else:
+            self._handle.update(self.fig)

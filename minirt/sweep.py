@@ -19,8 +19,9 @@ default: all cores), or SLURM with ``--executor slurm --partition NAME``. Each r
 ``runs/<name>/<run>/`` and resumes from its checkpoint if it was cut off; finished runs are
 skipped. Runs start seed by seed (seed 0 of every variant first), so a sweep that is cut off
 leaves every variant with the same number of seeds. Then :func:`aggregate` writes ``results/<name>.csv`` (atomically): per env, variant
-and delta, the mean and standard error over seeds of the final-10% return, with the command,
-steps, seeds, minirt commit and wall time on every row.
+and delta, the mean and standard error over seeds of the final-10% return and of the last
+evaluation, with the command, steps, seeds, minirt commit and wall time on every row, and
+``results/<name>_curves.csv`` with the learning curves.
 """
 
 from __future__ import annotations
@@ -42,8 +43,11 @@ import yaml
 from .rl import ppo, sac
 
 ALGOS = {"ppo": (ppo.PPOConfig, ppo.train, ppo.check_config), "sac": (sac.SACConfig, sac.train, sac.check_config)}
-RESULT_FIELDS = ["env_id", "variant", "delta", "n_seeds", "seeds", "steps", "final_return_mean",
-                 "final_return_se", "wall_time_s", "minirt_commit", "command"]
+RESULT_FIELDS = ["env_id", "variant", "delta", "n_seeds", "seeds", "steps", "env_steps", "final_return_mean",
+                 "final_return_se", "eval_return_mean", "eval_return_se", "eval_episodes", "wall_time_s",
+                 "minirt_commit", "command"]
+CURVE_FIELDS = ["env_id", "variant", "delta", "env_steps", "n_seeds", "return_mean", "return_se"]
+CURVE_BINS = 20
 
 
 @dataclasses.dataclass
@@ -163,8 +167,50 @@ def final_return(run_dir: Path, fraction: float = 0.1) -> float:
     return float(np.mean(tail)) if tail else rows[-1][1]
 
 
+def final_eval(run_dir: Path) -> tuple[float, int]:
+    """The last evaluation of a run (mean return, episodes), or (nan, 0) if it has none."""
+    path = run_dir / "eval.csv"
+    if not path.exists():
+        return float("nan"), 0
+    with path.open() as f:
+        rows = list(csv.DictReader(f))
+    return (float(rows[-1]["return_mean"]), int(rows[-1]["episodes"])) if rows else (float("nan"), 0)
+
+
+def binned_returns(run_dir: Path, total_env_steps: float, bins: int = CURVE_BINS) -> np.ndarray:
+    """Mean return of the episodes ending in each of ``bins`` equal spans of env steps (nan if none)."""
+    with (run_dir / "episodes.csv").open() as f:
+        rows = np.array([(float(r["env_steps"]), float(r["return"])) for r in csv.DictReader(f)]).reshape(-1, 2)
+    which = np.minimum((rows[:, 0] / total_env_steps * bins).astype(int), bins - 1)
+    return np.array([rows[which == b, 1].mean() if (which == b).any() else np.nan for b in range(bins)])
+
+
+def _mean_se(values) -> tuple[float, float, int]:
+    values = np.asarray(values, dtype=float)
+    values = values[np.isfinite(values)]
+    if values.size == 0:
+        return float("nan"), float("nan"), 0
+    se = float(values.std(ddof=1) / math.sqrt(values.size)) if values.size > 1 else float("nan")
+    return float(values.mean()), se, int(values.size)
+
+
+def _write_csv(target: Path, fields, rows) -> None:
+    tmp = target.with_suffix(".csv.tmp")
+    with tmp.open("w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=fields)
+        writer.writeheader()
+        writer.writerows(rows)
+    tmp.replace(target)
+
+
 def aggregate(path, runs_dir="runs", results_dir="results") -> Path:
-    """Write ``results/<name>.csv`` from the finished runs of the sweep (atomically)."""
+    """Write ``results/<name>.csv`` and ``results/<name>_curves.csv`` from the finished runs (atomically).
+
+    The first has one row per env, variant and delta: the mean and standard error over seeds
+    of the final-10% training return and of the last evaluation (greedy / mean actions). The
+    second has the learning curves: per run, the mean return of the episodes ending in each
+    twentieth of the run's env steps, then the mean and standard error over seeds.
+    """
     spec = load_sweep(path)
     root = Path(runs_dir) / spec["name"]
     groups: dict[tuple, list] = {}
@@ -174,27 +220,33 @@ def aggregate(path, runs_dir="runs", results_dir="results") -> Path:
         if not prov_path.exists() or not json.loads(prov_path.read_text()).get("finished"):
             continue
         prov = json.loads(prov_path.read_text())
-        groups.setdefault((run.env_id, run.variant, run.delta), []).append((run, final_return(run_dir), prov))
+        groups.setdefault((run.env_id, run.variant, run.delta), []).append((run, run_dir, prov))
     out_dir = Path(results_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     command = " ".join(["python -m minirt sweep", str(path)])
-    rows = []
+    rows, curves = [], []
     for (env_id, variant, delta), items in groups.items():
-        vals = np.array([v for _, v, _ in items])
-        se = float(vals.std(ddof=1) / math.sqrt(len(vals))) if len(vals) > 1 else float("nan")
-        rows.append(dict(env_id=env_id, variant=variant, delta=delta, n_seeds=len(vals),
-                         seeds=" ".join(str(r.seed) for r, _, _ in items),
-                         steps=items[0][2].get("steps"), final_return_mean=float(vals.mean()), final_return_se=se,
+        final_mean, final_se, n = _mean_se([final_return(d) for _, d, _ in items])
+        evals = [final_eval(d) for _, d, _ in items]
+        eval_mean, eval_se, _ = _mean_se([e for e, _ in evals])
+        env_steps = max(int(p.get("env_steps") or 0) for _, _, p in items)
+        rows.append(dict(env_id=env_id, variant=variant, delta=delta, n_seeds=len(items),
+                         seeds=" ".join(str(r.seed) for r, _, _ in items), steps=items[0][2].get("steps"),
+                         env_steps=env_steps, final_return_mean=final_mean, final_return_se=final_se,
+                         eval_return_mean=eval_mean, eval_return_se=eval_se,
+                         eval_episodes=" ".join(str(k) for _, k in evals),
                          wall_time_s=round(sum(p.get("wall_time_s", 0.0) for _, _, p in items), 1),
                          minirt_commit=" ".join(sorted({p.get("minirt_commit", "?")[:12] for _, _, p in items})),
                          command=command))
+        per_run = np.array([binned_returns(d, env_steps) for _, d, _ in items])  # (seeds, bins)
+        for b in range(CURVE_BINS):
+            mean, se, k = _mean_se(per_run[:, b])
+            curves.append(dict(env_id=env_id, variant=variant, delta=delta,
+                               env_steps=int(round((b + 1) * env_steps / CURVE_BINS)), n_seeds=k,
+                               return_mean=mean, return_se=se))
     target = out_dir / f"{spec['name']}.csv"
-    tmp = target.with_suffix(".csv.tmp")
-    with tmp.open("w", newline="") as f:
-        writer = csv.DictWriter(f, fieldnames=RESULT_FIELDS)
-        writer.writeheader()
-        writer.writerows(rows)
-    tmp.replace(target)
+    _write_csv(out_dir / f"{spec['name']}_curves.csv", CURVE_FIELDS, curves)
+    _write_csv(target, RESULT_FIELDS, rows)
     return target
 
 

@@ -9,7 +9,7 @@ SPEC = """
 name: tiny
 algo: ppo
 base: {total_steps: 64, num_envs: 4, num_steps: 8, num_minibatches: 2, update_epochs: 1,
-       channels: [4, 8, 8], hidden: 16}
+       channels: [4, 8, 8], hidden: 16, eval_episodes: 2}
 grid:
   env_id: [MinAtar/Breakout-v0]
   variant:
@@ -29,6 +29,10 @@ def test_sweep_on_the_local_executor(tmp_path):
     assert row["variant"] == "PPO" and row["n_seeds"] == "2" and row["seeds"] == "0 1" and row["steps"] == "64"
     assert row["minirt_commit"] and row["command"].startswith("python -m minirt sweep")
     assert float(row["wall_time_s"]) > 0
+    assert row["eval_episodes"] == "2 2" and float(row["eval_return_mean"]) >= 0
+    curves = list(csv.DictReader((tmp_path / "results" / "tiny_curves.csv").open()))
+    assert len(curves) == sweep.CURVE_BINS and int(curves[-1]["env_steps"]) == int(row["env_steps"]) > 0
+    assert all(int(c["n_seeds"]) <= 2 for c in curves)
     # every run has its provenance, and a second sweep skips finished runs
     for run in sweep.expand(sweep.load_sweep(path)):
         assert json.loads((tmp_path / "runs" / "tiny" / run.name / "provenance.json").read_text())["finished"]
@@ -50,3 +54,11 @@ def test_bad_sweep_files(tmp_path, text, word):
     path.write_text(text)
     with pytest.raises(ValueError, match=word):
         sweep.expand(sweep.load_sweep(path))
+
+
+def test_binned_returns_and_mean_se(tmp_path):
+    (tmp_path / "episodes.csv").write_text("env_steps,return,length\n5,1.0,5\n9,3.0,4\n95,10.0,8\n100,20.0,5\n")
+    curve = sweep.binned_returns(tmp_path, total_env_steps=100, bins=10)
+    assert curve[0] == 2.0 and curve[9] == 15.0 and all(curve[1:9] != curve[1:9])  # nan in between
+    mean, se, n = sweep._mean_se([1.0, 3.0, float("nan")])
+    assert (mean, n) == (2.0, 2) and abs(se - 1.0) < 1e-12

@@ -110,13 +110,14 @@ METRIC_FIELDS = ["iteration", "agent_steps", "env_steps", "episodes", "recent_re
 
 
 def train(cfg: PPOConfig, out: str | os.PathLike | None = None, resume: bool = False, progress: bool = True,
-          stop_after: int | None = None):
+          stop_after: int | None = None, callback=None):
     """Train; write ``metrics.csv``, ``episodes.csv``, ``provenance.json`` and checkpoints to ``out``.
 
     With ``resume=True`` the run continues from ``out/checkpoint.pt``; on CPU with the same
     seed it ends with the same metrics as an uninterrupted run (steps/s aside).
     ``stop_after`` stops after that many iterations without a final checkpoint, as an
-    interruption would. Returns the list of metric rows (dicts).
+    interruption would. ``callback(row)``, if given, is called with every metrics row as it is
+    written (e.g. to draw a live learning curve). Returns the list of metric rows (dicts).
     """
     check_config(cfg)
     files = RunFiles(out, cfg, "ppo", METRIC_FIELDS)
@@ -288,6 +289,8 @@ def train(cfg: PPOConfig, out: str | os.PathLike | None = None, resume: bool = F
                    learning_rate=optimizer.param_groups[0]["lr"],
                    steps_per_sec=T * B / (time.perf_counter() - it_start))
         state["rows"].append(row)
+        if callback is not None:
+            callback(row)
         files.log(row, state["episodes"][state.get("episodes_written", 0):])
         state["episodes_written"] = len(state["episodes"])
         if due_for_eval(cfg, state["agent_steps"] - T * B, state["agent_steps"], iterations * batch_steps):

@@ -180,12 +180,13 @@ METRIC_FIELDS = ["agent_steps", "env_steps", "episodes", "recent_return", "q_los
 
 
 def train(cfg: SACConfig, out: str | os.PathLike | None = None, resume: bool = False, progress: bool = True,
-          stop_after: int | None = None):
+          stop_after: int | None = None, callback=None):
     """Train; write ``metrics.csv``, ``episodes.csv``, ``provenance.json`` and checkpoints to ``out``.
 
     ``resume=True`` continues from ``out/checkpoint.pt`` and ends with the same metrics as an
     uninterrupted run on CPU (steps/s aside). ``stop_after`` stops after that many agent steps
-    without a final checkpoint, as an interruption would. Returns the metric rows.
+    without a final checkpoint, as an interruption would. ``callback(row)``, if given, is called
+    with every metrics row as it is written. Returns the metric rows.
     """
     check_config(cfg)
     files = RunFiles(out, cfg, "sac", METRIC_FIELDS)
@@ -350,6 +351,8 @@ def train(cfg: SACConfig, out: str | os.PathLike | None = None, resume: bool = F
             run["losses"] = []
             run["rows"].append(row)
             files.log(row, run["episodes"][run["episodes_written"]:])
+            if callback is not None:
+                callback(row)
             run["episodes_written"] = len(run["episodes"])
         if due_for_eval(cfg, run["step"] - 1, run["step"], cfg.total_steps):
             t_eval = time.perf_counter()
