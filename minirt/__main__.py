@@ -55,6 +55,7 @@ def main(argv=None) -> int:
     train.add_argument("--out", default=None, help="folder for metrics.csv, episodes.csv, provenance.json, checkpoint.pt")
     train.add_argument("--resume", action="store_true", help="continue the run in --out from its checkpoint")
     train.add_argument("--no-progress", dest="progress", action="store_false", help="no progress bar")
+    train.add_argument("--tensorboard", action="store_true", help="also log to OUT/tensorboard (needs tensorboard)")
     _add_config_flags(train, module.PPOConfig if module is ppo else module.SACConfig)
     sweep = sub.add_parser("sweep", help="run a grid of trainings through submitit and aggregate them",
                            description="Run every run of a sweep file (see minirt.sweep), then write results/<name>.csv.")
@@ -110,7 +111,7 @@ def main(argv=None) -> int:
     cfg = config_cls(**values)
     try:
         module.check_config(cfg)
-        module.train(cfg, out=args.out, resume=args.resume, progress=args.progress)
+        module.train(cfg, out=args.out, resume=args.resume, progress=args.progress, tensorboard=args.tensorboard)
     except ValueError as err:
         parser.exit(2, f"error: {err}\n")
     return 0

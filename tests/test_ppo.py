@@ -129,3 +129,16 @@ def test_cli_help_and_errors(capsys):
     with pytest.raises(SystemExit) as exit_info:
         main(["train", "--env", "MinAtar/Breakout-v0", "--skip", "bogus", "--no-progress"])
     assert exit_info.value.code == 2 and "skip must be one of" in capsys.readouterr().err
+
+
+def test_tensorboard_logging(tmp_path):
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    ppo.train(cfg(eval_episodes=2), out=tmp_path, progress=False, tensorboard=True)
+    acc = EventAccumulator(str(tmp_path / "tensorboard"))
+    acc.Reload()
+    tags = acc.Tags()["scalars"]
+    assert {"train/recent_return", "train/policy_loss", "eval/return_mean"} <= set(tags)
+    assert [e.step for e in acc.Scalars("train/policy_loss")] == [32, 64]
+    with pytest.raises(ValueError, match="output folder"):
+        ppo.train(cfg(), progress=False, tensorboard=True)

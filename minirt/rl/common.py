@@ -1,6 +1,7 @@
 """What PPO and SAC share: the run settings every agent has, and a run's files.
 
-A run folder holds ``metrics.csv``, ``episodes.csv`` and ``eval.csv`` (appended as training goes),
+A run folder holds ``metrics.csv``, ``episodes.csv`` and ``eval.csv`` (appended as training goes;
+with ``tensorboard=True`` also TensorBoard event files in ``tensorboard/``),
 ``provenance.json`` (command, config, seed, minirt commit, versions; steps and wall time
 when finished) and ``checkpoint.pt`` (everything needed to resume exactly).
 """
@@ -151,12 +152,21 @@ def write_json(path: Path, data) -> None:
 class RunFiles:
     """The files of one run in ``out`` (or nothing at all when ``out`` is None)."""
 
-    def __init__(self, out, cfg, algo: str, metric_fields):
+    def __init__(self, out, cfg, algo: str, metric_fields, tensorboard: bool = False):
         self.out = Path(out) if out is not None else None
         self.cfg, self.algo, self.metric_fields = cfg, algo, metric_fields
         self.config = dataclasses.asdict(cfg)
+        self.writer = None
         if self.out is not None:
             self.out.mkdir(parents=True, exist_ok=True)
+        if tensorboard:
+            if self.out is None:
+                raise ValueError("tensorboard=True needs an output folder (out / --out)")
+            try:
+                from torch.utils.tensorboard import SummaryWriter
+            except ImportError as err:
+                raise ValueError("tensorboard=True needs the tensorboard package: pip install tensorboard") from err
+            self.writer = SummaryWriter(log_dir=str(self.out / "tensorboard"))
 
     @property
     def checkpoint(self) -> Path | None:
@@ -205,11 +215,22 @@ class RunFiles:
             return
         append_csv(self.out / "metrics.csv", self.metric_fields, [row])
         append_csv(self.out / "episodes.csv", EPISODE_FIELDS, episode_rows(new_episodes))
+        if self.writer is not None:
+            step = int(row["agent_steps"])
+            for key, value in row.items():
+                if key != "agent_steps" and isinstance(value, (int, float)) and value == value:
+                    self.writer.add_scalar(f"train/{key}", value, step)
+            for env_steps, ret, _ in new_episodes:
+                self.writer.add_scalar("episode/return", ret, int(env_steps))
+            self.writer.flush()
 
     def log_eval(self, row) -> None:
         """Append one evaluation row (:data:`EVAL_FIELDS`)."""
         if self.out is not None:
             append_csv(self.out / "eval.csv", EVAL_FIELDS, [row])
+        if self.writer is not None:
+            self.writer.add_scalar("eval/return_mean", row["return_mean"], int(row["agent_steps"]))
+            self.writer.flush()
 
     def finish(self, wall_time_s: float, steps: int, env_steps: int) -> None:
         """Mark the run finished in its provenance, with its steps and wall time."""
@@ -220,3 +241,7 @@ class RunFiles:
         prov["wall_time_s"] = prov.get("wall_time_s", 0.0) + wall_time_s
         prov.update(steps=steps, env_steps=env_steps, finished=True)
         write_json(path, prov)
+
+    def close(self) -> None:
+        if self.writer is not None:
+            self.writer.close()

@@ -110,17 +110,18 @@ METRIC_FIELDS = ["iteration", "agent_steps", "env_steps", "episodes", "recent_re
 
 
 def train(cfg: PPOConfig, out: str | os.PathLike | None = None, resume: bool = False, progress: bool = True,
-          stop_after: int | None = None, callback=None):
+          stop_after: int | None = None, callback=None, tensorboard: bool = False):
     """Train; write ``metrics.csv``, ``episodes.csv``, ``provenance.json`` and checkpoints to ``out``.
 
     With ``resume=True`` the run continues from ``out/checkpoint.pt``; on CPU with the same
     seed it ends with the same metrics as an uninterrupted run (steps/s aside).
     ``stop_after`` stops after that many iterations without a final checkpoint, as an
     interruption would. ``callback(row)``, if given, is called with every metrics row as it is
-    written (e.g. to draw a live learning curve). Returns the list of metric rows (dicts).
+    written (e.g. to draw a live learning curve); ``tensorboard=True`` also logs to
+    ``out/tensorboard/``. Returns the list of metric rows (dicts).
     """
     check_config(cfg)
-    files = RunFiles(out, cfg, "ppo", METRIC_FIELDS)
+    files = RunFiles(out, cfg, "ppo", METRIC_FIELDS, tensorboard=tensorboard)
     gen, rng = make_rngs(cfg.seed)  # gen: action sampling; rng: minibatches / replay
 
     # ----- environments and networks
@@ -308,4 +309,5 @@ def train(cfg: PPOConfig, out: str | os.PathLike | None = None, resume: bool = F
         files.finish(state["wall_time_s"] + time.perf_counter() - t_start, state["agent_steps"],
                      int(env_steps_seen.sum()))
     envs.close()
+    files.close()
     return state["rows"]

@@ -180,16 +180,17 @@ METRIC_FIELDS = ["agent_steps", "env_steps", "episodes", "recent_return", "q_los
 
 
 def train(cfg: SACConfig, out: str | os.PathLike | None = None, resume: bool = False, progress: bool = True,
-          stop_after: int | None = None, callback=None):
+          stop_after: int | None = None, callback=None, tensorboard: bool = False):
     """Train; write ``metrics.csv``, ``episodes.csv``, ``provenance.json`` and checkpoints to ``out``.
 
     ``resume=True`` continues from ``out/checkpoint.pt`` and ends with the same metrics as an
     uninterrupted run on CPU (steps/s aside). ``stop_after`` stops after that many agent steps
     without a final checkpoint, as an interruption would. ``callback(row)``, if given, is called
-    with every metrics row as it is written. Returns the metric rows.
+    with every metrics row as it is written; ``tensorboard=True`` also logs to ``out/tensorboard/``.
+    Returns the metric rows.
     """
     check_config(cfg)
-    files = RunFiles(out, cfg, "sac", METRIC_FIELDS)
+    files = RunFiles(out, cfg, "sac", METRIC_FIELDS, tensorboard=tensorboard)
     gen, rng = make_rngs(cfg.seed)  # gen: action sampling; rng: minibatches / replay
 
     # ----- environment and networks
@@ -372,4 +373,5 @@ def train(cfg: SACConfig, out: str | os.PathLike | None = None, resume: bool = F
     if run["step"] == cfg.total_steps:
         files.finish(run["wall_time_s"] + time.perf_counter() - t_start, run["step"], env_steps)
     env.close()
+    files.close()
     return run["rows"]
