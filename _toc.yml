@@ -1,14 +1,29 @@
+# Table of contents (Jupyter Book 1.x, jb-book format). Prose pages live in book/,
+# executable chapters in notebooks/.
 format: jb-book
 root: book/intro
 parts:
   - caption: Foundations
+    numbered: true
     chapters:
       - file: notebooks/01_pipelining
       - file: notebooks/02_delay_regret
       - file: notebooks/03_markov_augmentation
-  - caption: Experiments
+  - caption: Architectures and experiments
+    numbered: true
     chapters:
-      - file: notebooks/04_experiments
+      - file: notebooks/04_architectures
+      - file: notebooks/05_experiments
   - caption: Hardware
+    numbered: true
     chapters:
-      - file: notebooks/05_speedup
+      - file: notebooks/06_speedup
+  - caption: For readers and teachers
+    chapters:
+      - file: book/notation
+      - file: book/exercises
+      - file: book/course
+  - caption: Reference
+    chapters:
+      - file: book/api
+      - file: book/references

@@ -9,7 +9,7 @@ import matplotlib as mpl
 import matplotlib.pyplot as plt
 from matplotlib.patches import FancyArrowPatch
 
-__all__ = ["STYLE", "COLORS", "SKIP_COLORS", "use_style", "style", "draw_dag", "plot_curves", "LiveCurves"]
+__all__ = ["STYLE", "COLORS", "SKIP_COLORS", "use_style", "style", "draw_dag", "plot_curves", "LiveCurves", "slider_gallery"]
 
 STYLE = {
     "figure.dpi": 100,
@@ -203,3 +203,66 @@ class LiveCurves:
             self._handle = display(self.fig, display_id=True)
         else:
             self._handle.update(self.fig)
+
+
+def slider_gallery(draw, params: dict, defaults: dict | None = None, dpi: int = 72, label: str = ""):
+    """A kernel-free slider: ``draw(**values)`` precomputed for every combination of ``params``.
+
+    ``params`` maps a keyword of ``draw`` to the list of its values; ``draw`` returns a matplotlib
+    figure (closed here once saved). The result is an ``IPython.display.HTML`` object: one range
+    slider per parameter and an image switched in the browser, so a reader of the static book can
+    move the sliders without a kernel. Keep the grid small: every combination is one embedded PNG.
+    """
+    import base64
+    import hashlib
+    import io
+    import itertools
+    import json
+
+    from IPython.display import HTML
+
+    names = list(params)
+    values = {k: list(v) for k, v in params.items()}
+    for k, v in values.items():
+        if not v:
+            raise ValueError(f"params[{k!r}] must list at least one value")
+    defaults = dict(defaults or {})
+    for k in names:
+        defaults.setdefault(k, values[k][0])
+        if defaults[k] not in values[k]:
+            raise ValueError(f"defaults[{k!r}]={defaults[k]!r} is not one of params[{k!r}]={values[k]}")
+    images = {}
+    for combo in itertools.product(*(range(len(values[k])) for k in names)):
+        fig = draw(**{k: values[k][i] for k, i in zip(names, combo)})
+        buf = io.BytesIO()
+        fig.savefig(buf, format="png", dpi=dpi, bbox_inches="tight", metadata={"Software": None})
+        plt.close(fig)
+        images["-".join(map(str, combo))] = "data:image/png;base64," + base64.b64encode(buf.getvalue()).decode()
+    uid = "mg" + hashlib.sha1(json.dumps([getattr(draw, "__name__", ""), names, [list(map(str, values[k]))
+                                                                              for k in names]]).encode()).hexdigest()[:10]
+    start = [values[k].index(defaults[k]) for k in names]
+    controls = "".join(
+        f'<label style="margin-right:1.5em">{k} = <b id="{uid}-{k}-v">{values[k][s]}</b> '
+        f'<input type="range" id="{uid}-{k}" min="0" max="{len(values[k]) - 1}" step="1" value="{s}" '
+        f'style="vertical-align:middle"></label>'
+        for k, s in zip(names, start))
+    html = f"""<div id="{uid}" class="minirt-slider-gallery">
+<div style="font-size:0.9em">{label or "Move the sliders (works without a kernel):"}</div>
+<div>{controls}</div>
+<img id="{uid}-img" src="{images['-'.join(map(str, start))]}" alt="figure for the selected values" style="max-width:100%">
+<script>
+(function() {{
+  const images = {json.dumps(images)};
+  const names = {json.dumps(names)};
+  const labels = {json.dumps({k: [str(v) for v in values[k]] for k in names})};
+  function update() {{
+    const key = names.map(n => document.getElementById("{uid}-" + n).value).join("-");
+    names.forEach(n => {{ document.getElementById("{uid}-" + n + "-v").textContent =
+      labels[n][document.getElementById("{uid}-" + n).value]; }});
+    document.getElementById("{uid}-img").src = images[key];
+  }}
+  names.forEach(n => document.getElementById("{uid}-" + n).addEventListener("input", update));
+}})();
+</script>
+</div>"""
+    return HTML(html)
