@@ -1,12 +1,15 @@
 # Two commands do everything on a fresh machine with Python 3.11:
 #   make book   set up .venv, build the HTML book into _build/html
-#   make test   set up .venv, run the unit tests and nbval over every notebook
+#   make test   set up .venv, run the unit tests, nbval over every notebook, and the browser
+#               check of the built book (headless Chromium)
+# Also: make book-student (the edition without solutions, in _build/student/_build/html),
+#       make notebooks (re-execute every chapter in quick mode), make assets (the book's JS).
 PYTHON ?= python3
 VENV   ?= .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.minirt-installed
 
-.PHONY: book test unit nbval notebooks venv clean
+.PHONY: book book-student check-book assets test unit nbval notebooks venv clean
 
 venv: $(STAMP)
 
@@ -16,10 +19,26 @@ $(STAMP): requirements.txt pyproject.toml
 	$(BIN)/python -m pip install --quiet --disable-pip-version-check --no-deps --no-build-isolation -e .
 	touch $(STAMP)
 
-book: $(STAMP)
+# MathJax, RequireJS and the widget manager, served from _static (pinned npm tarballs)
+assets: $(STAMP)
+	$(BIN)/python scripts/fetch_assets.py
+
+book: assets
 	$(BIN)/jupyter-book build . --path-output . -W -n --keep-going
 
-test: unit nbval
+# The same book without the exercise solutions (sphinx-exercise's hide_solutions)
+book-student: assets
+	mkdir -p _build/student
+	$(BIN)/python -c "import yaml; c = yaml.safe_load(open('_config.yml')); \
+	c['title'] += ' (student edition)'; c['sphinx']['config']['hide_solutions'] = True; \
+	yaml.safe_dump(c, open('_build/student/_config.yml', 'w'), allow_unicode=True, sort_keys=False)"
+	$(BIN)/jupyter-book build . --config _build/student/_config.yml --path-output _build/student -W -n --keep-going
+
+# Open every page of the built book in headless Chromium; screenshots in _build/screenshots
+check-book: book
+	$(BIN)/python scripts/check_book.py _build/html --screenshots _build/screenshots
+
+test: unit nbval check-book
 
 unit: $(STAMP)
 	$(BIN)/python -m pytest -q tests

@@ -5,7 +5,7 @@ copyright: "2026"
 logo: ""
 only_build_toc_files: true
 exclude_patterns: [".venv/*", "_build/*", ".pytest_cache/*", "**/.ipynb_checkpoints/*", "README.md", "tests/*",
-                   "scripts/*", "results/*", ".ci/*", "_static/*", "runs/*", "configs/*"]
+                   "scripts/*", "results/*", ".ci/*", "_assets/*", "book/_ext/*", "runs/*", "configs/*"]
 
 execute:
   execute_notebooks: 'off'   # the book shows the stored outputs; `make notebooks` refreshes them
@@ -30,6 +30,8 @@ html:
   home_page_in_navbar: true
 
 sphinx:
+  local_extensions:
+    minirt_book: book/_ext
   extra_extensions:
     - sphinx.ext.autodoc
     - sphinx.ext.autosummary
@@ -42,16 +44,23 @@ sphinx:
     suppress_warnings: ["mystnb.unknown_mime_type"]
     # JavaScript from the book's own _static (scripts/fetch_assets.py), never from a CDN,
     # so the book works offline.
-    html_static_path: ["_static"]
+    html_static_path: ["_assets"]   # not _static: Jupyter Book would add every .js in it to every page
     mathjax_path: vendor/mathjax/es5/tex-chtml.js
     nb_ipywidgets_js:
+      minirt-mathjax-hub-shim.js: {}
       vendor/requirejs/require.js: {}
+      minirt-require-config.js: {}
       vendor/html-manager/dist/embed-amd.js: {}
     # The API reference: signatures without type hints (the docstrings give shapes and types),
     # members in source order.
     autodoc_typehints: none
     autodoc_member_order: bysource
-    autodoc_default_options: {members: true, show-inheritance: false}
+    autodoc_default_options: {members: true}
+    autodoc_inherit_docstrings: false
+    # base classes from other libraries, named in signatures and bases but not documented here
+    nitpick_ignore_regex:
+      - [py:class, "(gymnasium|torch|numpy|np|nn)\\..*"]
+      - [py:class, "(Module|Tensor|Generator)"]
     napoleon_google_docstring: true
     napoleon_numpy_docstring: false
     bibtex_reference_style: author_year

@@ -4,18 +4,15 @@ format: jb-book
 root: book/intro
 parts:
   - caption: Foundations
-    numbered: true
     chapters:
       - file: notebooks/01_pipelining
       - file: notebooks/02_delay_regret
       - file: notebooks/03_markov_augmentation
   - caption: Architectures and experiments
-    numbered: true
     chapters:
       - file: notebooks/04_architectures
       - file: notebooks/05_experiments
   - caption: Hardware
-    numbered: true
     chapters:
       - file: notebooks/06_speedup
   - caption: For readers and teachers

@@ -1,4 +1,4 @@
-"""Put the book's JavaScript in ``_static/vendor/`` so that the rendered book works offline.
+"""Put the book's JavaScript in ``_assets/vendor/`` (served as ``_static/vendor/``) so the book works offline.
 
     python scripts/fetch_assets.py
 
@@ -20,7 +20,7 @@ import urllib.request
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-VENDOR = ROOT / "_static" / "vendor"
+VENDOR = ROOT / "_assets" / "vendor"  # copied to _static/vendor by Sphinx (html_static_path)
 
 PACKAGES = {
     # name: (version, integrity, files to keep (prefixes inside the package), target folder)

@@ -24,6 +24,7 @@ from ..provenance import command_line, git_commit
 
 AGENTS = ("pipelined", "instantaneous", "sequential")
 EPISODE_FIELDS = ["env_steps", "return", "length"]
+#: The columns of ``eval.csv``: one row per evaluation.
 EVAL_FIELDS = ["agent_steps", "episodes", "return_mean", "return_se", "length_mean", "unfinished"]
 EVAL_SEED_OFFSET = 1_000_003  # evaluation envs never share a seed with the training envs
 
@@ -103,7 +104,7 @@ def evaluate(envs, policy, state, seed: int, max_steps: int = 27_000) -> dict:
         max_steps: agent steps after which an episode still running is cut off (counted in
             ``unfinished``, its return so far used).
 
-    Returns a row of :data:`EVAL_FIELDS` (without ``agent_steps``).
+    Returns a row of :data:`minirt.rl.common.EVAL_FIELDS` (without ``agent_steps``).
     """
     obs, _ = envs.reset(seed=[seed + i for i in range(envs.num_envs)])
     obs = torch.as_tensor(obs)
@@ -225,7 +226,7 @@ class RunFiles:
             self.writer.flush()
 
     def log_eval(self, row) -> None:
-        """Append one evaluation row (:data:`EVAL_FIELDS`)."""
+        """Append one evaluation row (:data:`minirt.rl.common.EVAL_FIELDS`)."""
         if self.out is not None:
             append_csv(self.out / "eval.csv", EVAL_FIELDS, [row])
         if self.writer is not None:

@@ -42,7 +42,7 @@ NETS = ("auto", "cnn", "mlp")
 
 @dataclass
 class PPOConfig(RunConfig):
-    """Every setting of a run (the shared ones in :class:`RunConfig`); one flag per field."""
+    """Every setting of a run (the shared ones in :class:`minirt.rl.common.RunConfig`); one flag per field."""
     env_id: str = field(default="MinAtar/Breakout-v0", metadata={"help": "environment id (see minirt.make_env)"})
     total_steps: int = field(default=2_000_000, metadata={"help": "agent steps summed over all envs"})
     net: str = field(default="auto", metadata={"help": f"{NETS}: CNN for images, MLP for vectors"})

@@ -37,7 +37,7 @@ LOG_STD_MIN, LOG_STD_MAX = -5.0, 2.0
 
 @dataclass
 class SACConfig(RunConfig):
-    """Every setting of a run (the shared ones in :class:`RunConfig`); one flag per field."""
+    """Every setting of a run (the shared ones in :class:`minirt.rl.common.RunConfig`); one flag per field."""
     env_id: str = field(default="Hopper-v4", metadata={"help": "environment id with a Box action space"})
     total_steps: int = field(default=1_000_000, metadata={"help": "agent steps"})
     num_layers: int = field(default=3, metadata={"help": "actor layers"})

@@ -1,0 +1,231 @@
+"""Open every page of the built book in headless Chromium and fail on what a reader would see broken.
+
+    python scripts/check_book.py _build/html [--screenshots _build/screenshots]
+
+The book is served from localhost; every other host is unreachable for the browser (so a page
+that needs a CDN fails here, as it would offline). For each page the check fails on: a page that
+does not load (HTTP error), a resource that fails to load (image, script, font...), a broken
+image, a JavaScript exception, an error output of a notebook cell, maths that MathJax did not
+typeset, a chapter (``notebooks/*``) without figures, and a kernel-free slider that does not
+switch its figure. A screenshot of every page is saved for review.
+
+Chromium comes from the Debian package (``apt-get install -y chromium``); the DevTools protocol
+is spoken over a websocket (the ``websockets`` package).
+"""
+from __future__ import annotations
+
+import argparse
+import base64
+import functools
+import http.server
+import json
+import os
+import shutil
+import socket
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+import urllib.request
+from pathlib import Path
+
+from websockets.sync.client import connect
+
+CHROMIUM_FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
+                  "--disable-component-update", "--disable-sync", "--no-first-run", "--hide-scrollbars",
+                  "--host-resolver-rules=MAP * ~NOTFOUND, EXCLUDE 127.0.0.1"]
+
+PAGE_CHECKS = r"""
+(() => {
+  const broken = [...document.images].filter(i => !(i.complete && i.naturalWidth > 0)).map(i => i.src.slice(0, 100));
+  const errors = document.querySelectorAll('.cell_output .output.traceback, .cell_output .output.error').length;
+  const figures = document.querySelectorAll('.cell_output img').length;
+  const math = document.querySelectorAll('.math, span.math, div.math').length;
+  const typeset = document.querySelectorAll('mjx-container').length;
+  const rawMath = [...document.querySelectorAll('.math')].filter(e => !e.querySelector('mjx-container')).length;
+  const galleries = document.querySelectorAll('.minirt-slider-gallery').length;
+  const widgets = document.querySelectorAll('.jupyter-widgets, .widget-interact').length;
+  const title = document.title;
+  return JSON.stringify({broken, errors, figures, math, typeset, rawMath, galleries, widgets, title});
+})()
+"""
+
+GALLERY_CHECK = r"""
+(() => {
+  const results = [];
+  for (const g of document.querySelectorAll('.minirt-slider-gallery')) {
+    const img = g.querySelector('img');
+    const input = g.querySelector('input[type=range]');
+    const before = img.src;
+    input.value = String((Number(input.value) + 1) % (Number(input.max) + 1));
+    input.dispatchEvent(new Event('input'));
+    results.push(img.src !== before && img.src.startsWith('data:image/png'));
+  }
+  return JSON.stringify(results);
+})()
+"""
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+class QuietHandler(http.server.SimpleHTTPRequestHandler):
+    def log_message(self, *args):
+        pass
+
+
+def serve(root: Path) -> tuple[http.server.ThreadingHTTPServer, int]:
+    port = free_port()
+    handler = functools.partial(QuietHandler, directory=str(root))
+    server = http.server.ThreadingHTTPServer(("127.0.0.1", port), handler)
+    threading.Thread(target=server.serve_forever, daemon=True).start()
+    return server, port
+
+
+class Page:
+    """One browser tab, driven over the DevTools protocol."""
+
+    def __init__(self, ws_url: str):
+        self.ws = connect(ws_url, max_size=2 ** 28, open_timeout=30)
+        self.next_id = 0
+        self.events: list[dict] = []
+        for method in ("Page.enable", "Runtime.enable", "Network.enable", "Log.enable"):
+            self.call(method)
+        self.call("Emulation.setDeviceMetricsOverride", width=1280, height=900, deviceScaleFactor=1, mobile=False)
+
+    def call(self, method: str, timeout: float = 60, **params):
+        self.next_id += 1
+        my_id = self.next_id
+        self.ws.send(json.dumps({"id": my_id, "method": method, "params": params}))
+        deadline = time.time() + timeout
+        while time.time() < deadline:
+            msg = json.loads(self.ws.recv(timeout=max(0.1, deadline - time.time())))
+            if msg.get("id") == my_id:
+                if "error" in msg:
+                    raise RuntimeError(f"{method}: {msg['error']}")
+                return msg.get("result", {})
+            self.events.append(msg)
+        raise TimeoutError(method)
+
+    def wait_for(self, method: str, timeout: float = 60) -> bool:
+        deadline = time.time() + timeout
+        while time.time() < deadline:
+            if any(e.get("method") == method for e in self.events):
+                return True
+            try:
+                self.events.append(json.loads(self.ws.recv(timeout=max(0.1, deadline - time.time()))))
+            except TimeoutError:
+                return False
+        return False
+
+    def drain(self, seconds: float) -> None:
+        deadline = time.time() + seconds
+        while time.time() < deadline:
+            try:
+                self.events.append(json.loads(self.ws.recv(timeout=max(0.05, deadline - time.time()))))
+            except TimeoutError:
+                return
+
+    def evaluate(self, expression: str):
+        result = self.call("Runtime.evaluate", expression=expression, returnByValue=True)
+        return json.loads(result["result"]["value"])
+
+
+def check_page(page: Page, url: str, rel: str, shot: Path | None, settle: float) -> list[str]:
+    page.events.clear()
+    page.call("Page.navigate", url=url)
+    problems = []
+    if not page.wait_for("Page.loadEventFired", timeout=60):
+        return [f"{rel}: did not finish loading"]
+    page.drain(settle)  # MathJax and the widget manager run after the load event
+    for e in page.events:
+        m, p = e.get("method"), e.get("params", {})
+        if m == "Network.responseReceived" and p["response"]["status"] >= 400 \
+                and not p["response"]["url"].endswith("/favicon.ico"):  # asked for by the browser, not the page
+            problems.append(f"{rel}: HTTP {p['response']['status']} for {p['response']['url'][:120]}")
+        elif m == "Network.loadingFailed" and not p.get("canceled"):
+            problems.append(f"{rel}: failed to load a resource ({p.get('errorText')}, {p.get('type')})")
+        elif m == "Runtime.exceptionThrown":
+            d = p["exceptionDetails"]
+            text = d.get("exception", {}).get("description") or d.get("text")
+            problems.append(f"{rel}: JavaScript error: {str(text)[:200]} ({d.get('url', '')[-60:]})")
+    info = page.evaluate(PAGE_CHECKS)
+    if info["broken"]:
+        problems.append(f"{rel}: broken images {info['broken']}")
+    if info["errors"]:
+        problems.append(f"{rel}: {info['errors']} error output(s) of notebook cells")
+    if info["math"] and (not info["typeset"] or info["rawMath"]):
+        problems.append(f"{rel}: maths not typeset ({info['rawMath']} of {info['math']} left raw)")
+    if rel.startswith("notebooks/") and info["figures"] == 0:
+        problems.append(f"{rel}: a chapter without figures")
+    if info["galleries"]:
+        switched = page.evaluate(GALLERY_CHECK)
+        if not all(switched):
+            problems.append(f"{rel}: a kernel-free slider did not switch its figure ({switched})")
+    if shot is not None:
+        metrics = page.call("Page.getLayoutMetrics")
+        height = min(int(metrics["cssContentSize"]["height"]), 16000)
+        data = page.call("Page.captureScreenshot", format="png", captureBeyondViewport=True,
+                         clip={"x": 0, "y": 0, "width": 1280, "height": height, "scale": 1})["data"]
+        shot.parent.mkdir(parents=True, exist_ok=True)
+        shot.write_bytes(base64.b64decode(data))
+    status = "ok" if not problems else "FAIL"
+    print(f"{status:4} {rel}: {info['figures']} figures, {info['typeset']} maths, {info['widgets']} widgets, "
+          f"{info['galleries']} kernel-free sliders" + (f" -> {shot}" if shot else ""), flush=True)
+    return problems
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("html", type=Path, help="the built book, e.g. _build/html")
+    parser.add_argument("--screenshots", type=Path, default=None, help="folder for one PNG per page")
+    parser.add_argument("--settle", type=float, default=2.0, help="seconds to wait after each load")
+    parser.add_argument("--chromium", default=shutil.which("chromium") or shutil.which("chromium-browser"))
+    args = parser.parse_args(argv)
+    if not (args.html / "index.html").exists():
+        parser.error(f"{args.html} has no index.html: build the book first (make book)")
+    if not args.chromium:
+        parser.error("no chromium on PATH: apt-get install -y chromium")
+    pages = sorted(p.relative_to(args.html).as_posix() for p in args.html.rglob("*.html")
+                   if not p.relative_to(args.html).parts[0].startswith("_")
+                   and p.name not in ("search.html", "genindex.html", "py-modindex.html", "index.html"))
+    server, port = serve(args.html)
+    profile = tempfile.mkdtemp(prefix="minirt-chromium-")
+    proc = subprocess.Popen([args.chromium, *CHROMIUM_FLAGS, f"--user-data-dir={profile}", "--remote-debugging-port=0",
+                             "about:blank"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    problems = []
+    try:
+        port_file = Path(profile) / "DevToolsActivePort"
+        for _ in range(300):
+            if port_file.exists() and port_file.read_text().strip():
+                break
+            time.sleep(0.1)
+        else:
+            raise SystemExit("chromium did not start")
+        debug_port = int(port_file.read_text().split()[0])
+        req = urllib.request.Request(f"http://127.0.0.1:{debug_port}/json/new?about:blank", method="PUT")
+        target = json.loads(urllib.request.urlopen(req, timeout=30).read())
+        page = Page(target["webSocketDebuggerUrl"])
+        for rel in pages:
+            shot = args.screenshots / (rel.replace("/", "__").removesuffix(".html") + ".png") if args.screenshots else None
+            problems += check_page(page, f"http://127.0.0.1:{port}/{rel}", rel, shot, args.settle)
+    finally:
+        proc.terminate()
+        try:
+            proc.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+        server.shutdown()
+        shutil.rmtree(profile, ignore_errors=True)
+    for p in problems:
+        print("  " + p, file=sys.stderr)
+    print(f"{len(pages)} pages checked, {len(problems)} problem(s)", file=sys.stderr)
+    return 1 if problems else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
