@@ -28,15 +28,16 @@ book: assets
 
 # The same book without the exercise solutions (sphinx-exercise's hide_solutions)
 book-student: assets
-	mkdir -p _build/student
 	$(BIN)/python -c "import yaml; c = yaml.safe_load(open('_config.yml')); \
 	c['title'] += ' (student edition)'; c['sphinx']['config']['hide_solutions'] = True; \
-	yaml.safe_dump(c, open('_build/student/_config.yml', 'w'), allow_unicode=True, sort_keys=False)"
-	$(BIN)/jupyter-book build . --config _build/student/_config.yml --path-output _build/student -W -n --keep-going
+	yaml.safe_dump(c, open('_config_student.yml', 'w'), allow_unicode=True, sort_keys=False)"
+	$(BIN)/jupyter-book build . --config _config_student.yml --path-output _build/student -W -n --keep-going
 
-# Open every page of the built book in headless Chromium; screenshots in _build/screenshots
-check-book: book
-	$(BIN)/python scripts/check_book.py _build/html --screenshots _build/screenshots
+# Open every page of the built book in headless Chromium; screenshots in _build/screenshots.
+# Also checks that the student edition keeps the exercises and drops the solutions.
+check-book: book book-student
+	$(BIN)/python scripts/check_book.py _build/html --screenshots _build/screenshots \
+		--student _build/student/_build/html
 
 test: unit nbval check-book
 

@@ -179,12 +179,36 @@ def check_page(page: Page, url: str, rel: str, shot: Path | None, settle: float)
     return problems
 
 
+def check_student_edition(full: Path, student: Path) -> list[str]:
+    """The student edition has every page and exercise of the full book, and no solution."""
+    problems = []
+    for page in sorted(full.rglob("*.html")):
+        rel = page.relative_to(full).as_posix()
+        text = page.read_text(errors="replace")
+        exercises = text.count('class="exercise admonition')
+        if not exercises:
+            continue
+        other = student / rel
+        if not other.exists():
+            problems.append(f"student edition: {rel} is missing")
+            continue
+        theirs = other.read_text(errors="replace")
+        if theirs.count('class="exercise admonition') != exercises:
+            problems.append(f"student edition: {rel} lost exercises")
+        if 'class="solution' in theirs:
+            problems.append(f"student edition: {rel} still shows solutions")
+    print(f"student edition: checked against {full}", flush=True)
+    return problems
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("html", type=Path, help="the built book, e.g. _build/html")
     parser.add_argument("--screenshots", type=Path, default=None, help="folder for one PNG per page")
     parser.add_argument("--settle", type=float, default=2.0, help="seconds to wait after each load")
     parser.add_argument("--chromium", default=shutil.which("chromium") or shutil.which("chromium-browser"))
+    parser.add_argument("--student", type=Path, default=None,
+                        help="also check that this build (make book-student) has the exercises but no solutions")
     args = parser.parse_args(argv)
     if not (args.html / "index.html").exists():
         parser.error(f"{args.html} has no index.html: build the book first (make book)")
@@ -221,6 +245,8 @@ def main(argv=None) -> int:
             proc.kill()
         server.shutdown()
         shutil.rmtree(profile, ignore_errors=True)
+    if args.student is not None:
+        problems += check_student_edition(args.html, args.student)
     for p in problems:
         print("  " + p, file=sys.stderr)
     print(f"{len(pages)} pages checked, {len(problems)} problem(s)", file=sys.stderr)
