@@ -8,13 +8,17 @@ import time
 from pathlib import Path
 
 import nbformat
+from jupyter_client.manager import KernelManager
 from nbclient import NotebookClient
 
 
 def run(path: Path) -> float:
     nb = nbformat.read(path, as_version=4)
     start = time.perf_counter()
-    NotebookClient(nb, timeout=int(os.environ.get("MINIRT_CELL_TIMEOUT", "600")), kernel_name="python3", store_widget_state=True,
+    # IPC sockets instead of TCP ports: no port races with other processes on the machine
+    # (an absolute socket path: the kernel runs in the notebook's folder)
+    km = KernelManager(kernel_name="python3", transport="ipc", ip=f"/tmp/minirt-kernel-{os.getpid()}")
+    NotebookClient(nb, km=km, timeout=int(os.environ.get("MINIRT_CELL_TIMEOUT", "600")), store_widget_state=True,
                    resources={"metadata": {"path": str(path.parent)}}).execute()
     elapsed = time.perf_counter() - start
     tmp = path.with_suffix(".ipynb.tmp")

@@ -1,0 +1,79 @@
+import math
+from pathlib import Path
+
+import matplotlib
+import pytest
+
+matplotlib.use("Agg")
+
+from minirt import paper, plotting, results, sweep  # noqa: E402
+
+
+def row(variant, mean, se=0.01, env="MiniGrid-Empty-Random-5x5-v0", delta="1"):
+    return dict(env_id=env, variant=variant, delta=delta, n_seeds=3, steps=1000, final_return_mean=mean,
+                final_return_se=se, eval_return_mean=float("nan"), eval_return_se=float("nan"))
+
+
+def test_paper_rows_use_the_names_of_the_sweep_files():
+    names = set()
+    for path in (Path(__file__).resolve().parents[1] / "configs").glob("*.yaml"):
+        names |= {(r.env_id, r.variant) for r in sweep.expand(sweep.load_sweep(path))}
+    rows = paper.paper_results()
+    assert len(rows) >= 30
+    for r in rows:
+        assert r["source"].startswith("table:") and r["se"] >= 0 and r["scale"]
+        assert (r["env_id"], r["variant"]) in names, r
+    assert paper.paper_result("MiniGrid-DoorKey-5x5-v0", "CNN w/ skip")["mean"] == 0.930
+    assert paper.paper_result("Hopper-v4", "SAC", "2")["source"] == "table:mujoco-sticky"
+    assert paper.paper_result("Hopper-v4", "no such variant") is None
+
+
+def test_with_paper_and_ordering_disagreements():
+    rows = results.with_paper([row("PPO", 0.9), row("CNN", 0.7), row("CNN w/ skip", 0.6), row("mine", 0.99)])
+    assert rows[0]["paper_mean"] == 0.963 and rows[3]["paper_mean"] is None
+    # the paper has CNN w/ skip (0.924) above CNN (0.812); here it is below
+    assert results.ordering_disagreements(rows) == [("MiniGrid-Empty-Random-5x5-v0", "1", "CNN w/ skip", "CNN")]
+    table = results.comparison_table(rows)
+    assert "0.963 ± 0.001" in table and "mine" in table and table.count("\n") == len(rows) + 1
+
+
+def test_read_eval_and_missing_results(tmp_path):
+    (tmp_path / "eval.csv").write_text("agent_steps,episodes,return_mean,return_se,length_mean,unfinished\n"
+                                       "100,4,1.5,0.5,10.0,1\n")
+    (ev,) = results.read_eval(tmp_path)
+    assert ev == dict(agent_steps=100, episodes=4, return_mean=1.5, return_se=0.5, length_mean=10.0, unfinished=1)
+    with pytest.raises(ValueError, match="no stored results"):
+        results.load_results("nothing_here", results_dir=tmp_path)
+
+
+def test_slider_gallery_is_deterministic_and_checks_its_arguments():
+    import matplotlib.pyplot as plt
+
+    def draw(a, b):
+        fig, ax = plt.subplots(figsize=(2, 1))
+        ax.plot([0, 1], [a, b])
+        return fig
+
+    one = plotting.slider_gallery(draw, {"a": [0, 1], "b": [1, 2, 3]}, defaults={"b": 2}, dpi=30).data
+    two = plotting.slider_gallery(draw, {"a": [0, 1], "b": [1, 2, 3]}, defaults={"b": 2}, dpi=30).data
+    assert one == two and one.count("data:image/png;base64,") == 6 + 1  # six images, one shown first
+    assert 'type="range"' in one and 'value="1"' in one                  # b starts at its default
+    with pytest.raises(ValueError, match="defaults"):
+        plotting.slider_gallery(draw, {"a": [0, 1]}, defaults={"a": 5})
+    with pytest.raises(ValueError, match="at least one"):
+        plotting.slider_gallery(draw, {"a": []})
+
+
+def test_plot_curves_and_live_curves():
+    curves = [dict(env_id="E", variant=v, delta="1", env_steps=s, n_seeds=3, return_mean=m, return_se=0.1)
+              for v in ("PPO", "CNN") for s, m in ((10, 0.1), (20, 0.5))]
+    ax = plotting.plot_curves(curves, "E", "1")
+    assert len(ax.lines) == 2 and ax.get_xlabel() == "environment steps"
+    with pytest.raises(ValueError, match="no curves"):
+        plotting.plot_curves(curves, "E", "2")
+    live = plotting.LiveCurves(title="t")
+    add = live.callback("run")
+    for k in range(3):
+        add({"agent_steps": k, "recent_return": float(k)})
+    xs, ys = live.series["run"]
+    assert xs == [0, 1, 2] and ys == [0.0, 1.0, 2.0] and not math.isnan(ys[-1])
