@@ -34,6 +34,7 @@ from websockets.sync.client import connect
 
 CHROMIUM_FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
                   "--disable-component-update", "--disable-sync", "--no-first-run", "--hide-scrollbars",
+                  "--window-size=1280,900",
                   "--host-resolver-rules=MAP * ~NOTFOUND, EXCLUDE 127.0.0.1"]
 
 PAGE_CHECKS = r"""
@@ -90,12 +91,12 @@ class Page:
     """One browser tab, driven over the DevTools protocol."""
 
     def __init__(self, ws_url: str):
-        self.ws = connect(ws_url, max_size=2 ** 28, open_timeout=30)
+        self._connection = connect(ws_url, max_size=2 ** 28, open_timeout=30)
+        self.ws = self._connection.__enter__()
         self.next_id = 0
         self.events: list[dict] = []
         for method in ("Page.enable", "Runtime.enable", "Network.enable", "Log.enable"):
             self.call(method)
-        self.call("Emulation.setDeviceMetricsOverride", width=1280, height=900, deviceScaleFactor=1, mobile=False)
 
     def call(self, method: str, timeout: float = 60, **params):
         self.next_id += 1
@@ -168,9 +169,11 @@ def check_page(page: Page, url: str, rel: str, shot: Path | None, settle: float)
             problems.append(f"{rel}: a kernel-free slider did not switch its figure ({switched})")
     if shot is not None:
         metrics = page.call("Page.getLayoutMetrics")
+        width = int(metrics["cssLayoutViewport"]["clientWidth"])
         height = min(int(metrics["cssContentSize"]["height"]), 16000)
-        data = page.call("Page.captureScreenshot", format="png", captureBeyondViewport=True,
-                         clip={"x": 0, "y": 0, "width": 1280, "height": height, "scale": 1})["data"]
+        page.call("Emulation.setDeviceMetricsOverride", width=width, height=height, deviceScaleFactor=1, mobile=False)
+        data = page.call("Page.captureScreenshot", format="png")["data"]
+        page.call("Emulation.clearDeviceMetricsOverride")
         shot.parent.mkdir(parents=True, exist_ok=True)
         shot.write_bytes(base64.b64decode(data))
     status = "ok" if not problems else "FAIL"
