@@ -10,7 +10,10 @@ The public API, as a course assignment imports it::
 
 Modules: :mod:`minirt.nets` (pipelined networks), :mod:`minirt.dag` (the delayed-layer
 DAG and its timing model), :mod:`minirt.audit` (the dependence audit), :mod:`minirt.envs`
-(delayed environments), :mod:`minirt.plotting` (the book's figure style).
+(delayed environments), :mod:`minirt.regret` (exact regrets), :mod:`minirt.rl` (SAC, PPO),
+:mod:`minirt.sweep` (grids of runs), :mod:`minirt.results` and :mod:`minirt.paper` (stored
+results beside the paper's), :mod:`minirt.speedup` (inference timing), :mod:`minirt.plotting`
+(the book's figure style).
 """
 
 __version__ = "0.1.0"

@@ -12,7 +12,8 @@ from .paper import paper_result
 RESULTS_DIR = Path(__file__).resolve().parents[1] / "results"
 """``results/`` of the repository checkout this package lives in."""
 
-_FLOATS = ("final_return_mean", "final_return_se", "eval_return_mean", "eval_return_se", "wall_time_s",
+_FLOATS = ("final_return_mean", "final_return_se", "eval_return_mean", "eval_return_se", "eval_length_mean",
+           "wall_time_s",
            "return_mean", "return_se")
 _INTS = ("n_seeds", "steps", "env_steps")
 

@@ -44,7 +44,7 @@ from .rl import ppo, sac
 
 ALGOS = {"ppo": (ppo.PPOConfig, ppo.train, ppo.check_config), "sac": (sac.SACConfig, sac.train, sac.check_config)}
 RESULT_FIELDS = ["env_id", "variant", "delta", "n_seeds", "seeds", "steps", "env_steps", "final_return_mean",
-                 "final_return_se", "eval_return_mean", "eval_return_se", "eval_episodes", "wall_time_s",
+                 "final_return_se", "eval_return_mean", "eval_return_se", "eval_episodes", "eval_length_mean", "wall_time_s",
                  "minirt_commit", "command"]
 CURVE_FIELDS = ["env_id", "variant", "delta", "env_steps", "n_seeds", "return_mean", "return_se"]
 CURVE_BINS = 20
@@ -167,14 +167,16 @@ def final_return(run_dir: Path, fraction: float = 0.1) -> float:
     return float(np.mean(tail)) if tail else rows[-1][1]
 
 
-def final_eval(run_dir: Path) -> tuple[float, int]:
-    """The last evaluation of a run (mean return, episodes), or (nan, 0) if it has none."""
+def final_eval(run_dir: Path) -> tuple[float, int, float]:
+    """The last evaluation of a run (mean return, episodes, mean episode length), or (nan, 0, nan)."""
     path = run_dir / "eval.csv"
     if not path.exists():
-        return float("nan"), 0
+        return float("nan"), 0, float("nan")
     with path.open() as f:
         rows = list(csv.DictReader(f))
-    return (float(rows[-1]["return_mean"]), int(rows[-1]["episodes"])) if rows else (float("nan"), 0)
+    if not rows:
+        return float("nan"), 0, float("nan")
+    return float(rows[-1]["return_mean"]), int(rows[-1]["episodes"]), float(rows[-1]["length_mean"])
 
 
 def binned_returns(run_dir: Path, total_env_steps: float, bins: int = CURVE_BINS) -> np.ndarray:
@@ -228,13 +230,14 @@ def aggregate(path, runs_dir="runs", results_dir="results") -> Path:
     for (env_id, variant, delta), items in groups.items():
         final_mean, final_se, n = _mean_se([final_return(d) for _, d, _ in items])
         evals = [final_eval(d) for _, d, _ in items]
-        eval_mean, eval_se, _ = _mean_se([e for e, _ in evals])
+        eval_mean, eval_se, _ = _mean_se([e for e, _, _ in evals])
         env_steps = max(int(p.get("env_steps") or 0) for _, _, p in items)
         rows.append(dict(env_id=env_id, variant=variant, delta=delta, n_seeds=len(items),
                          seeds=" ".join(str(r.seed) for r, _, _ in items), steps=items[0][2].get("steps"),
                          env_steps=env_steps, final_return_mean=final_mean, final_return_se=final_se,
                          eval_return_mean=eval_mean, eval_return_se=eval_se,
-                         eval_episodes=" ".join(str(k) for _, k in evals),
+                         eval_episodes=" ".join(str(k) for _, k, _ in evals),
+                         eval_length_mean=_mean_se([length for _, _, length in evals])[0],
                          wall_time_s=round(sum(p.get("wall_time_s", 0.0) for _, _, p in items), 1),
                          minirt_commit=" ".join(sorted({p.get("minirt_commit", "?")[:12] for _, _, p in items})),
                          command=command))
