@@ -131,9 +131,11 @@ def train(cfg: PPOConfig, out: str | os.PathLike | None = None, resume: bool = F
     if not isinstance(act_space, spaces.Discrete):
         raise ValueError(f"PPO here needs discrete actions; {cfg.env_id} has {act_space}")
     n_actions = int(act_space.n)
-    num_layers = make_net(cfg, obs_space, n_actions).num_layers
+    image = (len(obs_space.shape) == 3) if cfg.net == "auto" else cfg.net == "cnn"
+    num_layers = len(cfg.channels) + 2 if image else cfg.mlp_layers  # convs + fc + output, or the MLP's
     layers_per_tick = num_layers if cfg.agent == "sequential" else delta_layers_per_tick(cfg.delta)
     actor = make_net(cfg, obs_space, n_actions, layers_per_tick=layers_per_tick)
+    assert actor.num_layers == num_layers, (actor.num_layers, num_layers)
     critic = make_net(cfg, obs_space, 1, actor=False)
     envs = make_envs(cfg, num_layers)
     num_stages = math.ceil(actor.num_layers / actor.layers_per_tick)

@@ -5,8 +5,9 @@ observations the pipeline gives it. For training, the replay buffer returns sub-
 long enough for the pipeline: the ``L = stages + 1 + history`` observations up to step t, and
 the observation after it. The actor is unrolled over them from zero activations (as the
 paper's SAC), computing only the ticks that reach the last output (``net.last_output``); its
-output at t trains the actor, its output at t+1 gives the critic's target action. A sub-trajectory never crosses an episode boundary: the
-activations are reset at the episode's first observation, so nothing before it reaches t.
+output at t trains the actor, its output at t+1 gives the critic's target action. A
+sub-trajectory never crosses an episode boundary: the activations are reset at the episode's
+first observation, so nothing before it reaches t.
 
 The critics are ordinary (undelayed) Q-networks on the true current observation, as the paper
 trains them. Baselines: ``agent="instantaneous"`` (the paper's "SAC") and ``"sequential"``
@@ -246,8 +247,8 @@ def train(cfg: SACConfig, out: str | os.PathLike | None = None, resume: bool = F
     def save_checkpoint():
         if files.checkpoint is None:
             return
-        files.save(run["rows"], run["episodes"], run["evals"], **rng_state(gen, rng), actor=actor.state_dict(), qs=qs.state_dict(),
-                   q_targets=q_targets.state_dict(), actor_opt=actor_opt.state_dict(), q_opt=q_opt.state_dict(),
+        files.save(run["rows"], run["episodes"], run["evals"], **rng_state(gen, rng), actor=actor.state_dict(),
+                   qs=qs.state_dict(), q_targets=q_targets.state_dict(), actor_opt=actor_opt.state_dict(), q_opt=q_opt.state_dict(),
                    alpha_opt=alpha_opt.state_dict(), log_alpha=log_alpha.detach().clone(),
                    buffer=buffer, env=get_env_state(env),
                    run={**run, "wall_time_s": run["wall_time_s"] + time.perf_counter() - t_start})
