@@ -187,6 +187,11 @@ def binned_returns(run_dir: Path, total_env_steps: float, bins: int = CURVE_BINS
     return np.array([rows[which == b, 1].mean() if (which == b).any() else np.nan for b in range(bins)])
 
 
+def _short(commit: str) -> str:
+    """A commit id shortened to 12 characters, keeping the ``-dirty`` mark of a modified checkout."""
+    return commit[:12] + ("-dirty" if commit.endswith("-dirty") else "")
+
+
 def _mean_se(values) -> tuple[float, float, int]:
     values = np.asarray(values, dtype=float)
     values = values[np.isfinite(values)]
@@ -239,7 +244,7 @@ def aggregate(path, runs_dir="runs", results_dir="results") -> Path:
                          eval_episodes=" ".join(str(k) for _, k, _ in evals),
                          eval_length_mean=_mean_se([length for _, _, length in evals])[0],
                          wall_time_s=round(sum(p.get("wall_time_s", 0.0) for _, _, p in items), 1),
-                         minirt_commit=" ".join(sorted({p.get("minirt_commit", "?")[:12] for _, _, p in items})),
+                         minirt_commit=" ".join(sorted({_short(p.get("minirt_commit", "?")) for _, _, p in items})),
                          command=command))
         per_run = np.array([binned_returns(d, env_steps) for _, d, _ in items])  # (seeds, bins)
         for b in range(CURVE_BINS):
