@@ -46,7 +46,8 @@ ALGOS = {"ppo": (ppo.PPOConfig, ppo.train, ppo.check_config), "sac": (sac.SACCon
 RESULT_FIELDS = ["env_id", "variant", "delta", "n_seeds", "seeds", "steps", "env_steps", "final_return_mean",
                  "final_return_se", "eval_return_mean", "eval_return_se", "eval_episodes", "eval_length_mean", "wall_time_s",
                  "minirt_commit", "command"]
-CURVE_FIELDS = ["env_id", "variant", "delta", "env_steps", "n_seeds", "return_mean", "return_se"]
+CURVE_FIELDS = ["env_id", "variant", "delta", "env_steps", "n_seeds", "return_mean", "return_se", "seeds",
+                "steps", "minirt_commit", "command"]
 CURVE_BINS = 20
 
 
@@ -251,7 +252,8 @@ def aggregate(path, runs_dir="runs", results_dir="results") -> Path:
             mean, se, k = _mean_se(per_run[:, b])
             curves.append(dict(env_id=env_id, variant=variant, delta=delta,
                                env_steps=int(round((b + 1) * env_steps / CURVE_BINS)), n_seeds=k,
-                               return_mean=mean, return_se=se))
+                               return_mean=mean, return_se=se, seeds=rows[-1]["seeds"], steps=rows[-1]["steps"],
+                               minirt_commit=rows[-1]["minirt_commit"], command=command))
     target = out_dir / f"{spec['name']}.csv"
     _write_csv(out_dir / f"{spec['name']}_curves.csv", CURVE_FIELDS, curves)
     _write_csv(target, RESULT_FIELDS, rows)

@@ -33,6 +33,8 @@ def test_sweep_on_the_local_executor(tmp_path):
     curves = list(csv.DictReader((tmp_path / "results" / "tiny_curves.csv").open()))
     assert len(curves) == sweep.CURVE_BINS and int(curves[-1]["env_steps"]) == int(row["env_steps"]) > 0
     assert all(int(c["n_seeds"]) <= 2 for c in curves)
+    assert all(c["command"] == row["command"] and c["minirt_commit"] == row["minirt_commit"] and c["seeds"] == "0 1"
+               for c in curves)  # provenance on every curve row
     # every run has its provenance, and a second sweep skips finished runs
     for run in sweep.expand(sweep.load_sweep(path)):
         assert json.loads((tmp_path / "runs" / "tiny" / run.name / "provenance.json").read_text())["finished"]
