@@ -40,6 +40,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
+from .results import read_eval
 from .rl import ppo, sac
 
 ALGOS = {"ppo": (ppo.PPOConfig, ppo.train, ppo.check_config), "sac": (sac.SACConfig, sac.train, sac.check_config)}
@@ -170,14 +171,10 @@ def final_return(run_dir: Path, fraction: float = 0.1) -> float:
 
 def final_eval(run_dir: Path) -> tuple[float, int, float]:
     """The last evaluation of a run (mean return, episodes, mean episode length), or (nan, 0, nan)."""
-    path = run_dir / "eval.csv"
-    if not path.exists():
-        return float("nan"), 0, float("nan")
-    with path.open() as f:
-        rows = list(csv.DictReader(f))
+    rows = read_eval(run_dir) if (run_dir / "eval.csv").exists() else []
     if not rows:
         return float("nan"), 0, float("nan")
-    return float(rows[-1]["return_mean"]), int(rows[-1]["episodes"]), float(rows[-1]["length_mean"])
+    return rows[-1]["return_mean"], rows[-1]["episodes"], rows[-1]["length_mean"]
 
 
 def binned_returns(run_dir: Path, total_env_steps: float, bins: int = CURVE_BINS) -> np.ndarray:

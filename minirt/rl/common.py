@@ -129,6 +129,21 @@ def evaluate(envs, policy, state, seed: int, max_steps: int = 27_000) -> dict:
                 length_mean=float(lengths.mean()), unfinished=int(running.sum()))
 
 
+def record_evaluation(cfg: RunConfig, files: "RunFiles", evals: list, agent_steps: int, make_envs, policy,
+                      state) -> dict:
+    """Run the next evaluation of a run and keep it: ``make_envs(num_envs, seed)`` builds the
+    evaluation envs; the row (with ``agent_steps``) is appended to ``evals`` and to ``eval.csv``.
+
+    Evaluation ``k`` of a run resets its envs with seeds from ``seed + EVAL_SEED_OFFSET +
+    k * eval_episodes`` on, so evaluations never repeat an episode or share a training seed.
+    """
+    seed = cfg.seed + EVAL_SEED_OFFSET + len(evals) * cfg.eval_episodes
+    row = {"agent_steps": agent_steps, **evaluate(make_envs(cfg.eval_episodes, seed), policy, state, seed)}
+    evals.append(row)
+    files.log_eval(row)
+    return row
+
+
 def episode_rows(episodes):
     return [{"env_steps": e, "return": r, "length": ln} for e, r, ln in episodes]
 

@@ -34,8 +34,8 @@ from torch import nn
 
 from ..envs import delta_layers_per_tick, make_env, make_vec_env, repeats_for_delta
 from ..nets import PipelinedCNN, PipelinedMLP
-from .common import (EVAL_SEED_OFFSET, RunConfig, RunFiles, check_run_config, due_for_eval, evaluate, make_rngs,
-                     restore_rng, rng_state)
+from .common import (RunConfig, RunFiles, check_run_config, due_for_eval, make_rngs, record_evaluation, restore_rng,
+                     rng_state)
 
 NETS = ("auto", "cnn", "mlp")
 
@@ -190,13 +190,9 @@ def train(cfg: PPOConfig, out: str | os.PathLike | None = None, resume: bool = F
         return logits[0].argmax(-1).numpy(), actor_state
 
     def run_evaluation():
-        seed = cfg.seed + EVAL_SEED_OFFSET + len(state["evals"]) * cfg.eval_episodes
-        row = evaluate(make_envs(cfg, num_layers, cfg.eval_episodes, seed), greedy,
-                       lambda obs: actor.initial_state(obs.shape[0], obs=obs), seed)
-        row = {"agent_steps": state["agent_steps"], **row}
-        state["evals"].append(row)
-        files.log_eval(row)
-        return row
+        return record_evaluation(cfg, files, state["evals"], state["agent_steps"],
+                                 lambda n, seed: make_envs(cfg, num_layers, n, seed), greedy,
+                                 lambda obs: actor.initial_state(obs.shape[0], obs=obs))
 
     bar = None
     if progress:

@@ -30,8 +30,8 @@ from torch import nn
 
 from ..envs import delta_layers_per_tick, make_env, make_vec_env, repeats_for_delta
 from ..nets import PipelinedMLP
-from .common import (EVAL_SEED_OFFSET, RunConfig, RunFiles, check_run_config, due_for_eval, evaluate, make_rngs,
-                     restore_rng, rng_state)
+from .common import (RunConfig, RunFiles, check_run_config, due_for_eval, make_rngs, record_evaluation, restore_rng,
+                     rng_state)
 
 LOG_STD_MIN, LOG_STD_MAX = -5.0, 2.0
 
@@ -263,13 +263,12 @@ def train(cfg: SACConfig, out: str | os.PathLike | None = None, resume: bool = F
         return squash(out, scale, bias, deterministic=True)[0].numpy(), act_state
 
     def run_evaluation():
-        seed = cfg.seed + EVAL_SEED_OFFSET + len(run["evals"]) * cfg.eval_episodes
-        envs = make_vec_env(cfg.env_id, cfg.eval_episodes, delta=repeats, num_last_actions=cfg.last_actions,
-                            num_frames=cfg.frames, seed=seed)
-        row = {"agent_steps": run["step"], **evaluate(envs, mean_action, actor.initial_state(cfg.eval_episodes), seed)}
-        run["evals"].append(row)
-        files.log_eval(row)
-        return row
+        def make_envs(n, seed):
+            return make_vec_env(cfg.env_id, n, delta=repeats, num_last_actions=cfg.last_actions,
+                                num_frames=cfg.frames, seed=seed)
+
+        return record_evaluation(cfg, files, run["evals"], run["step"], make_envs, mean_action,
+                                 actor.initial_state(cfg.eval_episodes))
 
     bar = None
     if progress:
