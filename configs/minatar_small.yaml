@@ -1,6 +1,8 @@
 # MinAtar at small scale (500k agent steps per run; the paper trains 10M), v0 as the paper,
 # sticky actions 0.1 (MinAtar's default). Run: python -m minirt sweep configs/minatar_small.yaml
-# About 50 min per run on one core of the 2-core CI machine: plan several sessions (runs resume).
+# bf16 autocast (precision: bf16) for speed: about 1.7x on a CPU with AMX, about 40 min per run on one
+# core of the 2-core CI machine. 45 runs do not fit one machine session: run a part at a time
+# (--only env_id=MinAtar/Breakout-v0); finished runs are archived in results/runs/minatar_small/.
 # Evaluation every 100k steps: 16 episodes with the greedy action, in the delayed setting.
 name: minatar_small
 algo: ppo
@@ -9,6 +11,7 @@ base:
   checkpoint_every: 20
   eval_every: 100000
   eval_episodes: 16
+  precision: bf16
 grid:
   env_id: [MinAtar/Breakout-v0, MinAtar/Freeway-v0, MinAtar/SpaceInvaders-v0]
   variant:

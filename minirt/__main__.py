@@ -66,6 +66,9 @@ def main(argv=None) -> int:
     sweep.add_argument("--max-parallel", type=int, default=None, help="local runs at once (default: all cores)")
     sweep.add_argument("--runs-dir", default="runs", help="where the runs write (default: runs)")
     sweep.add_argument("--results-dir", default="results", help="where the summary CSV goes (default: results)")
+    sweep.add_argument("--only", action="append", default=[], metavar="KEY=VALUE",
+                       help="run only the grid points with this env_id, variant, delta or seed (repeatable; "
+                            "aggregation still covers every finished run)")
     sweep.add_argument("--aggregate-only", action="store_true", help="only aggregate the finished runs")
     bench = sub.add_parser("bench-inference", help="time sequential against pipelined inference",
                            description="Time one action of an N-layer MLP four ways (minirt.speedup) and write JSON.")

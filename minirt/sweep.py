@@ -18,10 +18,17 @@ submitit: its local executor on this machine (at most ``--max-parallel`` runs at
 default: all cores), or SLURM with ``--executor slurm --partition NAME``. Each run writes to
 ``runs/<name>/<run>/`` and resumes from its checkpoint if it was cut off; finished runs are
 skipped. Runs start seed by seed (seed 0 of every variant first), so a sweep that is cut off
-leaves every variant with the same number of seeds. Then :func:`aggregate` writes ``results/<name>.csv`` (atomically): per env, variant
-and delta, the mean and standard error over seeds of the final-10% return and of the last
-evaluation, with the command, steps, seeds, minirt commit and wall time on every row, and
-``results/<name>_curves.csv`` with the learning curves.
+leaves every variant with the same number of seeds; ``--only env_id=MinAtar/Breakout-v0``
+(or ``variant=``, ``delta=``, ``seed=``) runs part of the grid.
+
+Each finished run's record (``provenance.json``, ``metrics.csv``, ``episodes.csv``,
+``eval.csv``; not its checkpoint) is copied to ``results/runs/<name>/<run>/``, the archive
+that is committed with the results: a sweep too long for one machine session is finished
+over several, and the summaries can always be recomputed from it. Then :func:`aggregate`
+writes ``results/<name>.csv`` (atomically): per env, variant and delta, the mean and standard
+error over seeds of the final-10% return and of the last evaluation, with the command,
+steps, seeds, minirt commit and wall time on every row, and ``results/<name>_curves.csv``
+with the learning curves. It refuses to write a summary with fewer seeds than the stored one.
 """
 
 from __future__ import annotations
@@ -33,6 +40,7 @@ import json
 import math
 import os
 import re
+import shutil
 import sys
 import time
 from pathlib import Path
@@ -50,6 +58,8 @@ RESULT_FIELDS = ["env_id", "variant", "delta", "n_seeds", "seeds", "steps", "env
 CURVE_FIELDS = ["env_id", "variant", "delta", "env_steps", "n_seeds", "return_mean", "return_se", "seeds",
                 "steps", "minirt_commit", "command"]
 CURVE_BINS = 20
+RECORD_FILES = ("provenance.json", "metrics.csv", "episodes.csv", "eval.csv")  # what the archive keeps of a run
+FILTER_KEYS = ("env_id", "variant", "delta", "seed")
 
 
 @dataclasses.dataclass
@@ -104,6 +114,55 @@ def expand(spec: dict) -> list[Run]:
     return runs
 
 
+def parse_only(items) -> dict:
+    """``["env_id=MinAtar/Breakout-v0", "seed=0"]`` -> ``{"env_id": {"MinAtar/Breakout-v0"}, "seed": {"0"}}``."""
+    only: dict[str, set] = {}
+    for item in items or ():
+        key, sep, value = str(item).partition("=")
+        if not sep or key not in FILTER_KEYS or not value:
+            raise ValueError(f"only must be KEY=VALUE with KEY one of {FILTER_KEYS}; got {item!r}")
+        only.setdefault(key, set()).add(value)
+    return only
+
+
+def select(runs: list[Run], only: dict) -> list[Run]:
+    """The runs matching every key of ``only`` (see :func:`parse_only`); an empty match is an error."""
+    chosen = [r for r in runs if all(str(getattr(r, key)) in values for key, values in only.items())]
+    if only and not chosen:
+        known = {key: sorted({str(getattr(r, key)) for r in runs}) for key in only}
+        raise ValueError(f"only={only} matches no run of the grid; the grid has {known}")
+    return chosen
+
+
+def is_finished(run_dir: Path) -> bool:
+    prov = run_dir / "provenance.json"
+    return prov.exists() and bool(json.loads(prov.read_text()).get("finished"))
+
+
+def archive_run(run_dir: Path, target: Path) -> bool:
+    """Copy a finished run's record files (:data:`RECORD_FILES`, no checkpoint) to ``target``.
+
+    The copy is made in a temporary folder and renamed into place, so the archive never holds
+    half a run. Returns whether anything was copied (False: not finished, or already there).
+    """
+    run_dir, target = Path(run_dir), Path(target)
+    if not is_finished(run_dir):
+        return False
+    files = [name for name in RECORD_FILES if (run_dir / name).exists()]
+    if target.exists() and all((target / n).exists() and (target / n).read_bytes() == (run_dir / n).read_bytes()
+                               for n in files):
+        return False
+    tmp = target.with_name(target.name + ".tmp")
+    shutil.rmtree(tmp, ignore_errors=True)
+    tmp.mkdir(parents=True)
+    for name in files:
+        shutil.copy2(run_dir / name, tmp / name)
+    if target.exists():
+        shutil.rmtree(target)
+    tmp.rename(target)
+    return True
+
+
 def _run_one(algo: str, config, out: str) -> str:
     """The job submitit runs: train, resuming from a checkpoint if one exists."""
     _, train, _ = ALGOS[algo]
@@ -117,12 +176,14 @@ def _run_one(algo: str, config, out: str) -> str:
 
 
 def run_sweep(path, executor: str = "local", partition: str | None = None, max_parallel: int | None = None,
-              runs_dir="runs", results_dir="results", timeout_min: int = 24 * 60) -> Path:
-    """Run (or finish) every run of the sweep file, then aggregate. Returns the results CSV path."""
+              runs_dir="runs", results_dir="results", timeout_min: int = 24 * 60, only=()) -> Path:
+    """Run (or finish) every run of the sweep file (those matching ``only``, see
+    :func:`parse_only`), archive each as it ends, then aggregate. Returns the results CSV path."""
     import submitit
 
     spec = load_sweep(path)
-    runs = expand(spec)
+    runs = select(expand(spec), parse_only(only))
+    archive = Path(results_dir) / "runs" / spec["name"]
     algo = spec.get("algo", "ppo")
     root = Path(runs_dir) / spec["name"]
     root.mkdir(parents=True, exist_ok=True)
@@ -149,6 +210,7 @@ def run_sweep(path, executor: str = "local", partition: str | None = None, max_p
         for run, job in running:
             if job.done():
                 job.result()  # raises if the run failed
+                archive_run(root / run.name, archive / run.name)
                 print(f"finished {run.name}", flush=True)
             else:
                 still.append((run, job))
@@ -208,25 +270,47 @@ def _write_csv(target: Path, fields, rows) -> None:
     tmp.replace(target)
 
 
+def _stored_seeds(target: Path) -> dict[tuple, set]:
+    """The seeds of each (env, variant, delta) row of an existing summary file."""
+    if not target.exists():
+        return {}
+    with target.open() as f:
+        return {(r["env_id"], r["variant"], r["delta"]): set(r["seeds"].split()) for r in csv.DictReader(f)}
+
+
 def aggregate(path, runs_dir="runs", results_dir="results") -> Path:
     """Write ``results/<name>.csv`` and ``results/<name>_curves.csv`` from the finished runs (atomically).
 
-    The first has one row per env, variant and delta: the mean and standard error over seeds
-    of the final-10% training return and of the last evaluation (greedy / mean actions). The
-    second has the learning curves: per run, the mean return of the episodes ending in each
+    Finished runs in ``runs_dir`` are first copied to the archive ``results/runs/<name>/``
+    (:func:`archive_run`); the summaries are computed from the archive. The first file has
+    one row per env, variant and delta: the mean and standard error over seeds of the
+    final-10% training return and of the last evaluation (greedy / mean actions). The second
+    has the learning curves: per run, the mean return of the episodes ending in each
     twentieth of the run's env steps, then the mean and standard error over seeds.
+
+    Raises ``ValueError`` rather than write a summary that lacks seeds the stored one has
+    (their runs are in neither place): delete the stored file to accept that.
     """
     spec = load_sweep(path)
     root = Path(runs_dir) / spec["name"]
-    groups: dict[tuple, list] = {}
-    for run in expand(spec):
-        run_dir = root / run.name
-        prov_path = run_dir / "provenance.json"
-        if not prov_path.exists() or not json.loads(prov_path.read_text()).get("finished"):
-            continue
-        prov = json.loads(prov_path.read_text())
-        groups.setdefault((run.env_id, run.variant, run.delta), []).append((run, run_dir, prov))
     out_dir = Path(results_dir)
+    archive = out_dir / "runs" / spec["name"]
+    runs = expand(spec)
+    groups: dict[tuple, list] = {}
+    for run in runs:
+        archive_run(root / run.name, archive / run.name)
+        run_dir = archive / run.name
+        if not is_finished(run_dir):
+            continue
+        prov = json.loads((run_dir / "provenance.json").read_text())
+        groups.setdefault((run.env_id, run.variant, run.delta), []).append((run, run_dir, prov))
+    target = out_dir / f"{spec['name']}.csv"
+    for key, seeds in _stored_seeds(target).items():
+        have = {str(r.seed) for r, _, _ in groups.get(key, [])}
+        in_grid = any((r.env_id, r.variant, r.delta) == key for r in runs)
+        if in_grid and not seeds <= have:
+            raise ValueError(f"{target} has seeds {sorted(seeds)} of {key}, but only {sorted(have)} are finished in "
+                             f"{root} or {archive}; run the missing ones, or delete {target} to accept fewer")
     out_dir.mkdir(parents=True, exist_ok=True)
     command = " ".join(["python -m minirt sweep", str(path)])
     rows, curves = [], []
@@ -251,7 +335,6 @@ def aggregate(path, runs_dir="runs", results_dir="results") -> Path:
                                env_steps=int(round((b + 1) * env_steps / CURVE_BINS)), n_seeds=k,
                                return_mean=mean, return_se=se, seeds=rows[-1]["seeds"], steps=rows[-1]["steps"],
                                minirt_commit=rows[-1]["minirt_commit"], command=command))
-    target = out_dir / f"{spec['name']}.csv"
     _write_csv(out_dir / f"{spec['name']}_curves.csv", CURVE_FIELDS, curves)
     _write_csv(target, RESULT_FIELDS, rows)
     return target
@@ -262,6 +345,7 @@ def main_sweep(args) -> int:
         target = aggregate(args.file, runs_dir=args.runs_dir, results_dir=args.results_dir)
     else:
         target = run_sweep(args.file, executor=args.executor, partition=args.partition,
-                           max_parallel=args.max_parallel, runs_dir=args.runs_dir, results_dir=args.results_dir)
+                           max_parallel=args.max_parallel, runs_dir=args.runs_dir, results_dir=args.results_dir,
+                           only=args.only)
     print(f"wrote {target}", file=sys.stderr)
     return 0

@@ -52,6 +52,24 @@ def test_same_seed_same_metrics():
     assert strip_timing(a) == strip_timing(b) != strip_timing(c)
 
 
+def test_bf16_is_deterministic_and_close_to_fp32():
+    a = ppo.train(cfg(skip="proj-to-action-res", precision="bf16"), progress=False)
+    b = ppo.train(cfg(skip="proj-to-action-res", precision="bf16"), progress=False)
+    f = ppo.train(cfg(skip="proj-to-action-res"), progress=False)
+    assert strip_timing(a) == strip_timing(b) != strip_timing(f)
+    # the policy that acted and the one re-unrolled in the update are the same bf16 network:
+    # their first-epoch ratio stays near 1, so the KL estimate stays small
+    assert all(abs(r["approx_kl"]) < 1e-3 for r in a)
+
+
+def test_bf16_resume_matches(tmp_path):
+    config = cfg(skip="proj-to-action-res", precision="bf16", total_steps=3 * 32, checkpoint_every=1)
+    ppo.train(config, out=tmp_path / "full", progress=False)
+    ppo.train(config, out=tmp_path / "cut", progress=False, stop_after=2)
+    ppo.train(config, out=tmp_path / "cut", progress=False, resume=True)
+    assert read_csv(tmp_path / "cut" / "metrics.csv") == read_csv(tmp_path / "full" / "metrics.csv")
+
+
 def read_csv(path):
     with open(path) as f:
         return [{k: v for k, v in r.items() if k != "steps_per_sec"} for r in csv.DictReader(f)]
@@ -108,6 +126,7 @@ def test_outputs_and_provenance(tmp_path):
     (dict(agent="sequential", delta="1/2"), "integer delta"),
     (dict(num_steps=4), "burn_in"),
     (dict(eval_every=-1), "eval_every"),
+    (dict(precision="fp16"), "precision"),
 ])
 def test_bad_configs_fail_before_training(kwargs, word):
     with pytest.raises(ValueError, match=word):

@@ -41,6 +41,50 @@ def test_sweep_on_the_local_executor(tmp_path):
     mtime = target.stat().st_mtime_ns
     sweep.run_sweep(path, max_parallel=2, runs_dir=tmp_path / "runs", results_dir=tmp_path / "results")
     assert list(csv.DictReader(target.open())) == rows and target.stat().st_mtime_ns >= mtime
+    # the archive holds each run's record without its checkpoint, and is enough to aggregate
+    archive = tmp_path / "results" / "runs" / "tiny"
+    for run in sweep.expand(sweep.load_sweep(path)):
+        kept = sorted(f.name for f in (archive / run.name).iterdir())
+        assert kept == sorted(sweep.RECORD_FILES)
+    import shutil
+
+    shutil.rmtree(tmp_path / "runs")
+    sweep.aggregate(path, runs_dir=tmp_path / "runs", results_dir=tmp_path / "results")
+    assert list(csv.DictReader(target.open())) == rows
+    # ... and aggregation will not write a summary that lost a seed
+    shutil.rmtree(archive / "minatar-breakout-v0-ppo-d1_s1")
+    with pytest.raises(ValueError, match=r"seeds \['0', '1'\]"):
+        sweep.aggregate(path, runs_dir=tmp_path / "runs", results_dir=tmp_path / "results")
+    assert list(csv.DictReader(target.open())) == rows  # untouched
+    # ``only`` runs part of the grid
+    target = sweep.run_sweep(path, max_parallel=1, runs_dir=tmp_path / "runs2", results_dir=tmp_path / "results2",
+                             only=["seed=1"])
+    assert [r["seeds"] for r in csv.DictReader(target.open())] == ["1"]
+    assert not (tmp_path / "runs2" / "tiny" / "minatar-breakout-v0-ppo-d1_s0").exists()
+
+
+def test_archive_run_is_whole_and_only_finished(tmp_path):
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / "provenance.json").write_text(json.dumps({"finished": False}))
+    (run / "episodes.csv").write_text("env_steps,return,length\n")
+    (run / "checkpoint.pt").write_bytes(b"x")
+    assert not sweep.archive_run(run, tmp_path / "archive" / "run")  # unfinished: nothing copied
+    assert not (tmp_path / "archive" / "run").exists()
+    (run / "provenance.json").write_text(json.dumps({"finished": True}))
+    assert sweep.archive_run(run, tmp_path / "archive" / "run")
+    assert sorted(f.name for f in (tmp_path / "archive" / "run").iterdir()) == ["episodes.csv", "provenance.json"]
+    assert not sweep.archive_run(run, tmp_path / "archive" / "run")  # same content: left alone
+    assert not list((tmp_path / "archive").glob("*.tmp"))
+
+
+@pytest.mark.parametrize("only,word", [(["seed"], "KEY=VALUE"), (["colour=red"], "KEY=VALUE"),
+                                       (["seed=7"], "matches no run")])
+def test_bad_only(tmp_path, only, word):
+    path = tmp_path / "tiny.yaml"
+    path.write_text(SPEC)
+    with pytest.raises(ValueError, match=word):
+        sweep.select(sweep.expand(sweep.load_sweep(path)), sweep.parse_only(only))
 
 
 @pytest.mark.parametrize("text,word", [

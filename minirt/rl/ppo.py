@@ -38,6 +38,7 @@ from .common import (RunConfig, RunFiles, check_run_config, due_for_eval, make_r
                      rng_state)
 
 NETS = ("auto", "cnn", "mlp")
+PRECISIONS = ("fp32", "bf16")
 
 
 @dataclass
@@ -66,6 +67,9 @@ class PPOConfig(RunConfig):
     norm_adv: bool = field(default=True, metadata={"help": "normalise advantages per minibatch"})
     max_grad_norm: float = field(default=0.5, metadata={"help": "gradient clipping"})
     checkpoint_every: int = field(default=50, metadata={"help": "iterations between checkpoints (0: only at the end)"})
+    precision: str = field(default="fp32", metadata={"help": f"{PRECISIONS}: bf16 runs the networks' products and "
+                                                              "convolutions in bfloat16 (torch.autocast), about 1.7x "
+                                                              "faster on CPUs with AMX; losses stay float32"})
 
 
 def check_config(cfg: PPOConfig):
@@ -74,6 +78,8 @@ def check_config(cfg: PPOConfig):
                                     "mlp_layers"))
     if cfg.net not in NETS:
         raise ValueError(f"net must be one of {NETS}; got {cfg.net!r}")
+    if cfg.precision not in PRECISIONS:
+        raise ValueError(f"precision must be one of {PRECISIONS}; got {cfg.precision!r}")
     if cfg.num_envs % cfg.num_minibatches:
         raise ValueError(f"num_envs ({cfg.num_envs}) must be divisible by num_minibatches ({cfg.num_minibatches})")
 
@@ -178,11 +184,22 @@ def train(cfg: PPOConfig, out: str | os.PathLike | None = None, resume: bool = F
                    next_reset=next_reset, actor_state=actor_state, env_steps_seen=env_steps_seen,
                    state={**state, "wall_time_s": state["wall_time_s"] + time.perf_counter() - t_start})
 
+    def autocast():
+        return torch.autocast("cpu", dtype=torch.bfloat16, enabled=cfg.precision == "bf16")
+
     def act_logits(obs_seq, start_state, resets):
-        """Actor outputs over a (T, B) sequence: delayed, or instantaneous for the baseline."""
-        if cfg.agent == "instantaneous":
-            return actor.instantaneous(obs_seq.flatten(0, 1)).unflatten(0, obs_seq.shape[:2]), start_state
-        return actor.unroll(obs_seq, start_state, resets=resets)
+        """Actor outputs (float32) over a (T, B) sequence: delayed, or instantaneous for the baseline."""
+        with autocast():
+            if cfg.agent == "instantaneous":
+                logits = actor.instantaneous(obs_seq.flatten(0, 1)).unflatten(0, obs_seq.shape[:2])
+                return logits.float(), start_state
+            logits, end_state = actor.unroll(obs_seq, start_state, resets=resets)
+            return logits.float(), end_state
+
+    def value(obs):
+        """The undelayed critic's value (float32) of a batch of observations."""
+        with autocast():
+            return critic.instantaneous(obs).float().squeeze(-1)
 
     def greedy(obs, actor_state, reset):
         """The evaluation policy: the most likely action, the actor stepped one tick."""
@@ -224,7 +241,7 @@ def train(cfg: PPOConfig, out: str | os.PathLike | None = None, resume: bool = F
                 dist = torch.distributions.Categorical(logits=logits)
                 action = torch.multinomial(dist.probs, 1, generator=gen).squeeze(1)
                 actions[t], logprobs[t] = action, dist.log_prob(action)
-                values[t] = critic.instantaneous(next_obs).squeeze(-1)
+                values[t] = value(next_obs)
                 obs_np, reward, term, trunc, info = envs.step(action.numpy())
                 done = np.logical_or(term, trunc)
                 rewards[t] = torch.as_tensor(reward, dtype=torch.float32)
@@ -236,7 +253,7 @@ def train(cfg: PPOConfig, out: str | os.PathLike | None = None, resume: bool = F
                     ep = info["final_info"]["episode"]
                     for i in np.nonzero(info["final_info"]["_episode"])[0]:
                         state["episodes"].append((int(env_steps_seen.sum()), float(ep["r"][i]), int(ep["l"][i])))
-            next_value = critic.instantaneous(next_obs).squeeze(-1)
+            next_value = value(next_obs)
             # ----- GAE on the undelayed critic
             advantages = torch.zeros((T, B))
             last = torch.zeros(B)
@@ -269,7 +286,7 @@ def train(cfg: PPOConfig, out: str | os.PathLike | None = None, resume: bool = F
                 pg = torch.max(-adv * ratio, -adv * ratio.clamp(1 - cfg.clip_coef, 1 + cfg.clip_coef))
                 pg_loss = (pg * used).sum() / used.sum()
                 entropy = (dist.entropy() * used).sum() / used.sum()
-                new_value = critic.instantaneous(obs_buf[:, mb].flatten(0, 1)).view(T, -1)
+                new_value = value(obs_buf[:, mb].flatten(0, 1)).view(T, -1)
                 v_loss = 0.5 * ((new_value - returns[:, mb]) ** 2).mean()
                 loss = pg_loss - cfg.ent_coef * entropy + cfg.vf_coef * v_loss
                 optimizer.zero_grad()
