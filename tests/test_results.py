@@ -77,3 +77,23 @@ def test_plot_curves_and_live_curves():
         add({"agent_steps": k, "recent_return": float(k)})
     xs, ys = live.series["run"]
     assert xs == [0, 1, 2] and ys == [0.0, 1.0, 2.0] and not math.isnan(ys[-1])
+
+
+ROOT = Path(__file__).resolve().parents[1]
+ARCHIVED = sorted(p.stem for p in (ROOT / "configs").glob("*.yaml") if (ROOT / "results" / "runs" / p.stem).is_dir())
+
+
+@pytest.mark.parametrize("name", ARCHIVED)
+def test_stored_summaries_are_recomputed_from_the_archive(name, tmp_path, monkeypatch):
+    """A summary with an archive must be exactly what aggregating the archived runs gives."""
+    import shutil
+
+    shutil.copytree(ROOT / "results" / "runs" / name, tmp_path / "results" / "runs" / name)
+    monkeypatch.chdir(ROOT)  # the command column names the sweep file by its relative path
+    sweep.aggregate(f"configs/{name}.yaml", runs_dir=tmp_path / "no-runs", results_dir=tmp_path / "results")
+    for suffix in ("", "_curves"):
+        stored = (ROOT / "results" / f"{name}{suffix}.csv").read_text()
+        assert (tmp_path / "results" / f"{name}{suffix}.csv").read_text() == stored
+    for run_dir in (tmp_path / "results" / "runs" / name).iterdir():  # records only, every run finished
+        assert sorted(f.name for f in run_dir.iterdir()) <= sorted(sweep.RECORD_FILES)
+        assert sweep.is_finished(run_dir)
