@@ -68,8 +68,9 @@ class PPOConfig(RunConfig):
     max_grad_norm: float = field(default=0.5, metadata={"help": "gradient clipping"})
     checkpoint_every: int = field(default=50, metadata={"help": "iterations between checkpoints (0: only at the end)"})
     precision: str = field(default="fp32", metadata={"help": f"{PRECISIONS}: bf16 runs the networks' products and "
-                                                              "convolutions in bfloat16 (torch.autocast), about 1.7x "
-                                                              "faster on CPUs with AMX; losses stay float32"})
+                                                              "convolutions in bfloat16 (torch.autocast), faster on "
+                                                              "CPUs with AMX (scripts/bench_training.py); losses "
+                                                              "stay float32"})
 
 
 def check_config(cfg: PPOConfig):
@@ -151,7 +152,7 @@ def train(cfg: PPOConfig, out: str | os.PathLike | None = None, resume: bool = F
     if burn_in >= cfg.num_steps:
         raise ValueError(f"burn_in ({burn_in}) must be smaller than num_steps ({cfg.num_steps})")
     optimizer = torch.optim.Adam(list(actor.parameters()) + list(critic.parameters()), lr=cfg.learning_rate,
-                                 eps=cfg.adam_eps, foreach=True)
+                                 eps=cfg.adam_eps, fused=True)
     batch_steps = cfg.num_envs * cfg.num_steps
     iterations = max(1, cfg.total_steps // batch_steps)
     envs_per_mb = cfg.num_envs // cfg.num_minibatches
