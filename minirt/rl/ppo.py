@@ -208,9 +208,10 @@ def train(cfg: PPOConfig, out: str | os.PathLike | None = None, resume: bool = F
         return logits[0].argmax(-1).numpy(), actor_state
 
     def run_evaluation():
-        return record_evaluation(cfg, files, state["evals"], state["agent_steps"],
-                                 lambda n, seed: make_envs(cfg, num_layers, n, seed), greedy,
-                                 lambda obs: actor.initial_state(obs.shape[0], obs=obs))
+        with autocast():  # one autocast region: the weights are cast once, not at every step
+            return record_evaluation(cfg, files, state["evals"], state["agent_steps"],
+                                     lambda n, seed: make_envs(cfg, num_layers, n, seed), greedy,
+                                     lambda obs: actor.initial_state(obs.shape[0], obs=obs))
 
     bar = None
     if progress:
@@ -234,7 +235,7 @@ def train(cfg: PPOConfig, out: str | os.PathLike | None = None, resume: bool = F
         dones = torch.zeros((T, B))
         values = torch.zeros((T, B))
         start_state = {k: v.clone() for k, v in actor_state.items()}
-        with torch.no_grad():
+        with torch.no_grad(), autocast():  # one autocast region: the weights are cast once per rollout
             for t in range(T):
                 obs_buf[t], resets[t] = next_obs, next_reset
                 logits, actor_state = act_logits(next_obs[None], actor_state, next_reset[None])
