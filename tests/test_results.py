@@ -97,3 +97,14 @@ def test_stored_summaries_are_recomputed_from_the_archive(name, tmp_path, monkey
     for run_dir in (tmp_path / "results" / "runs" / name).iterdir():  # records only, every run finished
         assert sorted(f.name for f in run_dir.iterdir()) <= sorted(sweep.RECORD_FILES)
         assert sweep.is_finished(run_dir)
+
+
+# Summaries made before results/runs/ existed (their run folders are gone); every other one
+# must come with its archive, so that a clean checkout can recompute it.
+PRE_ARCHIVE = {"minigrid_small", "mujoco_small"}
+
+
+def test_every_new_summary_has_its_archive():
+    summaries = {p.stem for p in (ROOT / "results").glob("*.csv") if not p.stem.endswith("_curves")}
+    assert PRE_ARCHIVE <= summaries
+    assert summaries - PRE_ARCHIVE == set(ARCHIVED), "a summary without results/runs/<name>/ (is it git-ignored?)"
