@@ -168,8 +168,7 @@ def _run_one(algo: str, config, out: str) -> str:
     """The job submitit runs: train, resuming from a checkpoint if one exists."""
     _, train, _ = ALGOS[algo]
     out_path = Path(out)
-    prov = out_path / "provenance.json"
-    if prov.exists() and json.loads(prov.read_text()).get("finished"):
+    if is_finished(out_path):
         return out
     resume = (out_path / "checkpoint.pt").exists()
     train(config, out=out_path, resume=resume, progress=False)

@@ -57,8 +57,8 @@ def test_bf16_is_deterministic_and_close_to_fp32():
     b = ppo.train(cfg(skip="proj-to-action-res", precision="bf16"), progress=False)
     f = ppo.train(cfg(skip="proj-to-action-res"), progress=False)
     assert strip_timing(a) == strip_timing(b) != strip_timing(f)
-    # the policy that acted and the one re-unrolled in the update are the same bf16 network:
-    # their first-epoch ratio stays near 1, so the KL estimate stays small
+    # the policy that acted and the one re-unrolled in the update are the same bf16 network,
+    # so the KL estimate (averaged over the update's epochs) stays small
     assert all(abs(r["approx_kl"]) < 1e-3 for r in a)
 
 
