@@ -178,7 +178,10 @@ def _run_one(algo: str, config, out: str) -> str:
 def run_sweep(path, executor: str = "local", partition: str | None = None, max_parallel: int | None = None,
               runs_dir="runs", results_dir="results", timeout_min: int = 24 * 60, only=()) -> Path:
     """Run (or finish) every run of the sweep file (those matching ``only``, see
-    :func:`parse_only`), archive each as it ends, then aggregate. Returns the results CSV path."""
+    :func:`parse_only`), archive each as it ends, then aggregate. Returns the results CSV path.
+
+    Runs already finished in the archive ``results/runs/<name>/`` are skipped, so a grid can
+    be finished over several sessions even when their ``runs_dir`` does not carry over."""
     import submitit
 
     spec = load_sweep(path)
@@ -198,7 +201,11 @@ def run_sweep(path, executor: str = "local", partition: str | None = None, max_p
     else:
         raise ValueError(f"executor must be 'local' or 'slurm'; got {executor!r}")
     limit = max_parallel or os.cpu_count() or 1
-    pending, running = sorted(runs, key=lambda r: r.seed), []  # seed 0 of every variant first
+    archived = {r.name for r in runs if is_finished(archive / r.name) and not (root / r.name).exists()}
+    for name in sorted(archived):
+        print(f"archived {name} (skipped)", flush=True)
+    pending = sorted((r for r in runs if r.name not in archived), key=lambda r: r.seed)  # seed 0 of every variant first
+    running = []
     os.environ.setdefault("OMP_NUM_THREADS", "1")  # one core per run
     while pending or running:
         while pending and (executor == "slurm" or len(running) < limit):

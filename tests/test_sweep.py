@@ -51,6 +51,10 @@ def test_sweep_on_the_local_executor(tmp_path):
     shutil.rmtree(tmp_path / "runs")
     sweep.aggregate(path, runs_dir=tmp_path / "runs", results_dir=tmp_path / "results")
     assert list(csv.DictReader(target.open())) == rows
+    # a sweep in a new session (empty runs dir) skips the runs finished in the archive
+    sweep.run_sweep(path, max_parallel=2, runs_dir=tmp_path / "runs", results_dir=tmp_path / "results")
+    assert not any(p.name.startswith("minatar") for p in (tmp_path / "runs" / "tiny").iterdir())
+    assert list(csv.DictReader(target.open())) == rows
     # ... and aggregation will not write a summary that lost a seed
     shutil.rmtree(archive / "minatar-breakout-v0-ppo-d1_s1")
     with pytest.raises(ValueError, match=r"seeds \['0', '1'\]"):
