@@ -53,11 +53,11 @@ def with_paper(rows: list[dict]) -> list[dict]:
     return out
 
 
-def ordering_disagreements(rows: list[dict], key: str = "final_return_mean") -> list[tuple[str, str]]:
+def ordering_disagreements(rows: list[dict], key: str = "final_return_mean") -> list[tuple[str, str, str, str]]:
     """Pairs of variants (same env and delta) that minirt and the paper order differently.
 
-    ``rows`` come from :func:`with_paper`. A pair ``(a, b)`` means the paper puts a above b
-    and minirt puts b above a. Variants without a paper number are left out.
+    ``rows`` come from :func:`with_paper`. An item ``(env, delta, a, b)`` means the paper puts
+    a above b and minirt puts b above a. Variants without a paper number are left out.
     """
     bad = []
     for (env, delta), group in itertools.groupby(sorted(rows, key=lambda r: (r["env_id"], r["delta"])),
@@ -68,6 +68,22 @@ def ordering_disagreements(rows: list[dict], key: str = "final_return_mean") -> 
                 hi, lo = (a, b) if a["paper_mean"] > b["paper_mean"] else (b, a)
                 bad.append((env, delta, hi["variant"], lo["variant"]))
     return bad
+
+
+def leaders(rows: list[dict], key: str = "final_return_mean") -> dict[tuple[str, str], tuple[str, str | None]]:
+    """``{(env, delta): (best variant here, best variant in the paper)}`` for :func:`with_paper` rows.
+
+    Both are taken among the variants that have a paper number, so that the two are comparable;
+    groups where none has one are left out. Ties go to the first row.
+    """
+    out = {}
+    for (env, delta), group in itertools.groupby(sorted(rows, key=lambda r: (r["env_id"], r["delta"])),
+                                                 key=lambda r: (r["env_id"], r["delta"])):
+        group = [r for r in group if r["paper_mean"] is not None and r[key] == r[key]]
+        if group:
+            here = max(group, key=lambda r: r[key])["variant"]
+            out[env, delta] = (here, max(group, key=lambda r: r["paper_mean"])["variant"])
+    return out
 
 
 def _pm(mean, se, digits: int) -> str:
