@@ -70,7 +70,7 @@ def ordering_disagreements(rows: list[dict], key: str = "final_return_mean") -> 
     return bad
 
 
-def leaders(rows: list[dict], key: str = "final_return_mean") -> dict[tuple[str, str], tuple[str, str | None]]:
+def leaders(rows: list[dict], key: str = "final_return_mean") -> dict[tuple[str, str], tuple[str, str]]:
     """``{(env, delta): (best variant here, best variant in the paper)}`` for :func:`with_paper` rows.
 
     Both are taken among the variants that have a paper number, so that the two are comparable;
