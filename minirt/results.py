@@ -60,9 +60,7 @@ def ordering_disagreements(rows: list[dict], key: str = "final_return_mean") -> 
     a above b and minirt puts b above a. Variants without a paper number are left out.
     """
     bad = []
-    for (env, delta), group in itertools.groupby(sorted(rows, key=lambda r: (r["env_id"], r["delta"])),
-                                                 key=lambda r: (r["env_id"], r["delta"])):
-        group = [r for r in group if r["paper_mean"] is not None and r[key] == r[key]]
+    for (env, delta), group in _paper_groups(rows, key):
         for a, b in itertools.combinations(group, 2):
             if (a["paper_mean"] - b["paper_mean"]) * (a[key] - b[key]) < 0:
                 hi, lo = (a, b) if a["paper_mean"] > b["paper_mean"] else (b, a)
@@ -77,13 +75,18 @@ def leaders(rows: list[dict], key: str = "final_return_mean") -> dict[tuple[str,
     groups where none has one are left out. Ties go to the first row.
     """
     out = {}
-    for (env, delta), group in itertools.groupby(sorted(rows, key=lambda r: (r["env_id"], r["delta"])),
-                                                 key=lambda r: (r["env_id"], r["delta"])):
-        group = [r for r in group if r["paper_mean"] is not None and r[key] == r[key]]
+    for (env, delta), group in _paper_groups(rows, key):
         if group:
             here = max(group, key=lambda r: r[key])["variant"]
             out[env, delta] = (here, max(group, key=lambda r: r["paper_mean"])["variant"])
     return out
+
+
+def _paper_groups(rows: list[dict], key: str):
+    """``((env, delta), rows)`` per group, keeping the rows that have a paper number and a ``key`` that is not NaN."""
+    by_group = lambda r: (r["env_id"], r["delta"])  # noqa: E731
+    for group_key, group in itertools.groupby(sorted(rows, key=by_group), key=by_group):
+        yield group_key, [r for r in group if r["paper_mean"] is not None and r[key] == r[key]]
 
 
 def _pm(mean, se, digits: int) -> str:
