@@ -119,9 +119,12 @@ def plot_curves(curves, env_id: str, delta: str = "1", variants=None, ax=None, p
     """Learning curves of one env and delta: mean return over seeds with a +-1 SE band.
 
     ``curves`` come from :func:`minirt.results.load_curves`. With ``paper=True`` the paper's
-    final result of each variant (at its own, larger scale) is marked on the right edge.
+    final result of each variant (at its own, larger scale) is marked on the right edge, and
+    the legend says so. Env steps are labelled ``500k``, ``2.5M``.
     """
     import numpy as np
+    from matplotlib.lines import Line2D
+    from matplotlib.ticker import FuncFormatter
 
     from .paper import paper_result
 
@@ -132,6 +135,7 @@ def plot_curves(curves, env_id: str, delta: str = "1", variants=None, ax=None, p
     if ax is None:
         _, ax = plt.subplots()
     palette = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    marked = False
     for k, name in enumerate(names):
         pts = [r for r in rows if r["variant"] == name]
         if not pts:
@@ -146,14 +150,25 @@ def plot_curves(curves, env_id: str, delta: str = "1", variants=None, ax=None, p
         if ref is not None:
             ax.plot([1.0], [ref["mean"]], marker="<", color=colour, transform=ax.get_yaxis_transform(),
                     clip_on=False, markersize=7)
+            marked = True
+    ax.xaxis.set_major_formatter(FuncFormatter(lambda x, _: _short_count(x)))
     ax.set_xlabel("environment steps")
     ax.set_ylabel("episode return")
-    title = f"{env_id}, δ = {delta}"
-    if paper:
-        title += "   (◀ the paper's final result, at its own scale)"
-    ax.set_title(title)
-    ax.legend(fontsize=8)
+    ax.set_title(f"{env_id}, δ = {delta}")
+    handles, _ = ax.get_legend_handles_labels()
+    if marked:
+        handles.append(Line2D([], [], color=COLORS["main"], marker="<", linestyle="none", markersize=7,
+                              label="paper's final result (its scale)"))
+    ax.legend(handles=handles, fontsize=8)
     return ax
+
+
+def _short_count(x: float) -> str:
+    """``2500000`` -> ``"2.5M"``, ``40000`` -> ``"40k"``: tick labels for step counts."""
+    for scale, suffix in ((1e6, "M"), (1e3, "k")):
+        if abs(x) >= scale:
+            return f"{x / scale:g}{suffix}"
+    return f"{x:g}"
 
 
 class LiveCurves:

@@ -73,6 +73,11 @@ def test_plot_curves_and_live_curves():
               for v in ("PPO", "CNN") for s, m in ((10, 0.1), (20, 0.5))]
     ax = plotting.plot_curves(curves, "E", "1")
     assert len(ax.lines) == 2 and ax.get_xlabel() == "environment steps"
+    assert [t.get_text() for t in ax.get_legend().get_texts()] == ["PPO (3 seeds)", "CNN (3 seeds)"]  # no paper row
+    assert [plotting._short_count(x) for x in (0, 950, 40_000, 2_500_000)] == ["0", "950", "40k", "2.5M"]
+    marked = plotting.plot_curves([dict(r, env_id="MinAtar/Breakout-v0") for r in curves], "MinAtar/Breakout-v0")
+    assert len(marked.lines) == 4  # two curves, two of the paper's final results
+    assert marked.get_legend().get_texts()[-1].get_text() == "paper's final result (its scale)"
     with pytest.raises(ValueError, match="no curves"):
         plotting.plot_curves(curves, "E", "2")
     live = plotting.LiveCurves(title="t")
