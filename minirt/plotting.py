@@ -143,6 +143,8 @@ def plot_curves(curves, env_id: str, delta: str = "1", variants=None, ax=None, p
         x = np.array([r["env_steps"] for r in pts], dtype=float)
         y = np.array([r["return_mean"] for r in pts], dtype=float)
         se = np.nan_to_num(np.array([r["return_se"] for r in pts], dtype=float))
+        kept = np.isfinite(y)  # spans where no episode ended (Freeway's fixed-length episodes): join their neighbours
+        x, y, se = x[kept], y[kept], se[kept]
         colour = palette[k % len(palette)]
         ax.plot(x, y, color=colour, label=f"{name} ({max(r['n_seeds'] for r in pts)} seeds)")
         ax.fill_between(x, y - se, y + se, color=colour, alpha=0.2, linewidth=0)

@@ -78,6 +78,10 @@ def test_plot_curves_and_live_curves():
     marked = plotting.plot_curves([dict(r, env_id="MinAtar/Breakout-v0") for r in curves], "MinAtar/Breakout-v0")
     assert len(marked.lines) == 4  # two curves, two of the paper's final results
     assert marked.get_legend().get_texts()[-1].get_text() == "paper's final result (its scale)"
+    gappy = curves + [dict(curves[0], variant="LSTM", env_steps=s, return_mean=m) for s, m in
+                      ((10, 0.2), (20, math.nan), (30, 0.4))]
+    line = plotting.plot_curves(gappy, "E", "1", variants=["LSTM"]).lines[0]
+    assert list(line.get_xdata()) == [10, 30] and list(line.get_ydata()) == [0.2, 0.4]  # the empty span is bridged
     with pytest.raises(ValueError, match="no curves"):
         plotting.plot_curves(curves, "E", "2")
     live = plotting.LiveCurves(title="t")
