@@ -254,6 +254,11 @@ def binned_returns(run_dir: Path, total_env_steps: float, bins: int = CURVE_BINS
     return np.array([rows[which == b, 1].mean() if (which == b).any() else np.nan for b in range(bins)])
 
 
+def run_commits(prov: dict) -> list[str]:
+    """The minirt commits a run's provenance names: the one it started on, then any it was resumed on."""
+    return [prov.get("minirt_commit", "?")] + [r.get("minirt_commit", "?") for r in prov.get("resumed", [])]
+
+
 def _short(commit: str) -> str:
     """A commit id shortened to 12 characters, keeping the ``-dirty`` mark of a modified checkout."""
     return commit[:12] + ("-dirty" if commit.endswith("-dirty") else "")
@@ -333,7 +338,7 @@ def aggregate(path, runs_dir="runs", results_dir="results") -> Path:
                          eval_episodes=" ".join(str(k) for _, k, _ in evals),
                          eval_length_mean=_mean_se([length for _, _, length in evals])[0],
                          wall_time_s=round(sum(p.get("wall_time_s", 0.0) for _, _, p in items), 1),
-                         minirt_commit=" ".join(sorted({_short(p.get("minirt_commit", "?")) for _, _, p in items})),
+                         minirt_commit=" ".join(sorted({_short(c) for _, _, p in items for c in run_commits(p)})),
                          command=command))
         per_run = np.array([binned_returns(d, env_steps) for _, d, _ in items])  # (seeds, bins)
         for b in range(CURVE_BINS):

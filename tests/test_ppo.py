@@ -85,6 +85,12 @@ def test_resume_matches_an_uninterrupted_run(tmp_path):
     for name in ("metrics.csv", "episodes.csv", "eval.csv"):
         assert read_csv(tmp_path / "cut" / name) == read_csv(tmp_path / "full" / name)
     assert len(read_csv(tmp_path / "full" / "metrics.csv")) == 4
+    import json
+
+    prov = json.loads((tmp_path / "cut" / "provenance.json").read_text())
+    assert [r["agent_steps"] for r in prov["resumed"]] == [2 * 32]  # went on from the iteration-2 checkpoint
+    assert prov["resumed"][0]["minirt_commit"] and prov["finished"]
+    assert "resumed" not in json.loads((tmp_path / "full" / "provenance.json").read_text())
 
 
 def test_evaluation_is_greedy_and_leaves_training_untouched(tmp_path):

@@ -51,6 +51,15 @@ def test_sweep_on_the_local_executor(tmp_path):
     shutil.rmtree(tmp_path / "runs")
     sweep.aggregate(path, runs_dir=tmp_path / "runs", results_dir=tmp_path / "results")
     assert list(csv.DictReader(target.open())) == rows
+    # a run resumed on another checkout brings that commit into the summary too
+    prov_path = archive / "minatar-breakout-v0-ppo-d1_s0" / "provenance.json"
+    prov = json.loads(prov_path.read_text())
+    prov_path.write_text(json.dumps(dict(prov, resumed=[{"minirt_commit": "f" * 40, "agent_steps": 32}])))
+    sweep.aggregate(path, runs_dir=tmp_path / "runs", results_dir=tmp_path / "results")
+    commits = list(csv.DictReader(target.open()))[0]["minirt_commit"].split()
+    assert set(commits) == set(row["minirt_commit"].split()) | {"f" * 12}
+    prov_path.write_text(json.dumps(prov))
+    sweep.aggregate(path, runs_dir=tmp_path / "runs", results_dir=tmp_path / "results")
     # a sweep in a new session (empty runs dir) skips the runs finished in the archive
     sweep.run_sweep(path, max_parallel=2, runs_dir=tmp_path / "runs", results_dir=tmp_path / "results")
     assert not any(p.name.startswith("minatar") for p in (tmp_path / "runs" / "tiny").iterdir())

@@ -204,7 +204,8 @@ class RunFiles:
 
     def load(self) -> dict:
         """The checkpoint to resume from; metrics and evaluations written after it are dropped
-        (they run again)."""
+        (they run again). The provenance gains a ``resumed`` entry (command, minirt commit, and
+        the agent step it goes on from), so a run that spans two checkouts names both."""
         if self.checkpoint is None or not self.checkpoint.exists():
             raise ValueError(f"--resume given but there is no checkpoint in {self.out}")
         ck = torch.load(self.checkpoint, weights_only=False)
@@ -215,6 +216,13 @@ class RunFiles:
                                    ("eval.csv", EVAL_FIELDS, ck.get("evals", []))):
             (self.out / name).unlink(missing_ok=True)
             append_csv(self.out / name, fields, rows)
+        path = self.out / "provenance.json"
+        if path.exists():
+            prov = json.loads(path.read_text())
+            prov.setdefault("resumed", []).append({
+                "command": command_line(), "minirt_commit": git_commit(),
+                "agent_steps": int(ck["rows"][-1]["agent_steps"]) if ck["rows"] else 0})
+            write_json(path, prov)
         return ck
 
     def save(self, rows, episodes, evals, **state) -> None:
