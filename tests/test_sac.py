@@ -115,3 +115,25 @@ def test_cli_trains_sac(tmp_path):
     code = main(["train", "--algo", "sac", "--env", "Hopper-v4", "--steps", "60", "--learning-starts", "30",
                  "--batch-size", "8", "--hidden", "16", "--log-every", "30", "--out", str(tmp_path), "--no-progress"])
     assert code == 0 and len(read_csv(tmp_path / "metrics.csv")) == 2
+
+
+def test_twin_critics_are_two_ordinary_q_networks():
+    """The stacked critics compute, copy by copy, what two separate 2-hidden-layer MLPs would."""
+    torch.manual_seed(0)
+    twin = sac.TwinQNetwork(obs_dim=5, act_dim=2, hidden=8)
+    obs, act = torch.randn(4, 5), torch.randn(4, 2)
+    out = twin(obs, act)
+    assert out.shape == (2, 4)
+    for c in range(2):
+        layers = []
+        for i, (w, b) in enumerate(zip(twin.weights, twin.biases)):
+            lin = torch.nn.Linear(*w.shape[1:])
+            with torch.no_grad():
+                lin.weight.copy_(w[c].T)
+                lin.bias.copy_(b[c, 0])
+            layers += [lin, torch.nn.ReLU()] if i < 2 else [lin]
+        torch.testing.assert_close(out[c], torch.nn.Sequential(*layers)(torch.cat([obs, act], -1)).squeeze(-1))
+    # independent initialisation, within nn.Linear's bounds (1 / sqrt(fan_in))
+    assert not torch.equal(twin.weights[0][0], twin.weights[0][1])
+    for w in twin.weights:
+        assert w.abs().max() <= 1 / w.shape[1] ** 0.5

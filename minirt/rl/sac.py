@@ -9,9 +9,10 @@ output at t trains the actor, its output at t+1 gives the critic's target action
 sub-trajectory never crosses an episode boundary: the activations are reset at the episode's
 first observation, so nothing before it reaches t.
 
-The critics are ordinary (undelayed) Q-networks on the true current observation, as the paper
-trains them. Baselines: ``agent="instantaneous"`` (the paper's "SAC") and ``"sequential"``
-(one action per N * delta env steps). Defaults are the paper's table 5 and CleanRL's SAC.
+The critics are two ordinary (undelayed) Q-networks on the true current observation, as the
+paper trains them, stacked into one module so that both run in the same batched products.
+Baselines: ``agent="instantaneous"`` (the paper's "SAC") and ``"sequential"`` (one action per
+N * delta env steps). Defaults are the paper's table 5 and CleanRL's SAC.
 """
 
 from __future__ import annotations
@@ -67,16 +68,31 @@ def check_config(cfg: SACConfig):
         raise ValueError("history and learning_starts must be >= 0")
 
 
-class QNetwork(nn.Module):
-    """Q(s, a): two hidden layers, undelayed."""
+class TwinQNetwork(nn.Module):
+    """``copies`` independent Q(s, a) networks (two hidden layers each, undelayed), evaluated together.
 
-    def __init__(self, obs_dim: int, act_dim: int, hidden: int):
+    Their weights are stacked, so each layer of all copies is one batched product
+    (``torch.baddbmm``) rather than one product per copy; every copy is initialised as
+    ``nn.Linear`` would be. Shapes: ``obs (B, obs_dim)``, ``act (B, act_dim)`` -> ``(copies, B)``.
+    """
+
+    def __init__(self, obs_dim: int, act_dim: int, hidden: int, copies: int = 2):
         super().__init__()
-        self.net = nn.Sequential(nn.Linear(obs_dim + act_dim, hidden), nn.ReLU(), nn.Linear(hidden, hidden),
-                                 nn.ReLU(), nn.Linear(hidden, 1))
+        self.copies = copies
+        sizes = [obs_dim + act_dim, hidden, hidden, 1]
+        self.weights, self.biases = nn.ParameterList(), nn.ParameterList()
+        for fan_in, fan_out in zip(sizes[:-1], sizes[1:]):
+            bound = 1 / math.sqrt(fan_in)  # nn.Linear's default, for weight and bias
+            self.weights.append(nn.Parameter(torch.empty(copies, fan_in, fan_out).uniform_(-bound, bound)))
+            self.biases.append(nn.Parameter(torch.empty(copies, 1, fan_out).uniform_(-bound, bound)))
 
     def forward(self, obs, act):
-        return self.net(torch.cat([obs, act], dim=-1)).squeeze(-1)
+        x = torch.cat([obs, act], dim=-1).expand(self.copies, -1, -1)
+        for i, (w, b) in enumerate(zip(self.weights, self.biases)):
+            x = torch.baddbmm(b, x, w)
+            if i < len(self.weights) - 1:
+                x = F.relu(x)
+        return x.squeeze(-1)
 
 
 class ReplayBuffer:
@@ -208,9 +224,11 @@ def train(cfg: SACConfig, out: str | os.PathLike | None = None, resume: bool = F
     env = make_env(cfg.env_id, delta=repeats, num_last_actions=cfg.last_actions, num_frames=cfg.frames, seed=cfg.seed)
     actor = PipelinedMLP(obs_dim, 2 * act_dim, hidden=cfg.hidden, num_layers=cfg.num_layers, skip=cfg.skip,
                          lstm=cfg.lstm, layers_per_tick=layers_per_tick)
-    qs = nn.ModuleList([QNetwork(obs_dim, act_dim, cfg.hidden) for _ in range(2)])
+    qs = TwinQNetwork(obs_dim, act_dim, cfg.hidden)
     q_targets = copy.deepcopy(qs)
-    actor_opt = torch.optim.Adam(actor.parameters(), lr=cfg.policy_lr, fused=True)
+    actor_params = list(actor.parameters())
+    target_pairs = list(zip(qs.parameters(), q_targets.parameters()))  # (trained, target); load_state_dict keeps them
+    actor_opt = torch.optim.Adam(actor_params, lr=cfg.policy_lr, fused=True)
     q_opt = torch.optim.Adam(qs.parameters(), lr=cfg.q_lr, fused=True)
     log_alpha = torch.zeros(1, requires_grad=True)
     alpha_opt = torch.optim.Adam([log_alpha], lr=cfg.q_lr, fused=True)
@@ -309,9 +327,9 @@ def train(cfg: SACConfig, out: str | os.PathLike | None = None, resume: bool = F
             with torch.no_grad():
                 nxt = actor_last(seq[1:], resets[1:])
                 a2, logp2 = squash(nxt, scale, bias, generator=gen)
-                q_next = torch.min(q_targets[0](o2, a2), q_targets[1](o2, a2)) - alpha * logp2
+                q_next = q_targets(o2, a2).min(dim=0).values - alpha * logp2
                 target = r + cfg.gamma * (1 - done) * q_next
-            q_loss = sum(F.mse_loss(q(o, a), target) for q in qs)
+            q_loss = (qs(o, a) - target).pow(2).mean(dim=1).sum()  # the critics' mean squared errors, summed
             q_opt.zero_grad()
             q_loss.backward()
             q_opt.step()
@@ -320,10 +338,10 @@ def train(cfg: SACConfig, out: str | os.PathLike | None = None, resume: bool = F
                 for _ in range(cfg.policy_frequency):  # as CleanRL: catch up on the skipped updates
                     now = actor_last(seq[:-1], resets[:-1])
                     a_pi, logp = squash(now, scale, bias, generator=gen)
-                    q_pi = torch.min(qs[0](o, a_pi), qs[1](o, a_pi))
+                    q_pi = qs(o, a_pi).min(dim=0).values
                     actor_loss = (alpha * logp - q_pi).mean()
                     actor_opt.zero_grad()
-                    actor_loss.backward()
+                    actor_loss.backward(inputs=actor_params)  # the critics' gradients are not needed
                     actor_opt.step()
                     if cfg.autotune:
                         alpha_loss = -(log_alpha.exp() * (logp.detach() + target_entropy)).mean()
@@ -333,9 +351,8 @@ def train(cfg: SACConfig, out: str | os.PathLike | None = None, resume: bool = F
                         alpha = log_alpha.exp().detach()
             if run["step"] % cfg.target_frequency == 0:
                 with torch.no_grad():
-                    for q, qt in zip(qs, q_targets):
-                        for p, pt in zip(q.parameters(), qt.parameters()):
-                            pt.lerp_(p, cfg.tau)
+                    for p, pt in target_pairs:
+                        pt.lerp_(p, cfg.tau)
             run["losses"].append((q_loss.item(), actor_loss.item(), float(alpha)))
         # ----- log and checkpoint
         if run["step"] % cfg.log_every == 0 or run["step"] == cfg.total_steps:
