@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import subprocess
 import sys
 from pathlib import Path
@@ -27,3 +28,15 @@ def command_line() -> str:
     if sys.argv and sys.argv[0].endswith("__main__.py"):
         return " ".join(["python -m minirt"] + sys.argv[1:])
     return " ".join(sys.argv)
+
+
+def write_json(path, data) -> None:
+    """Write ``data`` as JSON atomically: to a temp file beside ``path``, then renamed onto it.
+
+    A reader never sees a half-written file; the folder is created if needed.
+    """
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(path.suffix + ".tmp")
+    tmp.write_text(json.dumps(data, indent=2, default=str))
+    tmp.replace(path)

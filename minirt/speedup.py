@@ -22,7 +22,6 @@ measured matmul throughput).
 
 from __future__ import annotations
 
-import json
 import os
 import platform
 import statistics
@@ -30,6 +29,8 @@ import time
 from dataclasses import dataclass
 
 import torch
+
+from .provenance import write_json
 
 METHODS = ("sequential", "stacked", "blockdiag", "blocksparse")
 MAX_BLOCK_ELEMENTS = 2 ** 26
@@ -334,10 +335,4 @@ def summary_table(data: dict, layers=(3, 10, 30, 100), batch: int = 1, threads: 
 
 def write_results(data: dict, path) -> None:
     """Write the benchmark JSON atomically (temp file, then rename)."""
-    from pathlib import Path
-
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(path.suffix + ".tmp")
-    tmp.write_text(json.dumps(data, indent=2))
-    tmp.replace(path)
+    write_json(path, data)

@@ -1,23 +1,26 @@
 """Training throughput: env steps/s of minirt PPO and SAC, pipelined actor against instantaneous.
 
-    python scripts/bench_training.py [--ppo-steps 8192] [--sac-steps 3000] [--precision fp32 bf16]
+    python scripts/bench_training.py [--algos ppo sac] [--ppo-steps 8192] [--sac-steps 3000]
+                                     [--precision fp32 bf16] [--out results/bench_training_cpu.json]
 
 PPO: MinAtar/Breakout-v0, the paper's CNN with proj-to-action-res, 32 envs x 32 steps, in each
 precision asked for (bf16: ``PPOConfig.precision``, autocast; fast where the CPU has AMX).
 SAC: Hopper-v4, 3-layer MLP with proj-from-obs, learning from step 1000 on (float32).
 Both are run with the pipelined actor and, in the same process, with an instantaneous actor of
 the same size; the ratio is what to read. Steps/s is the mean over the measured part (PPO: all
-iterations after the first; SAC: the steps after learning starts).
+iterations after the first; SAC: the steps after learning starts, over their time). Seed 0 (the configs' default).
+With ``--out``, the numbers are also written as JSON (atomically), with the command, the minirt
+commit, the machine and the wall time.
 """
 import argparse
-import os
-import platform
 import time
 from functools import partial
 
 import torch
 
+from minirt.provenance import command_line, git_commit, write_json
 from minirt.rl import ppo, sac
+from minirt.speedup import machine_description
 
 
 def ppo_rate(agent, steps, precision="fp32"):
@@ -32,28 +35,50 @@ def sac_rate(agent, steps):
     cfg = sac.SACConfig(env_id="Hopper-v4", total_steps=steps, skip="proj-from-obs", agent=agent,
                         learning_starts=1000, log_every=500)
     rows = sac.train(cfg, progress=False)
-    learn = [r["steps_per_sec"] for r in rows if r["agent_steps"] > 1000]
-    return sum(learn) / len(learn)
+    steps = [(b["agent_steps"] - a["agent_steps"], b["steps_per_sec"]) for a, b in zip(rows, rows[1:])
+             if a["agent_steps"] >= 1000]
+    return sum(n for n, _ in steps) / sum(n / rate for n, rate in steps)  # all learning steps over their time
 
 
 def main():
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--ppo-steps", type=int, default=8192)
-    parser.add_argument("--sac-steps", type=int, default=3000)
+    parser.add_argument("--algos", nargs="+", choices=("ppo", "sac"), default=["ppo", "sac"],
+                        help="algorithms to measure")
+    parser.add_argument("--ppo-steps", type=int, default=8192, help="agent steps per PPO run (multiple of 1024)")
+    parser.add_argument("--sac-steps", type=int, default=3000, help="agent steps per SAC run (> 1000)")
     parser.add_argument("--precision", nargs="+", choices=ppo.PRECISIONS, default=list(ppo.PRECISIONS),
                         help="PPO precisions to measure")
+    parser.add_argument("--out", help="also write the results to this JSON file")
     args = parser.parse_args()
-    print(f"# {platform.processor() or platform.machine()}, {os.cpu_count()} cores, torch {torch.__version__}, "
-          f"{torch.get_num_threads()} threads")
-    cases = [(f"PPO MinAtar Breakout, CNN proj-to-action-res, {p}", partial(ppo_rate, precision=p), args.ppo_steps)
-             for p in args.precision]
-    cases.append(("SAC Hopper-v4, MLP proj-from-obs, fp32", sac_rate, args.sac_steps))
-    for name, fn, steps in cases:
+    if args.ppo_steps < 1024:
+        parser.error(f"--ppo-steps must be at least 1024 (one PPO iteration); got {args.ppo_steps}")
+    if args.sac_steps <= 1000:
+        parser.error(f"--sac-steps must be more than 1000 (learning starts at step 1000); got {args.sac_steps}")
+    machine = machine_description()
+    print(f"# {machine['cpu']}, {machine['cores']} cores, torch {machine['torch']}, {torch.get_num_threads()} threads")
+    cases = []
+    if "ppo" in args.algos:
+        cases += [dict(algo="ppo", env_id="MinAtar/Breakout-v0", actor="CNN proj-to-action-res", precision=p,
+                       steps=args.ppo_steps, fn=partial(ppo_rate, precision=p)) for p in args.precision]
+    if "sac" in args.algos:
+        cases.append(dict(algo="sac", env_id="Hopper-v4", actor="MLP proj-from-obs", precision="fp32",
+                          steps=args.sac_steps, fn=sac_rate))
+    t_all, results = time.perf_counter(), []
+    for case in cases:
+        fn = case.pop("fn")
         t0 = time.perf_counter()
-        pipelined = fn("pipelined", steps)
-        instant = fn("instantaneous", steps)
-        print(f"{name}: pipelined {pipelined:.0f} steps/s, instantaneous {instant:.0f} steps/s, "
-              f"ratio {pipelined / instant:.2f} ({time.perf_counter() - t0:.0f} s)", flush=True)
+        pipelined = fn("pipelined", case["steps"])
+        instant = fn("instantaneous", case["steps"])
+        results.append(dict(case, pipelined_steps_per_s=round(pipelined, 1), instantaneous_steps_per_s=round(instant, 1),
+                            ratio=round(pipelined / instant, 3)))
+        print(f"{case['algo'].upper()} {case['env_id']}, {case['actor']}, {case['precision']}: pipelined "
+              f"{pipelined:.0f} steps/s, instantaneous {instant:.0f} steps/s, ratio {pipelined / instant:.2f} "
+              f"({time.perf_counter() - t0:.0f} s)", flush=True)
+    if args.out:
+        write_json(args.out, dict(command=command_line(), minirt_commit=git_commit(), seed=0,
+                                  threads=torch.get_num_threads(), wall_time_s=round(time.perf_counter() - t_all, 1),
+                                  machine=machine, results=results))
+        print(f"wrote {args.out}")
 
 
 if __name__ == "__main__":

@@ -137,3 +137,25 @@ def test_twin_critics_are_two_ordinary_q_networks():
     assert not torch.equal(twin.weights[0][0], twin.weights[0][1])
     for w in twin.weights:
         assert w.abs().max() <= 1 / w.shape[1] ** 0.5
+
+
+def test_training_benchmark_writes_its_numbers_with_provenance(tmp_path):
+    """scripts/bench_training.py: a short SAC measurement, stored as JSON with where it came from."""
+    import json
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    out = tmp_path / "bench.json"
+    done = subprocess.run([sys.executable, str(root / "scripts" / "bench_training.py"), "--algos", "sac",
+                           "--sac-steps", "1050", "--out", str(out)], capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    data = json.loads(out.read_text())
+    assert data["command"].endswith("--out " + str(out)) and data["minirt_commit"] and data["wall_time_s"] > 0
+    (row,) = data["results"]
+    assert row["algo"] == "sac" and row["steps"] == 1050
+    assert row["ratio"] == pytest.approx(row["pipelined_steps_per_s"] / row["instantaneous_steps_per_s"], rel=1e-2)
+    bad = subprocess.run([sys.executable, str(root / "scripts" / "bench_training.py"), "--sac-steps", "10"],
+                         capture_output=True, text=True, timeout=60)
+    assert bad.returncode != 0 and "--sac-steps" in bad.stderr

@@ -20,7 +20,7 @@ import torch
 
 from ..envs import delta_layers_per_tick, repeats_for_delta
 from ..nets import SKIPS
-from ..provenance import command_line, git_commit
+from ..provenance import command_line, git_commit, write_json
 
 AGENTS = ("pipelined", "instantaneous", "sequential")
 EPISODE_FIELDS = ["env_steps", "return", "length"]
@@ -156,13 +156,6 @@ def append_csv(path: Path, fields, rows) -> None:
             writer.writeheader()
         writer.writerows(rows)
         f.flush()
-
-
-def write_json(path: Path, data) -> None:
-    """Write JSON atomically (temp file, then rename)."""
-    tmp = path.with_suffix(path.suffix + ".tmp")
-    tmp.write_text(json.dumps(data, indent=2, default=str))
-    tmp.replace(path)
 
 
 class RunFiles:

@@ -360,11 +360,12 @@ def train(cfg: SACConfig, out: str | os.PathLike | None = None, resume: bool = F
             losses = np.array(run["losses"]) if run["losses"] else np.full((1, 3), np.nan)
             actor_losses = losses[np.isfinite(losses[:, 1]), 1]
             now = time.perf_counter()
+            since = run["step"] - (run["rows"][-1]["agent_steps"] if run["rows"] else 0)  # the last row may be short
             row = dict(agent_steps=run["step"], env_steps=env_steps, episodes=len(run["episodes"]),
                        recent_return=float(np.mean(recent)) if recent else float("nan"),
                        q_loss=float(losses[:, 0].mean()),
                        actor_loss=float(actor_losses.mean()) if actor_losses.size else float("nan"),
-                       alpha=float(losses[-1, 2]), steps_per_sec=cfg.log_every / max(now - t_log, 1e-9))
+                       alpha=float(losses[-1, 2]), steps_per_sec=since / max(now - t_log, 1e-9))
             t_log = now
             run["losses"] = []
             run["rows"].append(row)
