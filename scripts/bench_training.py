@@ -1,18 +1,20 @@
 """Training throughput: env steps/s of minirt PPO and SAC, pipelined actor against instantaneous.
 
     python scripts/bench_training.py [--algos ppo sac] [--ppo-steps 8192] [--sac-steps 3000]
-                                     [--precision fp32 bf16] [--out results/bench_training_cpu.json]
+                                     [--precision fp32 bf16] [--repeats 1] [--out results/bench_training_cpu.json]
 
 PPO: MinAtar/Breakout-v0, the paper's CNN with proj-to-action-res, 32 envs x 32 steps, in each
 precision asked for (bf16: ``PPOConfig.precision``, autocast; fast where the CPU has AMX).
 SAC: Hopper-v4, 3-layer MLP with proj-from-obs, learning from step 1000 on (float32).
 Both are run with the pipelined actor and, in the same process, with an instantaneous actor of
 the same size; the ratio is what to read. Steps/s is the mean over the measured part (PPO: all
-iterations after the first; SAC: the steps after learning starts, over their time). Seed 0 (the configs' default).
-With ``--out``, the numbers are also written as JSON (atomically), with the command, the minirt
-commit, the machine and the wall time.
+iterations after the first; SAC: the steps after learning starts, over their time). Seed 0 (the
+configs' default). With ``--repeats``, each number is the median of the repeats (the ratio: the
+median of the repeats' ratios). With ``--out``, the numbers are also written as JSON
+(atomically), with the command, the minirt commit, the machine and the wall time.
 """
 import argparse
+import statistics
 import time
 from functools import partial
 
@@ -48,8 +50,13 @@ def main():
     parser.add_argument("--sac-steps", type=int, default=3000, help="agent steps per SAC run (> 1000)")
     parser.add_argument("--precision", nargs="+", choices=ppo.PRECISIONS, default=list(ppo.PRECISIONS),
                         help="PPO precisions to measure")
+    parser.add_argument("--repeats", type=int, default=1,
+                        help="measure each case this many times (pipelined, then instantaneous) and report medians; "
+                             "a shared machine's speed drifts by tens of percent")
     parser.add_argument("--out", help="also write the results to this JSON file")
     args = parser.parse_args()
+    if args.repeats < 1:
+        parser.error(f"--repeats must be at least 1; got {args.repeats}")
     if args.ppo_steps < 1024:
         parser.error(f"--ppo-steps must be at least 1024 (one PPO iteration); got {args.ppo_steps}")
     if args.sac_steps <= 1000:
@@ -67,13 +74,17 @@ def main():
     for case in cases:
         fn = case.pop("fn")
         t0 = time.perf_counter()
-        pipelined = fn("pipelined", case["steps"])
-        instant = fn("instantaneous", case["steps"])
+        pairs = [(fn("pipelined", case["steps"]), fn("instantaneous", case["steps"])) for _ in range(args.repeats)]
+        pipelined = statistics.median(p for p, _ in pairs)
+        instant = statistics.median(i for _, i in pairs)
+        ratio = statistics.median(p / i for p, i in pairs)
         results.append(dict(case, pipelined_steps_per_s=round(pipelined, 1), instantaneous_steps_per_s=round(instant, 1),
-                            ratio=round(pipelined / instant, 3)))
+                            ratio=round(ratio, 3), repeats=[[round(p, 1), round(i, 1)] for p, i in pairs]))
+        spread = "" if args.repeats == 1 else (f", medians of {args.repeats}; pipelined from "
+                                                f"{min(p for p, _ in pairs):.0f} to {max(p for p, _ in pairs):.0f}")
         print(f"{case['algo'].upper()} {case['env_id']}, {case['actor']}, {case['precision']}: pipelined "
-              f"{pipelined:.0f} steps/s, instantaneous {instant:.0f} steps/s, ratio {pipelined / instant:.2f} "
-              f"({time.perf_counter() - t0:.0f} s)", flush=True)
+              f"{pipelined:.0f} steps/s, instantaneous {instant:.0f} steps/s, ratio {ratio:.2f} "
+              f"({time.perf_counter() - t0:.0f} s{spread})", flush=True)
     if args.out:
         write_json(args.out, dict(command=command_line(), minirt_commit=git_commit(), seed=0,
                                   threads=torch.get_num_threads(), wall_time_s=round(time.perf_counter() - t_all, 1),

@@ -149,13 +149,16 @@ def test_training_benchmark_writes_its_numbers_with_provenance(tmp_path):
     root = Path(__file__).resolve().parents[1]
     out = tmp_path / "bench.json"
     done = subprocess.run([sys.executable, str(root / "scripts" / "bench_training.py"), "--algos", "sac",
-                           "--sac-steps", "1050", "--out", str(out)], capture_output=True, text=True, timeout=300)
+                           "--sac-steps", "1050", "--repeats", "2", "--out", str(out)],
+                          capture_output=True, text=True, timeout=600)
     assert done.returncode == 0, done.stderr
     data = json.loads(out.read_text())
     assert data["command"].endswith("--out " + str(out)) and data["minirt_commit"] and data["wall_time_s"] > 0
     (row,) = data["results"]
     assert row["algo"] == "sac" and row["steps"] == 1050
-    assert row["ratio"] == pytest.approx(row["pipelined_steps_per_s"] / row["instantaneous_steps_per_s"], rel=1e-2)
+    assert len(row["repeats"]) == 2
+    assert row["pipelined_steps_per_s"] == pytest.approx(np.median([p for p, _ in row["repeats"]]), abs=0.1)
+    assert row["ratio"] == pytest.approx(np.median([p / i for p, i in row["repeats"]]), rel=1e-2)
     bad = subprocess.run([sys.executable, str(root / "scripts" / "bench_training.py"), "--sac-steps", "10"],
                          capture_output=True, text=True, timeout=60)
     assert bad.returncode != 0 and "--sac-steps" in bad.stderr
