@@ -121,3 +121,15 @@ def test_every_new_summary_has_its_archive():
     summaries = {p.stem for p in (ROOT / "results").glob("*.csv") if not p.stem.endswith("_curves")}
     assert PRE_ARCHIVE <= summaries
     assert summaries - PRE_ARCHIVE == set(ARCHIVED), "a summary without results/runs/<name>/ (is it git-ignored?)"
+
+
+@pytest.mark.parametrize("name", ["speedup_cpu", "bench_training_cpu"])
+def test_stored_benchmarks_say_where_they_came_from(name):
+    """Every stored benchmark names its command, a clean minirt commit, the machine and its wall time."""
+    import json
+
+    data = json.loads((ROOT / "results" / f"{name}.json").read_text())
+    assert data["command"].split()[0] in ("python", "scripts/bench_training.py")
+    assert len(data["minirt_commit"]) == 40 and not data["minirt_commit"].endswith("-dirty")
+    assert data["wall_time_s"] > 0 and data["machine"]["cores"] >= 1 and "seed" in data
+    assert data["results"]
