@@ -70,6 +70,8 @@ def main(argv=None) -> int:
                        help="run only the grid points with this env_id, variant, delta or seed (repeatable; "
                             "aggregation still covers every finished run)")
     sweep.add_argument("--aggregate-only", action="store_true", help="only aggregate the finished runs")
+    sweep.add_argument("--status", action="store_true",
+                       help="list where each run stands (archived, finished, partial, not started); run nothing")
     bench = sub.add_parser("bench-inference", help="time sequential against pipelined inference",
                            description="Time one action of an N-layer MLP four ways (minirt.speedup) and write JSON.")
     bench.add_argument("--layers", type=int, nargs="+", default=[1, 2, 3, 5, 10, 20, 30, 50, 100])

@@ -19,7 +19,8 @@ default: all cores), or SLURM with ``--executor slurm --partition NAME``. Each r
 ``runs/<name>/<run>/`` and resumes from its checkpoint if it was cut off; finished runs are
 skipped. Runs start seed by seed (seed 0 of every variant first), so a sweep that is cut off
 leaves every variant with the same number of seeds; ``--only env_id=MinAtar/Breakout-v0``
-(or ``variant=``, ``delta=``, ``seed=``) runs part of the grid.
+(or ``variant=``, ``delta=``, ``seed=``) runs part of the grid, and ``--status`` lists where
+each run stands (archived, finished, partial, not started) without running anything.
 
 Each finished run's record (``provenance.json``, ``metrics.csv``, ``episodes.csv``,
 ``eval.csv``; not its checkpoint) is copied to ``results/runs/<name>/<run>/``, the archive
@@ -162,6 +163,44 @@ def archive_run(run_dir: Path, target: Path) -> bool:
         shutil.rmtree(target)
     tmp.rename(target)
     return True
+
+
+STATES = ("archived", "finished", "partial", "not started")
+
+
+def status(path, runs_dir="runs", results_dir="results", only=()) -> list[dict]:
+    """Where every run of the sweep file stands (those matching ``only``), without running anything.
+
+    One dict per run: ``name``, ``state`` (one of :data:`STATES`: in the archive; finished in
+    ``runs_dir`` but not archived yet; begun, with ``checkpoint`` telling whether it can
+    resume; not begun), ``logged_steps`` (agent steps of its last metrics row) and
+    ``total_steps``. A resumed run restarts from its last checkpoint, which may lie before
+    its last logged row.
+    """
+    spec = load_sweep(path)
+    archive = Path(results_dir) / "runs" / spec["name"]
+    root = Path(runs_dir) / spec["name"]
+    rows = []
+    for run in select(expand(spec), parse_only(only)):
+        run_dir = root / run.name
+        if is_finished(archive / run.name):
+            state, where = "archived", archive / run.name
+        elif is_finished(run_dir):
+            state, where = "finished", run_dir
+        elif (run_dir / "provenance.json").exists():
+            state, where = "partial", run_dir
+        else:
+            state, where = "not started", None
+        logged = 0
+        if where is not None and (where / "metrics.csv").exists():
+            with open(where / "metrics.csv", newline="") as f:
+                last = None
+                for last in csv.DictReader(f):
+                    pass
+            logged = int(float(last["agent_steps"])) if last else 0
+        rows.append(dict(name=run.name, state=state, logged_steps=logged, total_steps=run.config.total_steps,
+                         checkpoint=(run_dir / "checkpoint.pt").exists()))
+    return rows
 
 
 def _run_one(algo: str, config, out: str) -> str:
@@ -353,6 +392,16 @@ def aggregate(path, runs_dir="runs", results_dir="results") -> Path:
 
 
 def main_sweep(args) -> int:
+    if args.status:
+        rows = status(args.file, runs_dir=args.runs_dir, results_dir=args.results_dir, only=args.only)
+        width = max(len(r["name"]) for r in rows)
+        for r in rows:
+            steps = "" if r["state"] == "not started" else f"{r['logged_steps']:>10,} / {r['total_steps']:,} steps"
+            resume = " (checkpoint: resumes)" if r["state"] == "partial" and r["checkpoint"] else ""
+            print(f"{r['name']:{width}}  {r['state']:11}  {steps}{resume}")
+        counts = {state: sum(r["state"] == state for r in rows) for state in STATES}
+        print(", ".join(f"{n} {state}" for state, n in counts.items()) + f" (of {len(rows)})")
+        return 0
     if args.aggregate_only:
         target = aggregate(args.file, runs_dir=args.runs_dir, results_dir=args.results_dir)
     else:

@@ -121,3 +121,36 @@ def test_binned_returns_and_mean_se(tmp_path):
     assert curve[0] == 2.0 and curve[9] == 15.0 and all(curve[1:9] != curve[1:9])  # nan in between
     mean, se, n = sweep._mean_se([1.0, 3.0, float("nan")])
     assert (mean, n) == (2.0, 2) and abs(se - 1.0) < 1e-12
+
+
+def test_status_names_the_state_of_every_run(tmp_path, capsys):
+    """--status: archived, finished (not archived yet), partial (with or without a checkpoint), not started."""
+    from minirt.__main__ import main
+
+    path = tmp_path / "tiny.yaml"
+    path.write_text(SPEC.replace("seed: [0, 1]", "seed: [0, 1, 2, 3]"))
+    names = [r.name for r in sweep.expand(sweep.load_sweep(path))]
+    runs, archive = tmp_path / "runs" / "tiny", tmp_path / "results" / "runs" / "tiny"
+
+    def make(folder, finished, steps, checkpoint=False):
+        folder.mkdir(parents=True)
+        (folder / "provenance.json").write_text(json.dumps({"finished": finished}))
+        (folder / "metrics.csv").write_text("agent_steps,recent_return\n" + "".join(f"{s},0\n" for s in steps))
+        if checkpoint:
+            (folder / "checkpoint.pt").write_bytes(b"x")
+
+    make(archive / names[0], True, [32, 64])
+    make(runs / names[1], True, [32, 64])
+    make(runs / names[2], False, [32], checkpoint=True)
+    rows = sweep.status(path, runs_dir=tmp_path / "runs", results_dir=tmp_path / "results")
+    assert [(r["state"], r["logged_steps"], r["checkpoint"]) for r in rows] == [
+        ("archived", 64, False), ("finished", 64, False), ("partial", 32, True), ("not started", 0, False)]
+    assert all(r["total_steps"] == 64 for r in rows)
+    assert [r["name"] for r in sweep.status(path, runs_dir=tmp_path / "runs", results_dir=tmp_path / "results",
+                                            only=["seed=2"])] == [names[2]]
+    assert main(["sweep", str(path), "--status", "--runs-dir", str(tmp_path / "runs"),
+                 "--results-dir", str(tmp_path / "results")]) == 0
+    out = capsys.readouterr().out
+    assert "32 / 64 steps (checkpoint: resumes)" in out
+    assert out.strip().endswith("1 archived, 1 finished, 1 partial, 1 not started (of 4)")
+    assert not (tmp_path / "results" / "tiny.csv").exists()  # status runs and writes nothing
