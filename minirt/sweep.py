@@ -165,6 +165,7 @@ def archive_run(run_dir: Path, target: Path) -> bool:
     return True
 
 
+#: The states :func:`status` reports, from done to not begun.
 STATES = ("archived", "finished", "partial", "not started")
 
 
