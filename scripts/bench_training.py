@@ -79,7 +79,7 @@ def main():
         instant = statistics.median(i for _, i in pairs)
         ratio = statistics.median(p / i for p, i in pairs)
         results.append(dict(case, pipelined_steps_per_s=round(pipelined, 1), instantaneous_steps_per_s=round(instant, 1),
-                            ratio=round(ratio, 3), repeats=[[round(p, 1), round(i, 1)] for p, i in pairs]))
+                            ratio=round(ratio, 3), repeats=[[round(p, 3), round(i, 3)] for p, i in pairs]))
         spread = "" if args.repeats == 1 else (f", medians of {args.repeats}; pipelined from "
                                                 f"{min(p for p, _ in pairs):.0f} to {max(p for p, _ in pairs):.0f}")
         print(f"{case['algo'].upper()} {case['env_id']}, {case['actor']}, {case['precision']}: pipelined "
