@@ -30,6 +30,8 @@ def _read(path: Path) -> list[dict]:
         for key in _INTS:
             if key in row and row[key] not in ("", None):
                 row[key] = int(float(row[key]))
+        if row.get("final_returns"):
+            row["final_returns"] = [float(v) for v in row["final_returns"].split()]
     return rows
 
 
@@ -103,9 +105,30 @@ def comparison_table(rows: list[dict], digits: int = 3) -> str:
              _pm(r["final_return_mean"], r["final_return_se"], digits),
              _pm(r["eval_return_mean"], r["eval_return_se"], digits),
              _pm(r["paper_mean"], r["paper_se"], digits), r["paper_scale"] or "-") for r in rows]
+    return _format_table(header, body)
+
+
+def _format_table(header: tuple[str, ...], body: list[tuple[str, ...]]) -> str:
     widths = [max(len(line[k]) for line in (header, *body)) for k in range(len(header))]
     fmt = lambda line: "  ".join(cell.ljust(w) for cell, w in zip(line, widths)).rstrip()  # noqa: E731
     return "\n".join([fmt(header), fmt(tuple("-" * w for w in widths)), *map(fmt, body)])
+
+
+def seed_table(rows: list[dict], digits: int = 1) -> str:
+    """A plain-text table of each seed's final-10% training return, one line per env, variant and delta.
+
+    A mean over a few seeds can hide a seed that never learned; this shows them one by one.
+    Rows without per-seed returns (summaries made before ``final_returns`` existed) are left out.
+    """
+    rows = [r for r in rows if r.get("final_returns")]
+    seeds = sorted({s for r in rows for s in r["seeds"].split()}, key=int)
+    header = ("env", "variant", "δ", *(f"seed {s}" for s in seeds))
+    body = []
+    for r in rows:
+        value = dict(zip(r["seeds"].split(), r["final_returns"]))
+        body.append((r["env_id"], r["variant"], str(r["delta"]),
+                     *(f"{value[s]:.{digits}f}" if s in value else "-" for s in seeds)))
+    return _format_table(header, body)
 
 
 def read_eval(run_dir) -> list[dict]:

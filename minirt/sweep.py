@@ -54,7 +54,7 @@ from .rl import ppo, sac
 
 ALGOS = {"ppo": (ppo.PPOConfig, ppo.train, ppo.check_config), "sac": (sac.SACConfig, sac.train, sac.check_config)}
 RESULT_FIELDS = ["env_id", "variant", "delta", "n_seeds", "seeds", "steps", "env_steps", "final_return_mean",
-                 "final_return_se", "eval_return_mean", "eval_return_se", "eval_episodes", "eval_length_mean", "wall_time_s",
+                 "final_return_se", "final_returns", "eval_return_mean", "eval_return_se", "eval_episodes", "eval_length_mean", "wall_time_s",
                  "minirt_commit", "command"]
 CURVE_FIELDS = ["env_id", "variant", "delta", "env_steps", "n_seeds", "return_mean", "return_se", "seeds",
                 "steps", "minirt_commit", "command"]
@@ -336,7 +336,8 @@ def aggregate(path, runs_dir="runs", results_dir="results") -> Path:
     Finished runs in ``runs_dir`` are first copied to the archive ``results/runs/<name>/``
     (:func:`archive_run`); the summaries are computed from the archive. The first file has
     one row per env, variant and delta: the mean and standard error over seeds of the
-    final-10% training return and of the last evaluation (greedy / mean actions). The second
+    final-10% training return (and, in ``final_returns``, each seed's, in the order of
+    ``seeds``) and of the last evaluation (greedy / mean actions). The second
     has the learning curves: per run, the mean return of the episodes ending in each
     twentieth of the run's env steps, then the mean and standard error over seeds.
 
@@ -367,13 +368,15 @@ def aggregate(path, runs_dir="runs", results_dir="results") -> Path:
     command = " ".join(["python -m minirt sweep", str(path)])
     rows, curves = [], []
     for (env_id, variant, delta), items in groups.items():
-        final_mean, final_se, n = _mean_se([final_return(d) for _, d, _ in items])
+        finals = [final_return(d) for _, d, _ in items]
+        final_mean, final_se, n = _mean_se(finals)
         evals = [final_eval(d) for _, d, _ in items]
         eval_mean, eval_se, _ = _mean_se([e for e, _, _ in evals])
         env_steps = max(int(p.get("env_steps") or 0) for _, _, p in items)
         rows.append(dict(env_id=env_id, variant=variant, delta=delta, n_seeds=len(items),
                          seeds=" ".join(str(r.seed) for r, _, _ in items), steps=items[0][2].get("steps"),
                          env_steps=env_steps, final_return_mean=final_mean, final_return_se=final_se,
+                         final_returns=" ".join(f"{v:.6g}" for v in finals),
                          eval_return_mean=eval_mean, eval_return_se=eval_se,
                          eval_episodes=" ".join(str(k) for _, k, _ in evals),
                          eval_length_mean=_mean_se([length for _, _, length in evals])[0],

@@ -41,6 +41,21 @@ def test_with_paper_and_ordering_disagreements():
     assert "0.963 ± 0.001" in table and "mine" in table and table.count("\n") == len(rows) + 1
 
 
+def test_seed_table_shows_every_seed_and_reads_back(tmp_path):
+    a = dict(row("PPO", 0.5), seeds="0 1 2", final_returns=[0.0, 0.75, 0.75])
+    b = dict(row("CNN", 0.25), seeds="0 2", final_returns=[0.5, 0.0])
+    old = row("CNN w/ skip", 0.9)  # a summary from before per-seed returns: left out
+    lines = results.seed_table([a, b, old], digits=2).splitlines()
+    assert lines[0].split("  ")[-3:] == ["seed 0", "seed 1", "seed 2"] and len(lines) == 4
+    assert lines[2].split()[-3:] == ["0.00", "0.75", "0.75"]
+    assert lines[3].split()[-3:] == ["0.50", "-", "0.00"]  # seed 1 was not run
+    (tmp_path / "x.csv").write_text("env_id,variant,delta,seeds,final_returns,final_return_mean\n"
+                                    "E,PPO,1,0 1,0 27.5,13.75\nE,CNN,1,,,nan\n")
+    rows = results.load_results("x", results_dir=tmp_path)
+    assert rows[0]["final_returns"] == [0.0, 27.5] and rows[1]["final_returns"] == ""
+    assert "27.5" in results.seed_table(rows)
+
+
 def test_read_eval_and_missing_results(tmp_path):
     (tmp_path / "eval.csv").write_text("agent_steps,episodes,return_mean,return_se,length_mean,unfinished\n"
                                        "100,4,1.5,0.5,10.0,1\n")

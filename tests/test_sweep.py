@@ -30,6 +30,10 @@ def test_sweep_on_the_local_executor(tmp_path):
     assert row["minirt_commit"] and row["command"].startswith("python -m minirt sweep")
     assert float(row["wall_time_s"]) > 0
     assert row["eval_episodes"] == "2 2" and float(row["eval_return_mean"]) >= 0
+    finals = [float(v) for v in row["final_returns"].split()]  # each seed's, in the order of "seeds"
+    assert len(finals) == 2 and finals[0] == pytest.approx(sweep.final_return(
+        tmp_path / "runs" / "tiny" / "minatar-breakout-v0-ppo-d1_s0"), rel=1e-5)
+    assert sum(finals) / 2 == pytest.approx(float(row["final_return_mean"]), rel=1e-5)
     curves = list(csv.DictReader((tmp_path / "results" / "tiny_curves.csv").open()))
     assert len(curves) == sweep.CURVE_BINS and int(curves[-1]["env_steps"]) == int(row["env_steps"]) > 0
     assert all(int(c["n_seeds"]) <= 2 for c in curves)
