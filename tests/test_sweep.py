@@ -158,3 +158,68 @@ def test_status_names_the_state_of_every_run(tmp_path, capsys):
     assert "32 / 64 steps (checkpoint: resumes)" in out
     assert out.strip().endswith("1 archived, 1 finished, 1 partial, 1 not started (of 4)")
     assert not (tmp_path / "results" / "tiny.csv").exists()  # status runs and writes nothing
+
+
+# A stand-in for SLURM's commands, enough for submitit: sbatch keeps the job script and runs it
+# in the background as job N, srun runs its command with the log files it is given, sacct
+# reports RUNNING until the script has ended.
+FAKE_SLURM = {
+    "sbatch": r"""#!/bin/bash
+n=$(( $(ls "$FAKE_SLURM_DIR" | grep -c '\.sbatch$') + 1000 ))
+cp "$1" "$FAKE_SLURM_DIR/$n.sbatch"
+( export SLURM_JOB_ID=$n SLURM_NTASKS=1 SLURM_JOB_NUM_NODES=1 SLURM_NODEID=0 SLURM_JOB_NODELIST=localhost \
+         SLURM_PROCID=0 SLURM_LOCALID=0
+  bash "$1"; echo $? > "$FAKE_SLURM_DIR/$n.rc" ) > /dev/null 2>&1 &
+echo "Submitted batch job $n"
+""",
+    "srun": r"""#!/bin/bash
+out=/dev/null; err=""
+while [ $# -gt 0 ]; do
+  case "$1" in --output) out="$2"; shift 2;; --error) err="$2"; shift 2;; --*) shift;; *) break;; esac
+done
+err="${err:-$out}"; out="${out//%j/$SLURM_JOB_ID}"; err="${err//%j/$SLURM_JOB_ID}"
+exec "$@" >> "${out//%t/0}" 2>> "${err//%t/0}"
+""",
+    "sacct": r"""#!/bin/bash
+echo "JobID|State|NodeList"
+while [ $# -gt 0 ]; do
+  if [ "$1" = -j ]; then
+    state=RUNNING
+    if [ -f "$FAKE_SLURM_DIR/$2.rc" ]; then state=COMPLETED; [ "$(cat "$FAKE_SLURM_DIR/$2.rc")" = 0 ] || state=FAILED; fi
+    echo "$2|$state|localhost"; shift 2
+  else shift; fi
+done
+""",
+    "scancel": "#!/bin/bash\nexit 0\n",
+}
+
+
+def test_sweep_on_slurm_with_a_partition(tmp_path, monkeypatch):
+    """The same sweep through submitit's SLURM executor (SLURM's commands faked): the job scripts
+    ask for the partition, and the runs finish and are aggregated as on the local executor."""
+    import os
+
+    bin_dir, jobs = tmp_path / "bin", tmp_path / "jobs"
+    bin_dir.mkdir()
+    jobs.mkdir()
+    for name, text in FAKE_SLURM.items():
+        (bin_dir / name).write_text(text)
+        (bin_dir / name).chmod(0o755)
+    monkeypatch.setenv("PATH", f"{bin_dir}{os.pathsep}{os.environ['PATH']}")
+    monkeypatch.setenv("FAKE_SLURM_DIR", str(jobs))
+    path = tmp_path / "tiny.yaml"
+    path.write_text(SPEC)
+    with pytest.raises(ValueError, match="--partition"):
+        sweep.run_sweep(path, executor="slurm", runs_dir=tmp_path / "runs", results_dir=tmp_path / "results")
+    with pytest.raises(ValueError, match="'local' or 'slurm'"):
+        sweep.run_sweep(path, executor="pbs", runs_dir=tmp_path / "runs", results_dir=tmp_path / "results")
+    target = sweep.run_sweep(path, executor="slurm", partition="debug", runs_dir=tmp_path / "runs",
+                             results_dir=tmp_path / "results")
+    scripts = sorted(jobs.glob("*.sbatch"))
+    assert len(scripts) == 2  # one job per run
+    for script in scripts:
+        text = script.read_text()
+        assert "#SBATCH --partition=debug" in text and "#SBATCH --cpus-per-task=2" in text
+        assert (tmp_path / "runs" / "tiny" / "_submitit" / f"{script.stem}_0_log.out").exists()  # written by srun
+    (row,) = csv.DictReader(target.open())
+    assert row["seeds"] == "0 1" and row["steps"] == "64" and row["command"].startswith("python -m minirt sweep")
