@@ -216,12 +216,14 @@ def _run_one(algo: str, config, out: str) -> str:
 
 
 def run_sweep(path, executor: str = "local", partition: str | None = None, max_parallel: int | None = None,
-              runs_dir="runs", results_dir="results", timeout_min: int = 24 * 60, only=()) -> Path:
+              runs_dir="runs", results_dir="results", timeout_min: int = 24 * 60, only=(),
+              progress: bool = False) -> Path:
     """Run (or finish) every run of the sweep file (those matching ``only``, see
     :func:`parse_only`), archive each as it ends, then aggregate. Returns the results CSV path.
 
     Runs already finished in the archive ``results/runs/<name>/`` are skipped, so a grid can
-    be finished over several sessions even when their ``runs_dir`` does not carry over."""
+    be finished over several sessions even when their ``runs_dir`` does not carry over.
+    ``progress=True`` shows a tqdm bar of the runs finished (the command line's default)."""
     import submitit
 
     spec = load_sweep(path)
@@ -246,24 +248,36 @@ def run_sweep(path, executor: str = "local", partition: str | None = None, max_p
         print(f"archived {name} (skipped)", flush=True)
     pending = sorted((r for r in runs if r.name not in archived), key=lambda r: r.seed)  # seed 0 of every variant first
     running = []
+    bar = None
+    if progress:
+        from tqdm.auto import tqdm
+
+        bar = tqdm(total=len(pending), unit="run", desc=spec["name"], dynamic_ncols=True)
+    say = bar.write if bar is not None else lambda line: print(line, flush=True)
     os.environ.setdefault("OMP_NUM_THREADS", "1")  # one core per run
     while pending or running:
         while pending and (executor == "slurm" or len(running) < limit):
             run = pending.pop(0)
             job = ex.submit(_run_one, algo, run.config, str(root / run.name))
             running.append((run, job))
-            print(f"submitted {run.name} ({job.job_id})", flush=True)
+            say(f"submitted {run.name} ({job.job_id})")
         still = []
         for run, job in running:
             if job.done():
                 job.result()  # raises if the run failed
                 archive_run(root / run.name, archive / run.name)
-                print(f"finished {run.name}", flush=True)
+                say(f"finished {run.name}")
+                if bar is not None:
+                    bar.update(1)
             else:
                 still.append((run, job))
         running = still
+        if bar is not None:
+            bar.set_postfix(running=len(running), refresh=False)
         if running:
             time.sleep(2)
+    if bar is not None:
+        bar.close()
     return aggregate(path, runs_dir=runs_dir, results_dir=results_dir)
 
 
@@ -411,6 +425,6 @@ def main_sweep(args) -> int:
     else:
         target = run_sweep(args.file, executor=args.executor, partition=args.partition,
                            max_parallel=args.max_parallel, runs_dir=args.runs_dir, results_dir=args.results_dir,
-                           only=args.only)
+                           only=args.only, progress=True)
     print(f"wrote {target}", file=sys.stderr)
     return 0

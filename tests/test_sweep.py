@@ -19,7 +19,7 @@ grid:
 """
 
 
-def test_sweep_on_the_local_executor(tmp_path):
+def test_sweep_on_the_local_executor(tmp_path, capsys):
     path = tmp_path / "tiny.yaml"
     path.write_text(SPEC)
     target = sweep.run_sweep(path, max_parallel=2, runs_dir=tmp_path / "runs", results_dir=tmp_path / "results")
@@ -75,7 +75,9 @@ def test_sweep_on_the_local_executor(tmp_path):
     assert list(csv.DictReader(target.open())) == rows  # untouched
     # ``only`` runs part of the grid
     target = sweep.run_sweep(path, max_parallel=1, runs_dir=tmp_path / "runs2", results_dir=tmp_path / "results2",
-                             only=["seed=1"])
+                             only=["seed=1"], progress=True)  # with the bar of runs finished
+    captured = capsys.readouterr()
+    assert "tiny: 100%" in captured.err and "1/1" in captured.err and "finished minatar" in captured.out
     assert [r["seeds"] for r in csv.DictReader(target.open())] == ["1"]
     assert not (tmp_path / "runs2" / "tiny" / "minatar-breakout-v0-ppo-d1_s0").exists()
 
