@@ -55,19 +55,28 @@ def with_paper(rows: list[dict]) -> list[dict]:
     return out
 
 
-def ordering_disagreements(rows: list[dict], key: str = "final_return_mean") -> list[tuple[str, str, str, str]]:
-    """Pairs of variants (same env and delta) that minirt and the paper order differently.
+def ordering_pairs(rows: list[dict], key: str = "final_return_mean") -> list[tuple[str, str, str, str, bool]]:
+    """Every pair of variants (same env and delta) that both minirt and the paper have a number for.
 
-    ``rows`` come from :func:`with_paper`. An item ``(env, delta, a, b)`` means the paper puts
-    a above b and minirt puts b above a. Variants without a paper number are left out.
+    ``rows`` come from :func:`with_paper`. An item ``(env, delta, a, b, agrees)`` means the paper
+    puts a above b (or level with it), and ``agrees`` says whether minirt does too (a tie in either
+    counts as agreeing). Variants without a paper number, or whose ``key`` is NaN, are left out.
     """
-    bad = []
+    pairs = []
     for (env, delta), group in _paper_groups(rows, key):
         for a, b in itertools.combinations(group, 2):
-            if (a["paper_mean"] - b["paper_mean"]) * (a[key] - b[key]) < 0:
-                hi, lo = (a, b) if a["paper_mean"] > b["paper_mean"] else (b, a)
-                bad.append((env, delta, hi["variant"], lo["variant"]))
-    return bad
+            hi, lo = (a, b) if a["paper_mean"] >= b["paper_mean"] else (b, a)
+            pairs.append((env, delta, hi["variant"], lo["variant"],
+                          not (hi["paper_mean"] - lo["paper_mean"]) * (hi[key] - lo[key]) < 0))
+    return pairs
+
+
+def ordering_disagreements(rows: list[dict], key: str = "final_return_mean") -> list[tuple[str, str, str, str]]:
+    """The pairs of :func:`ordering_pairs` that minirt and the paper order differently.
+
+    An item ``(env, delta, a, b)`` means the paper puts a above b and minirt puts b above a.
+    """
+    return [(env, delta, a, b) for env, delta, a, b, agrees in ordering_pairs(rows, key) if not agrees]
 
 
 def leaders(rows: list[dict], key: str = "final_return_mean") -> dict[tuple[str, str], tuple[str, str]]:

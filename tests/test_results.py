@@ -33,6 +33,9 @@ def test_with_paper_and_ordering_disagreements():
     assert rows[0]["paper_mean"] == 0.963 and rows[3]["paper_mean"] is None
     # the paper has CNN w/ skip (0.924) above CNN (0.812); here it is below
     assert results.ordering_disagreements(rows) == [("MiniGrid-Empty-Random-5x5-v0", "1", "CNN w/ skip", "CNN")]
+    pairs = results.ordering_pairs(rows)  # PPO, CNN and CNN w/ skip have paper numbers: 3 pairs
+    assert len(pairs) == 3 and [p[2:] for p in pairs if not p[4]] == [("CNN w/ skip", "CNN", False)]
+    assert ("MiniGrid-Empty-Random-5x5-v0", "1", "PPO", "CNN", True) in pairs
     # "mine" (0.99) is highest here but has no paper number: the leader is PPO, as in the paper
     assert results.leaders(rows) == {("MiniGrid-Empty-Random-5x5-v0", "1"): ("PPO", "PPO")}
     swapped = results.with_paper([row("PPO", 0.5), row("CNN", 0.7), row("CNN", 0.1, env="Nowhere-v0")])
