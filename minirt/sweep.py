@@ -248,12 +248,14 @@ def run_sweep(path, executor: str = "local", partition: str | None = None, max_p
         print(f"archived {name} (skipped)", flush=True)
     pending = sorted((r for r in runs if r.name not in archived), key=lambda r: r.seed)  # seed 0 of every variant first
     running = []
-    bar = None
-    if progress:
-        from tqdm.auto import tqdm
+    from tqdm.auto import tqdm
 
-        bar = tqdm(total=len(pending), unit="run", desc=spec["name"], dynamic_ncols=True)
-    say = bar.write if bar is not None else lambda line: print(line, flush=True)
+    bar = tqdm(total=len(pending), unit="run", desc=spec["name"], dynamic_ncols=True, disable=not progress)
+
+    def say(line):  # through the bar, so that neither garbles the other; flushed, for logs
+        bar.write(line)
+        sys.stdout.flush()
+
     os.environ.setdefault("OMP_NUM_THREADS", "1")  # one core per run
     while pending or running:
         while pending and (executor == "slurm" or len(running) < limit):
@@ -267,17 +269,14 @@ def run_sweep(path, executor: str = "local", partition: str | None = None, max_p
                 job.result()  # raises if the run failed
                 archive_run(root / run.name, archive / run.name)
                 say(f"finished {run.name}")
-                if bar is not None:
-                    bar.update(1)
+                bar.update(1)
             else:
                 still.append((run, job))
         running = still
-        if bar is not None:
-            bar.set_postfix(running=len(running), refresh=False)
+        bar.set_postfix(running=len(running), refresh=False)
         if running:
             time.sleep(2)
-    if bar is not None:
-        bar.close()
+    bar.close()
     return aggregate(path, runs_dir=runs_dir, results_dir=results_dir)
 
 
