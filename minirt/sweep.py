@@ -221,8 +221,10 @@ def run_sweep(path, executor: str = "local", partition: str | None = None, max_p
     """Run (or finish) every run of the sweep file (those matching ``only``, see
     :func:`parse_only`), archive each as it ends, then aggregate. Returns the results CSV path.
 
-    Runs already finished in the archive ``results/runs/<name>/`` are skipped, so a grid can
-    be finished over several sessions even when their ``runs_dir`` does not carry over.
+    Runs already finished, in ``runs_dir`` or in the archive ``results/runs/<name>/``, are
+    skipped without a job, so a grid can be finished over several sessions even when their
+    ``runs_dir`` does not carry over. A run begun again in ``runs_dir`` (not finished there)
+    is resumed even if the archive holds an older copy.
     ``progress=True`` shows a tqdm bar of the runs finished (the command line's default)."""
     import submitit
 
@@ -243,14 +245,21 @@ def run_sweep(path, executor: str = "local", partition: str | None = None, max_p
     else:
         raise ValueError(f"executor must be 'local' or 'slurm'; got {executor!r}")
     limit = max_parallel or os.cpu_count() or 1
-    archived = {r.name for r in runs if is_finished(archive / r.name) and not (root / r.name).exists()}
-    for name in sorted(archived):
-        print(f"archived {name} (skipped)", flush=True)
-    pending = sorted((r for r in runs if r.name not in archived), key=lambda r: r.seed)  # seed 0 of every variant first
+    done = set()  # finished here (archived now) or in the archive: no job for them
+    for run in runs:
+        if is_finished(root / run.name):
+            archive_run(root / run.name, archive / run.name)
+            done.add(run.name)
+        elif is_finished(archive / run.name) and not (root / run.name).exists():
+            done.add(run.name)
+    for name in sorted(done):
+        print(f"finished {name} (skipped)", flush=True)
+    pending = sorted((r for r in runs if r.name not in done), key=lambda r: r.seed)  # seed 0 of every variant first
     running = []
     from tqdm.auto import tqdm
 
-    bar = tqdm(total=len(pending), unit="run", desc=spec["name"], dynamic_ncols=True, disable=not progress)
+    bar = tqdm(total=len(runs), initial=len(done), unit="run", desc=spec["name"], dynamic_ncols=True,
+               disable=not progress)
 
     def say(line):  # through the bar, so that neither garbles the other; flushed, for logs
         bar.write(line)

@@ -43,8 +43,13 @@ def test_sweep_on_the_local_executor(tmp_path, capsys):
     for run in sweep.expand(sweep.load_sweep(path)):
         assert json.loads((tmp_path / "runs" / "tiny" / run.name / "provenance.json").read_text())["finished"]
     mtime = target.stat().st_mtime_ns
+    capsys.readouterr()
+    jobs = sorted((tmp_path / "runs" / "tiny" / "_submitit").iterdir())
     sweep.run_sweep(path, max_parallel=2, runs_dir=tmp_path / "runs", results_dir=tmp_path / "results")
     assert list(csv.DictReader(target.open())) == rows and target.stat().st_mtime_ns >= mtime
+    out = capsys.readouterr().out
+    assert out.count("(skipped)") == 2 and "submitted" not in out  # no job for a finished run
+    assert sorted((tmp_path / "runs" / "tiny" / "_submitit").iterdir()) == jobs
     # the archive holds each run's record without its checkpoint, and is enough to aggregate
     archive = tmp_path / "results" / "runs" / "tiny"
     for run in sweep.expand(sweep.load_sweep(path)):
