@@ -245,13 +245,9 @@ def run_sweep(path, executor: str = "local", partition: str | None = None, max_p
     else:
         raise ValueError(f"executor must be 'local' or 'slurm'; got {executor!r}")
     limit = max_parallel or os.cpu_count() or 1
-    done = set()  # finished here (archived now) or in the archive: no job for them
-    for run in runs:
-        if is_finished(root / run.name):
-            archive_run(root / run.name, archive / run.name)
-            done.add(run.name)
-        elif is_finished(archive / run.name) and not (root / run.name).exists():
-            done.add(run.name)
+    # finished here (archived as they ended, and again by aggregate) or in the archive: no job for them
+    done = {r.name for r in runs if is_finished(root / r.name)
+            or (is_finished(archive / r.name) and not (root / r.name).exists())}
     for name in sorted(done):
         print(f"finished {name} (skipped)", flush=True)
     pending = sorted((r for r in runs if r.name not in done), key=lambda r: r.seed)  # seed 0 of every variant first
