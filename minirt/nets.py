@@ -151,6 +151,19 @@ class _PipelinedNet(nn.Module):
     def _dtype(self) -> torch.dtype:
         return next(self.parameters()).dtype
 
+    def _compute_dtype(self, device: torch.device) -> torch.dtype:
+        """The dtype activations flow in: the module's, or autocast's lower one inside an autocast region.
+
+        Inside ``torch.autocast`` every conv and linear layer casts its input to the autocast dtype
+        anyway; preparing the observation (and the latches, masks) in that dtype too keeps the
+        concatenations, masks and residual additions between the layers from being promoted to
+        float32, which would cost memory passes without changing what the layers compute.
+        """
+        dt = self._dtype()
+        if dt == torch.float32 and torch.is_autocast_enabled(device.type):
+            return torch.get_autocast_dtype(device.type)
+        return dt
+
     def _device(self) -> torch.device:
         return next(self.parameters()).device
 
@@ -188,8 +201,8 @@ class _PipelinedNet(nn.Module):
 
     def reset_state(self, state: State, mask: torch.Tensor) -> State:
         """Zero the state of the environments where ``mask`` (shape ``(B,)``, bool) is true."""
-        keep = (~_as_bool_mask(mask, "mask")).to(self._dtype())
-        return {k: v * keep.view(-1, *([1] * (v.dim() - 1))) for k, v in state.items()}
+        keep = ~_as_bool_mask(mask, "mask")
+        return {k: v * keep.to(v.dtype).view(-1, *([1] * (v.dim() - 1))) for k, v in state.items()}
 
     # ------------------------------------------------------------------ computation
     def _prepare(self, obs: torch.Tensor, batch_dims: int) -> torch.Tensor:
@@ -402,7 +415,7 @@ class PipelinedMLP(_PipelinedNet):
         if obs.dim() != batch_dims + 1 or obs.shape[-1] != self.obs_dim:
             lead = "(B, obs_dim)" if batch_dims == 1 else "(T, B, obs_dim)"
             raise ValueError(f"obs must have shape {lead} with obs_dim={self.obs_dim}; got {tuple(obs.shape)}")
-        return obs.to(self._dtype())
+        return obs.to(self._compute_dtype(obs.device))
 
 
 class PipelinedCNN(_PipelinedNet):
@@ -479,7 +492,7 @@ class PipelinedCNN(_PipelinedNet):
         scale = self.input_scale
         if scale is None:
             scale = 1 / 255 if obs.dtype == torch.uint8 else 1.0
-        x = obs.to(self._dtype())
+        x = obs.to(self._compute_dtype(obs.device))
         if scale != 1.0:
             x = x * scale
         return x.movedim(-1, -3)
@@ -503,7 +516,7 @@ def _latched(seq: torch.Tensor, init: torch.Tensor, keep: torch.Tensor | None, s
     """
     length = seq.shape[0] - start if length is None else length
     if start == 0:
-        shifted = torch.cat([init.unsqueeze(0), seq[:length - 1]], dim=0)
+        shifted = torch.cat([init.to(seq.dtype).unsqueeze(0), seq[:length - 1]], dim=0)
     else:
         shifted = seq[start - 1:start - 1 + length]
     if keep is None:

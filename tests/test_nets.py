@@ -109,6 +109,25 @@ def test_double_precision_works():
     assert out.dtype == torch.float64 and state["obs"].dtype == torch.float64
 
 
+@pytest.mark.parametrize("skip,lstm", list(itertools.product(minirt.SKIPS, (False, True))))
+def test_autocast_keeps_activations_in_bf16(skip, lstm):
+    # Inside torch.autocast the layers compute in bf16; the latches, masks and residual sums
+    # between them must stay bf16 too (a float32 one would promote every concatenation).
+    net = PipelinedCNN((10, 10, 3), 4, **SMALL_CNN, skip=skip, lstm=lstm)
+    obs, resets, _ = random_inputs(net, 6, 3, lambda T, B: torch.rand(T, B, 10, 10, 3) > 0.5)
+    with torch.autocast("cpu", dtype=torch.bfloat16):
+        outs, state = net.unroll(obs, net.initial_state(3, obs=obs[0].float()), resets=resets)
+        ref, _ = step_all(net, obs, net.initial_state(3, obs=obs[0].float()), resets)
+        again, _ = net.unroll(obs, state, resets=resets)
+    assert outs.dtype == torch.bfloat16
+    assert {k: v.dtype for k, v in state.items()} == {k: torch.bfloat16 for k in net.state_keys()}
+    torch.testing.assert_close(outs, ref, rtol=0, atol=0)
+    assert again.dtype == torch.bfloat16
+    # outside autocast the same net computes in float32 again
+    out32, state32 = net.unroll(obs, net.initial_state(3), resets=resets)
+    assert out32.dtype == torch.float32 and all(v.dtype == torch.float32 for v in state32.values())
+
+
 def test_vanilla_pipeline_output_is_instantaneous_pass_on_obs_n_ticks_ago():
     net = small_mlp(num_layers=4)
     obs = torch.randn(10, 2, 3, dtype=torch.float64)
