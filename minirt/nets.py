@@ -7,7 +7,8 @@ The latches are the network's ``state``: a plain dict of tensors,
 
 ``state["obs"]``
     the observation latched at the previous tick, prepared for the first layer
-    (MLP: ``(B, obs_dim)``; CNN: ``(B, C, H, W)`` in the module's dtype);
+    (MLP: ``(B, obs_dim)``; CNN: ``(B, C, H, W)`` in the module's dtype, or in the autocast
+    dtype inside a ``torch.autocast`` region, as are all latches computed there);
 ``state["h1"] ... state["h{N-1}"]``
     the outputs of layers 1..N-1 latched at the previous tick;
 ``state["c{j}"]``
@@ -316,7 +317,10 @@ class _PipelinedNet(nn.Module):
             resets = _as_bool_mask(resets, "resets")
             if tuple(resets.shape) != (T, B):
                 raise ValueError(f"resets must have shape (T, B) = {(T, B)}; got {tuple(resets.shape)}")
-            keep = (~resets).to(x.dtype)
+            # no reset anywhere: skip the masks (multiplying by 1 changes nothing); checked on CPU
+            # only, where reading the flag does not wait for a device
+            if resets.device.type != "cpu" or bool(resets.any()):
+                keep = (~resets).to(x.dtype)
         acts = None
         if self.last_action_dim:
             if last_actions is None or tuple(last_actions.shape) != (T, B, self.last_action_dim):
