@@ -141,6 +141,12 @@ def is_finished(run_dir: Path) -> bool:
     return prov.exists() and bool(json.loads(prov.read_text()).get("finished"))
 
 
+def _same_record(run_dir: Path, target: Path) -> bool:
+    """Whether ``target`` holds every record file of ``run_dir``, byte for byte."""
+    return target.exists() and all((target / n).exists() and (target / n).read_bytes() == (run_dir / n).read_bytes()
+                                   for n in RECORD_FILES if (run_dir / n).exists())
+
+
 def archive_run(run_dir: Path, target: Path) -> bool:
     """Copy a finished run's record files (:data:`RECORD_FILES`, no checkpoint) to ``target``.
 
@@ -148,12 +154,9 @@ def archive_run(run_dir: Path, target: Path) -> bool:
     half a run. Returns whether anything was copied (False: not finished, or already there).
     """
     run_dir, target = Path(run_dir), Path(target)
-    if not is_finished(run_dir):
+    if not is_finished(run_dir) or _same_record(run_dir, target):
         return False
     files = [name for name in RECORD_FILES if (run_dir / name).exists()]
-    if target.exists() and all((target / n).exists() and (target / n).read_bytes() == (run_dir / n).read_bytes()
-                               for n in files):
-        return False
     tmp = target.with_name(target.name + ".tmp")
     shutil.rmtree(tmp, ignore_errors=True)
     tmp.mkdir(parents=True)
@@ -167,6 +170,22 @@ def archive_run(run_dir: Path, target: Path) -> bool:
 
 #: The states :func:`status` reports, from done to not begun.
 STATES = ("archived", "finished", "partial", "not started")
+
+
+def run_state(run_dir: Path, archived: Path) -> str:
+    """Where one run stands (one of :data:`STATES`), by the rule :func:`run_sweep` acts on.
+
+    ``run_dir`` is the run's folder in ``runs_dir``, ``archived`` its place in the archive. A
+    copy in ``run_dir`` decides: finished there is "archived" if the archive holds the same
+    record files, else "finished" (``aggregate`` archives it); begun and not finished is
+    "partial" (a sweep resumes it, whatever the archive holds). Without a copy in
+    ``run_dir``, a finished run in the archive is "archived".
+    """
+    if (run_dir / "provenance.json").exists():
+        if not is_finished(run_dir):
+            return "partial"
+        return "archived" if is_finished(archived) and _same_record(run_dir, archived) else "finished"
+    return "archived" if is_finished(archived) else "not started"
 
 
 def status(path, runs_dir="runs", results_dir="results", only=()) -> list[dict]:
@@ -184,14 +203,8 @@ def status(path, runs_dir="runs", results_dir="results", only=()) -> list[dict]:
     rows = []
     for run in select(expand(spec), parse_only(only)):
         run_dir = root / run.name
-        if is_finished(archive / run.name):
-            state, where = "archived", archive / run.name
-        elif is_finished(run_dir):
-            state, where = "finished", run_dir
-        elif (run_dir / "provenance.json").exists():
-            state, where = "partial", run_dir
-        else:
-            state, where = "not started", None
+        state = run_state(run_dir, archive / run.name)
+        where = {"archived": archive / run.name, "not started": None}.get(state, run_dir)
         logged = 0
         if where is not None and (where / "metrics.csv").exists():
             with open(where / "metrics.csv", newline="") as f:
@@ -224,8 +237,8 @@ def run_sweep(path, executor: str = "local", partition: str | None = None, max_p
     Runs already finished, in ``runs_dir`` or in the archive ``results/runs/<name>/``, are
     skipped without a job, so a grid can be finished over several sessions even when their
     ``runs_dir`` does not carry over. A run begun again in ``runs_dir`` (not finished there)
-    is resumed even if the archive holds an older copy.
-    ``progress=True`` shows a tqdm bar of the runs finished (the command line's default)."""
+    is resumed even if the archive holds an older copy (the rule of :func:`run_state`, which
+    ``--status`` prints). ``progress=True`` shows a tqdm bar of the runs finished (the command line's default)."""
     import submitit
 
     spec = load_sweep(path)
@@ -245,9 +258,8 @@ def run_sweep(path, executor: str = "local", partition: str | None = None, max_p
     else:
         raise ValueError(f"executor must be 'local' or 'slurm'; got {executor!r}")
     limit = max_parallel or os.cpu_count() or 1
-    # finished here (archived as they ended, and again by aggregate) or in the archive: no job for them
-    done = {r.name for r in runs if is_finished(root / r.name)
-            or (is_finished(archive / r.name) and not (root / r.name).exists())}
+    # finished here (archived as they end, and again by aggregate) or only in the archive: no job for them
+    done = {r.name for r in runs if run_state(root / r.name, archive / r.name) in ("archived", "finished")}
     for name in sorted(done):
         print(f"finished {name} (skipped)", flush=True)
     pending = sorted((r for r in runs if r.name not in done), key=lambda r: r.seed)  # seed 0 of every variant first

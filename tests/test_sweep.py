@@ -1,5 +1,6 @@
 import csv
 import json
+import shutil
 
 import pytest
 
@@ -135,11 +136,12 @@ def test_binned_returns_and_mean_se(tmp_path):
 
 
 def test_status_names_the_state_of_every_run(tmp_path, capsys):
-    """--status: archived, finished (not archived yet), partial (with or without a checkpoint), not started."""
+    """--status: archived, finished (not archived yet), partial (with or without a checkpoint), not started,
+    by the rule the sweep acts on: a copy in runs_dir decides over the archive's."""
     from minirt.__main__ import main
 
     path = tmp_path / "tiny.yaml"
-    path.write_text(SPEC.replace("seed: [0, 1]", "seed: [0, 1, 2, 3]"))
+    path.write_text(SPEC.replace("seed: [0, 1]", "seed: [0, 1, 2, 3, 4, 5]"))
     names = [r.name for r in sweep.expand(sweep.load_sweep(path))]
     runs, archive = tmp_path / "runs" / "tiny", tmp_path / "results" / "runs" / "tiny"
 
@@ -153,9 +155,14 @@ def test_status_names_the_state_of_every_run(tmp_path, capsys):
     make(archive / names[0], True, [32, 64])
     make(runs / names[1], True, [32, 64])
     make(runs / names[2], False, [32], checkpoint=True)
+    make(archive / names[4], True, [32, 64])
+    make(runs / names[4], False, [32], checkpoint=True)  # begun again: the sweep resumes it
+    make(runs / names[5], True, [32, 64])
+    shutil.copytree(runs / names[5], archive / names[5])  # finished and archived as it is
     rows = sweep.status(path, runs_dir=tmp_path / "runs", results_dir=tmp_path / "results")
     assert [(r["state"], r["logged_steps"], r["checkpoint"]) for r in rows] == [
-        ("archived", 64, False), ("finished", 64, False), ("partial", 32, True), ("not started", 0, False)]
+        ("archived", 64, False), ("finished", 64, False), ("partial", 32, True), ("not started", 0, False),
+        ("partial", 32, True), ("archived", 64, False)]
     assert all(r["total_steps"] == 64 for r in rows)
     assert [r["name"] for r in sweep.status(path, runs_dir=tmp_path / "runs", results_dir=tmp_path / "results",
                                             only=["seed=2"])] == [names[2]]
@@ -163,7 +170,7 @@ def test_status_names_the_state_of_every_run(tmp_path, capsys):
                  "--results-dir", str(tmp_path / "results")]) == 0
     out = capsys.readouterr().out
     assert "32 / 64 steps (checkpoint: resumes)" in out
-    assert out.strip().endswith("1 archived, 1 finished, 1 partial, 1 not started (of 4)")
+    assert out.strip().endswith("2 archived, 1 finished, 2 partial, 1 not started (of 6)")
     assert not (tmp_path / "results" / "tiny.csv").exists()  # status runs and writes nothing
 
 
