@@ -233,7 +233,6 @@ def train(cfg: PPOConfig, out: str | os.PathLike | None = None, resume: bool = F
         logprobs = torch.zeros((T, B))
         rewards = torch.zeros((T, B))
         dones = torch.zeros((T, B))
-        values = torch.zeros((T, B))
         start_state = {k: v.clone() for k, v in actor_state.items()}
         with torch.no_grad(), autocast():  # one autocast region: the weights are cast once per rollout
             for t in range(T):
@@ -243,7 +242,6 @@ def train(cfg: PPOConfig, out: str | os.PathLike | None = None, resume: bool = F
                 dist = torch.distributions.Categorical(logits=logits)
                 action = torch.multinomial(dist.probs, 1, generator=gen).squeeze(1)
                 actions[t], logprobs[t] = action, dist.log_prob(action)
-                values[t] = value(next_obs)
                 obs_np, reward, term, trunc, info = envs.step(action.numpy())
                 done = np.logical_or(term, trunc)
                 rewards[t] = torch.as_tensor(reward, dtype=torch.float32)
@@ -255,6 +253,8 @@ def train(cfg: PPOConfig, out: str | os.PathLike | None = None, resume: bool = F
                     ep = info["final_info"]["episode"]
                     for i in np.nonzero(info["final_info"]["_episode"])[0]:
                         state["episodes"].append((int(env_steps_seen.sum()), float(ep["r"][i]), int(ep["l"][i])))
+            # the critic does not act: one batched pass over the rollout, after it
+            values = value(obs_buf.flatten(0, 1)).view(T, B)
             next_value = value(next_obs)
             # ----- GAE on the undelayed critic
             advantages = torch.zeros((T, B))
