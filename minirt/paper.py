@@ -54,6 +54,14 @@ table:mujoco_mean,Walker2d-v4,three layers w/ proj-from-obs & aug,1,3561,682,1M 
 """
 
 
+#: Training throughput of the paper's public code (github.com/avecplezir/realtime-agent, commit
+#: 4f685ed) with the pipelined actor, in env steps/s, measured on a 2-core CPU machine like the one
+#: ``results/bench_training_cpu.json`` names, on the settings of ``scripts/bench_training.py``:
+#: PPO on MinAtar Breakout with the CNN proj-to-action & res, SAC on Hopper (float32, roughly).
+#: The benchmark prints minirt's pipelined steps/s as a multiple of these.
+PUBLIC_CODE_STEPS_PER_S = {"ppo": 160.0, "sac": 40.0}
+
+
 def paper_results() -> list[dict]:
     """The rows above as dicts (``mean`` and ``se`` as floats, ``delta`` as a string)."""
     rows = list(csv.DictReader(io.StringIO(_TABLE)))

@@ -7,9 +7,10 @@ PPO: MinAtar/Breakout-v0, the paper's CNN with proj-to-action-res, 32 envs x 32 
 precision asked for (bf16: ``PPOConfig.precision``, autocast; fast where the CPU has AMX).
 SAC: Hopper-v4, 3-layer MLP with proj-from-obs, learning from step 1000 on (float32).
 Both are run with the pipelined actor and, in the same process, with an instantaneous actor of
-the same size; the ratio is what to read. Steps/s is the mean over the measured part (PPO: all
-iterations after the first; SAC: the steps after learning starts, over their time). Seed 0 (the
-configs' default). With ``--repeats``, each number is the median of the repeats (the ratio: the
+the same size; the ratio is what to read. The pipelined rate is also given as a multiple of the
+paper's public code on the same settings (``minirt.paper.PUBLIC_CODE_STEPS_PER_S``). Steps/s is
+the mean over the measured part (PPO: all iterations after the first; SAC: the steps after
+learning starts, over their time). Seed 0 (the configs' default). With ``--repeats``, each number is the median of the repeats (the ratio: the
 median of the repeats' ratios). With ``--out``, the numbers are also written as JSON
 (atomically), with the command, the minirt commit, the machine and the wall time.
 """
@@ -20,6 +21,7 @@ from functools import partial
 
 import torch
 
+from minirt.paper import PUBLIC_CODE_STEPS_PER_S
 from minirt.provenance import command_line, git_commit, write_json
 from minirt.rl import ppo, sac
 from minirt.speedup import machine_description
@@ -78,12 +80,16 @@ def main():
         pipelined = statistics.median(p for p, _ in pairs)
         instant = statistics.median(i for _, i in pairs)
         ratio = statistics.median(p / i for p, i in pairs)
+        public = PUBLIC_CODE_STEPS_PER_S[case["algo"]]
         results.append(dict(case, pipelined_steps_per_s=round(pipelined, 1), instantaneous_steps_per_s=round(instant, 1),
-                            ratio=round(ratio, 3), repeats=[[round(p, 3), round(i, 3)] for p, i in pairs]))
+                            ratio=round(ratio, 3), public_code_steps_per_s=public,
+                            times_public_code=round(pipelined / public, 2),
+                            repeats=[[round(p, 3), round(i, 3)] for p, i in pairs]))
         spread = "" if args.repeats == 1 else (f", medians of {args.repeats}; pipelined from "
                                                 f"{min(p for p, _ in pairs):.0f} to {max(p for p, _ in pairs):.0f}")
         print(f"{case['algo'].upper()} {case['env_id']}, {case['actor']}, {case['precision']}: pipelined "
-              f"{pipelined:.0f} steps/s, instantaneous {instant:.0f} steps/s, ratio {ratio:.2f} "
+              f"{pipelined:.0f} steps/s ({pipelined / public:.2f}x the public code's {public:.0f}), "
+              f"instantaneous {instant:.0f} steps/s, ratio {ratio:.2f} "
               f"({time.perf_counter() - t0:.0f} s{spread})", flush=True)
     if args.out:
         write_json(args.out, dict(command=command_line(), minirt_commit=git_commit(), seed=0,

@@ -159,6 +159,9 @@ def test_training_benchmark_writes_its_numbers_with_provenance(tmp_path):
     assert len(row["repeats"]) == 2
     assert row["pipelined_steps_per_s"] == pytest.approx(np.median([p for p, _ in row["repeats"]]), abs=0.1)
     assert row["ratio"] == pytest.approx(np.median([p / i for p, i in row["repeats"]]), rel=1e-2)
+    assert row["public_code_steps_per_s"] == 40.0
+    assert row["times_public_code"] == pytest.approx(row["pipelined_steps_per_s"] / 40.0, abs=0.01)
+    assert "x the public code's 40)" in done.stdout
     bad = subprocess.run([sys.executable, str(root / "scripts" / "bench_training.py"), "--sac-steps", "10"],
                          capture_output=True, text=True, timeout=60)
     assert bad.returncode != 0 and "--sac-steps" in bad.stderr
