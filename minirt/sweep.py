@@ -238,7 +238,8 @@ def run_sweep(path, executor: str = "local", partition: str | None = None, max_p
     skipped without a job, so a grid can be finished over several sessions even when their
     ``runs_dir`` does not carry over. A run begun again in ``runs_dir`` (not finished there)
     is resumed even if the archive holds an older copy (the rule of :func:`run_state`, which
-    ``--status`` prints). ``progress=True`` shows a tqdm bar of the runs finished (the command line's default)."""
+    ``--status`` prints). ``progress=True`` shows a tqdm bar of the runs finished (the
+    command line's default)."""
     import submitit
 
     spec = load_sweep(path)

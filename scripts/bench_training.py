@@ -10,9 +10,10 @@ Both are run with the pipelined actor and, in the same process, with an instanta
 the same size; the ratio is what to read. The pipelined rate is also given as a multiple of the
 paper's public code on the same settings (``minirt.paper.PUBLIC_CODE_STEPS_PER_S``). Steps/s is
 the mean over the measured part (PPO: all iterations after the first; SAC: the steps after
-learning starts, over their time). Seed 0 (the configs' default). With ``--repeats``, each number is the median of the repeats (the ratio: the
-median of the repeats' ratios). With ``--out``, the numbers are also written as JSON
-(atomically), with the command, the minirt commit, the machine and the wall time.
+learning starts, over their time). Seed 0 (the configs' default). With ``--repeats``, each
+number is the median of the repeats (the ratio: the median of the repeats' ratios). With
+``--out``, the numbers are also written as JSON (atomically), with the command, the minirt
+commit, the machine and the wall time.
 """
 import argparse
 import statistics
