@@ -132,7 +132,7 @@ def test_stored_summaries_are_recomputed_from_the_archive(name, tmp_path, monkey
 
 # Summaries made before results/runs/ existed (their run folders are gone); every other one
 # must come with its archive, so that a clean checkout can recompute it.
-PRE_ARCHIVE = {"minigrid_small", "mujoco_small"}
+PRE_ARCHIVE = {"minigrid_small"}
 
 
 def test_every_new_summary_has_its_archive():
