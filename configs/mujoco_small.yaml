@@ -1,6 +1,6 @@
 # MuJoCo Hopper at small scale: 15k agent steps per run (the paper trains 1M), learning from
 # step 5000 (the paper: 10k, which would leave most of such a short run without learning).
-# About 3 to 5 min per run on one core. Run: python -m minirt sweep configs/mujoco_small.yaml
+# About 2 to 5 min per run on one core. Run: python -m minirt sweep configs/mujoco_small.yaml
 # Evaluation every 5k steps: 8 episodes with the mean action, in the delayed setting.
 name: mujoco_small
 algo: sac
