@@ -3,9 +3,10 @@
     python scripts/bench_training.py [--algos ppo sac] [--ppo-steps 8192] [--sac-steps 3000]
                                      [--precision fp32 bf16] [--repeats 1] [--out results/bench_training_cpu.json]
 
-PPO: MinAtar/Breakout-v0, the paper's CNN with proj-to-action-res, 32 envs x 32 steps, in each
-precision asked for (bf16: ``PPOConfig.precision``, autocast; fast where the CPU has AMX).
-SAC: Hopper-v4, 3-layer MLP with proj-from-obs, learning from step 1000 on (float32).
+PPO: MinAtar/Breakout-v0, the paper's CNN with proj-to-action-res, 32 envs x 32 steps.
+SAC: Hopper-v4, 3-layer MLP with proj-from-obs, learning from step 1000 on.
+Each in every precision asked for (bf16: the configs' ``precision``, autocast; fast where the
+CPU has AMX).
 Both are run with the pipelined actor and, in the same process, with an instantaneous actor of
 the same size; the ratio is what to read. The pipelined rate is also given as a multiple of the
 paper's public code on the same settings (``minirt.paper.PUBLIC_CODE_STEPS_PER_S``). Steps/s is
@@ -25,6 +26,7 @@ import torch
 from minirt.paper import PUBLIC_CODE_STEPS_PER_S
 from minirt.provenance import command_line, git_commit, write_json
 from minirt.rl import ppo, sac
+from minirt.rl.common import PRECISIONS
 from minirt.speedup import machine_description
 
 
@@ -36,9 +38,9 @@ def ppo_rate(agent, steps, precision="fp32"):
     return sum(rates) / len(rates)
 
 
-def sac_rate(agent, steps):
+def sac_rate(agent, steps, precision="fp32"):
     cfg = sac.SACConfig(env_id="Hopper-v4", total_steps=steps, skip="proj-from-obs", agent=agent,
-                        learning_starts=1000, log_every=500)
+                        learning_starts=1000, log_every=500, precision=precision)
     rows = sac.train(cfg, progress=False)
     steps = [(b["agent_steps"] - a["agent_steps"], b["steps_per_sec"]) for a, b in zip(rows, rows[1:])
              if a["agent_steps"] >= 1000]
@@ -51,8 +53,8 @@ def main():
                         help="algorithms to measure")
     parser.add_argument("--ppo-steps", type=int, default=8192, help="agent steps per PPO run (multiple of 1024)")
     parser.add_argument("--sac-steps", type=int, default=3000, help="agent steps per SAC run (> 1000)")
-    parser.add_argument("--precision", nargs="+", choices=ppo.PRECISIONS, default=list(ppo.PRECISIONS),
-                        help="PPO precisions to measure")
+    parser.add_argument("--precision", nargs="+", choices=PRECISIONS, default=list(PRECISIONS),
+                        help="precisions to measure, for each algorithm")
     parser.add_argument("--repeats", type=int, default=1,
                         help="measure each case this many times (pipelined, then instantaneous) and report medians; "
                              "a shared machine's speed drifts by tens of percent")
@@ -71,8 +73,8 @@ def main():
         cases += [dict(algo="ppo", env_id="MinAtar/Breakout-v0", actor="CNN proj-to-action-res", precision=p,
                        steps=args.ppo_steps, fn=partial(ppo_rate, precision=p)) for p in args.precision]
     if "sac" in args.algos:
-        cases.append(dict(algo="sac", env_id="Hopper-v4", actor="MLP proj-from-obs", precision="fp32",
-                          steps=args.sac_steps, fn=sac_rate))
+        cases += [dict(algo="sac", env_id="Hopper-v4", actor="MLP proj-from-obs", precision=p,
+                       steps=args.sac_steps, fn=partial(sac_rate, precision=p)) for p in args.precision]
     t_all, results = time.perf_counter(), []
     for case in cases:
         fn = case.pop("fn")

@@ -42,14 +42,45 @@ def test_same_seed_same_metrics():
     assert strip_timing(a) == strip_timing(b) != strip_timing(c)
 
 
+def test_bf16_is_deterministic_and_close_to_fp32():
+    a = sac.train(cfg(skip="proj-from-obs", precision="bf16"), progress=False)
+    b = sac.train(cfg(skip="proj-from-obs", precision="bf16"), progress=False)
+    f = sac.train(cfg(skip="proj-from-obs"), progress=False)
+    assert strip_timing(a) == strip_timing(b) != strip_timing(f)
+    # the first row is before learning starts: the same random actions in both precisions
+    assert strip_timing(a)[0] == strip_timing(f)[0]
+    for x, y in zip(a[1:], f[1:]):
+        assert x["q_loss"] == pytest.approx(y["q_loss"], rel=0.05) and x["q_loss"] != y["q_loss"]
+
+
+def test_twin_critics_under_bf16_autocast_give_float32_q_values():
+    """Hidden layers in bf16, the output layer in float32: Q is not rounded to bf16's steps."""
+    torch.manual_seed(0)
+    twin = sac.TwinQNetwork(obs_dim=5, act_dim=2, hidden=64)
+    with torch.no_grad():
+        twin.biases[-1].fill_(300.0)  # Q-values of a few hundred, as in Hopper; bf16's step there is 2
+    obs, act = torch.randn(32, 5), torch.randn(32, 2)
+    with torch.autocast("cpu", dtype=torch.bfloat16):
+        out = twin(obs, act)
+    assert out.dtype == torch.float32
+    x = torch.cat([obs, act], -1).bfloat16().expand(2, -1, -1)
+    for w, b in zip(twin.weights[:-1], twin.biases[:-1]):
+        x = torch.relu(torch.baddbmm(b.bfloat16(), x, w.bfloat16()))
+    expected = torch.baddbmm(twin.biases[-1], x.float(), twin.weights[-1]).squeeze(-1)
+    torch.testing.assert_close(out, expected, rtol=0, atol=1e-4)
+    assert (out - out.bfloat16().float()).abs().max() > 0.1  # a bf16 output would have lost this
+    torch.testing.assert_close(out, twin(obs, act), rtol=0.02, atol=0.0)  # close to float32 throughout
+
+
 def read_csv(path):
     with open(path) as f:
         return [{k: v for k, v in r.items() if k != "steps_per_sec"} for r in csv.DictReader(f)]
 
 
-def test_resume_matches_an_uninterrupted_run(tmp_path):
+@pytest.mark.parametrize("precision", ["fp32", "bf16"])
+def test_resume_matches_an_uninterrupted_run(tmp_path, precision):
     config = cfg(skip="proj-from-obs", last_actions=2, total_steps=160, checkpoint_every=80, eval_every=50,
-                 eval_episodes=2)
+                 eval_episodes=2, precision=precision)
     sac.train(config, out=tmp_path / "full", progress=False)
     sac.train(config, out=tmp_path / "cut", progress=False, stop_after=110)  # checkpoint at 80
     sac.train(config, out=tmp_path / "cut", progress=False, resume=True)
@@ -105,6 +136,7 @@ def test_window_masking_hides_the_previous_episode():
     (dict(delta="0.4"), "delta"),
     (dict(agent="sequential", delta="1/2"), "integer delta"),
     (dict(batch_size=0), "batch_size"),
+    (dict(precision="fp16"), "precision"),
 ])
 def test_bad_configs(kwargs, word):
     with pytest.raises(ValueError, match=word):
@@ -149,13 +181,13 @@ def test_training_benchmark_writes_its_numbers_with_provenance(tmp_path):
     root = Path(__file__).resolve().parents[1]
     out = tmp_path / "bench.json"
     done = subprocess.run([sys.executable, str(root / "scripts" / "bench_training.py"), "--algos", "sac",
-                           "--sac-steps", "1050", "--repeats", "2", "--out", str(out)],
+                           "--sac-steps", "1050", "--precision", "bf16", "--repeats", "2", "--out", str(out)],
                           capture_output=True, text=True, timeout=600)
     assert done.returncode == 0, done.stderr
     data = json.loads(out.read_text())
     assert data["command"].endswith("--out " + str(out)) and data["minirt_commit"] and data["wall_time_s"] > 0
     (row,) = data["results"]
-    assert row["algo"] == "sac" and row["steps"] == 1050
+    assert row["algo"] == "sac" and row["steps"] == 1050 and row["precision"] == "bf16"
     assert len(row["repeats"]) == 2
     assert row["pipelined_steps_per_s"] == pytest.approx(np.median([p for p, _ in row["repeats"]]), abs=0.1)
     assert row["ratio"] == pytest.approx(np.median([p / i for p, i in row["repeats"]]), rel=1e-2)

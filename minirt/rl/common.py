@@ -23,6 +23,7 @@ from ..nets import SKIPS
 from ..provenance import command_line, git_commit, write_json
 
 AGENTS = ("pipelined", "instantaneous", "sequential")
+PRECISIONS = ("fp32", "bf16")
 EPISODE_FIELDS = ["env_steps", "return", "length"]
 #: The columns of ``eval.csv``: one row per evaluation.
 EVAL_FIELDS = ["agent_steps", "episodes", "return_mean", "return_se", "length_mean", "unfinished"]
@@ -43,12 +44,18 @@ class RunConfig:
     lstm: bool = field(default=False, metadata={"help": "LSTM stage in place of the second-last layer"})
     eval_every: int = field(default=0, metadata={"help": "agent steps between evaluations (0: only at the end)"})
     eval_episodes: int = field(default=8, metadata={"help": "episodes per evaluation, mean/greedy actions (0: none)"})
+    precision: str = field(default="fp32", metadata={"help": f"{PRECISIONS}: bf16 runs the networks' matrix products "
+                                                              "and convolutions in bfloat16 (torch.autocast), faster "
+                                                              "on CPUs with AMX (scripts/bench_training.py); losses, "
+                                                              "weights and optimiser state stay float32"})
 
 
 def check_run_config(cfg: RunConfig, positive=()) -> None:
     """Raise ``ValueError`` for settings no agent can run; ``positive`` names fields that must be >= 1."""
     if cfg.agent not in AGENTS:
         raise ValueError(f"agent must be one of {AGENTS}; got {cfg.agent!r}")
+    if cfg.precision not in PRECISIONS:
+        raise ValueError(f"precision must be one of {PRECISIONS}; got {cfg.precision!r}")
     if cfg.skip not in SKIPS:
         raise ValueError(f"skip must be one of {', '.join(SKIPS)}; got {cfg.skip!r}")
     repeats_for_delta(cfg.delta)
@@ -61,6 +68,14 @@ def check_run_config(cfg: RunConfig, positive=()) -> None:
         raise ValueError(f"eval_every and eval_episodes must be >= 0; got {cfg.eval_every}, {cfg.eval_episodes}")
     if cfg.agent == "sequential" and delta_layers_per_tick(cfg.delta) != 1:
         raise ValueError("the sequential agent needs an integer delta")
+
+
+def autocast(cfg: RunConfig):
+    """The autocast region for ``cfg.precision`` (bf16 on CPU; a no-op for fp32).
+
+    Autocast casts a weight once per region, so a region must not span an optimiser step.
+    """
+    return torch.autocast("cpu", dtype=torch.bfloat16, enabled=cfg.precision == "bf16")
 
 
 def make_rngs(seed: int):

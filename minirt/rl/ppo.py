@@ -34,11 +34,10 @@ from torch import nn
 
 from ..envs import delta_layers_per_tick, make_env, make_vec_env, repeats_for_delta
 from ..nets import PipelinedCNN, PipelinedMLP
-from .common import (RunConfig, RunFiles, check_run_config, due_for_eval, make_rngs, record_evaluation, restore_rng,
-                     rng_state)
+from .common import (RunConfig, RunFiles, autocast, check_run_config, due_for_eval, make_rngs, record_evaluation,
+                     restore_rng, rng_state)
 
 NETS = ("auto", "cnn", "mlp")
-PRECISIONS = ("fp32", "bf16")
 
 
 @dataclass
@@ -67,10 +66,6 @@ class PPOConfig(RunConfig):
     norm_adv: bool = field(default=True, metadata={"help": "normalise advantages per minibatch"})
     max_grad_norm: float = field(default=0.5, metadata={"help": "gradient clipping"})
     checkpoint_every: int = field(default=50, metadata={"help": "iterations between checkpoints (0: only at the end)"})
-    precision: str = field(default="fp32", metadata={"help": f"{PRECISIONS}: bf16 runs the networks' products and "
-                                                              "convolutions in bfloat16 (torch.autocast), faster on "
-                                                              "CPUs with AMX (scripts/bench_training.py); losses "
-                                                              "stay float32"})
 
 
 def check_config(cfg: PPOConfig):
@@ -79,8 +74,6 @@ def check_config(cfg: PPOConfig):
                                     "mlp_layers"))
     if cfg.net not in NETS:
         raise ValueError(f"net must be one of {NETS}; got {cfg.net!r}")
-    if cfg.precision not in PRECISIONS:
-        raise ValueError(f"precision must be one of {PRECISIONS}; got {cfg.precision!r}")
     if cfg.num_envs % cfg.num_minibatches:
         raise ValueError(f"num_envs ({cfg.num_envs}) must be divisible by num_minibatches ({cfg.num_minibatches})")
 
@@ -185,12 +178,9 @@ def train(cfg: PPOConfig, out: str | os.PathLike | None = None, resume: bool = F
                    next_reset=next_reset, actor_state=actor_state, env_steps_seen=env_steps_seen,
                    state={**state, "wall_time_s": state["wall_time_s"] + time.perf_counter() - t_start})
 
-    def autocast():
-        return torch.autocast("cpu", dtype=torch.bfloat16, enabled=cfg.precision == "bf16")
-
     def act_logits(obs_seq, start_state, resets):
         """Actor outputs (float32) over a (T, B) sequence: delayed, or instantaneous for the baseline."""
-        with autocast():
+        with autocast(cfg):
             if cfg.agent == "instantaneous":
                 logits = actor.instantaneous(obs_seq.flatten(0, 1)).unflatten(0, obs_seq.shape[:2])
                 return logits.float(), start_state
@@ -199,7 +189,7 @@ def train(cfg: PPOConfig, out: str | os.PathLike | None = None, resume: bool = F
 
     def value(obs):
         """The undelayed critic's value (float32) of a batch of observations."""
-        with autocast():
+        with autocast(cfg):
             return critic.instantaneous(obs).float().squeeze(-1)
 
     def greedy(obs, actor_state, reset):
@@ -208,7 +198,7 @@ def train(cfg: PPOConfig, out: str | os.PathLike | None = None, resume: bool = F
         return logits[0].argmax(-1).numpy(), actor_state
 
     def run_evaluation():
-        with autocast():  # one autocast region: the weights are cast once, not at every step
+        with autocast(cfg):  # one autocast region: the weights are cast once, not at every step
             return record_evaluation(cfg, files, state["evals"], state["agent_steps"],
                                      lambda n, seed: make_envs(cfg, num_layers, n, seed), greedy,
                                      lambda obs: actor.initial_state(obs.shape[0], obs=obs))
@@ -234,7 +224,7 @@ def train(cfg: PPOConfig, out: str | os.PathLike | None = None, resume: bool = F
         rewards = torch.zeros((T, B))
         dones = torch.zeros((T, B))
         start_state = {k: v.clone() for k, v in actor_state.items()}
-        with torch.no_grad(), autocast():  # one autocast region: the weights are cast once per rollout
+        with torch.no_grad(), autocast(cfg):  # one autocast region: the weights are cast once per rollout
             for t in range(T):
                 obs_buf[t], resets[t] = next_obs, next_reset
                 logits, actor_state = act_logits(next_obs[None], actor_state, next_reset[None])

@@ -12,7 +12,9 @@ first observation, so nothing before it reaches t.
 The critics are two ordinary (undelayed) Q-networks on the true current observation, as the
 paper trains them, stacked into one module so that both run in the same batched products.
 Baselines: ``agent="instantaneous"`` (the paper's "SAC") and ``"sequential"`` (one action per
-N * delta env steps). Defaults are the paper's table 5 and CleanRL's SAC.
+N * delta env steps). Defaults are the paper's table 5 and CleanRL's SAC. With
+``precision="bf16"`` the updates' matrix products run in bfloat16 (weights, Q-values, losses and
+Adam stay float32); acting and evaluation, one observation at a time, stay float32.
 """
 
 from __future__ import annotations
@@ -31,8 +33,8 @@ from torch import nn
 
 from ..envs import delta_layers_per_tick, make_env, make_vec_env, repeats_for_delta
 from ..nets import PipelinedMLP
-from .common import (RunConfig, RunFiles, check_run_config, due_for_eval, make_rngs, record_evaluation, restore_rng,
-                     rng_state)
+from .common import (RunConfig, RunFiles, autocast, check_run_config, due_for_eval, make_rngs, record_evaluation,
+                     restore_rng, rng_state)
 
 LOG_STD_MIN, LOG_STD_MAX = -5.0, 2.0
 
@@ -73,7 +75,8 @@ class TwinQNetwork(nn.Module):
 
     Their weights are stacked, so each layer of all copies is one batched product
     (``torch.baddbmm``) rather than one product per copy; every copy is initialised as
-    ``nn.Linear`` would be. Shapes: ``obs (B, obs_dim)``, ``act (B, act_dim)`` -> ``(copies, B)``.
+    ``nn.Linear`` would be. Under bf16 autocast the hidden layers compute in bf16 and the output
+    layer in float32. Shapes: ``obs (B, obs_dim)``, ``act (B, act_dim)`` -> ``(copies, B)``.
     """
 
     def __init__(self, obs_dim: int, act_dim: int, hidden: int, copies: int = 2):
@@ -88,11 +91,11 @@ class TwinQNetwork(nn.Module):
 
     def forward(self, obs, act):
         x = torch.cat([obs, act], dim=-1).expand(self.copies, -1, -1)
-        for i, (w, b) in enumerate(zip(self.weights, self.biases)):
-            x = torch.baddbmm(b, x, w)
-            if i < len(self.weights) - 1:
-                x = F.relu(x)
-        return x.squeeze(-1)
+        *hidden, (w, b) = zip(self.weights, self.biases)
+        for w_hidden, b_hidden in hidden:
+            x = F.relu(torch.baddbmm(b_hidden, x, w_hidden))
+        with torch.autocast("cpu", enabled=False):  # Q in float32 under autocast: bf16 steps are 2 at Q = 300
+            return torch.baddbmm(b, x.float(), w).squeeze(-1)
 
 
 class ReplayBuffer:
@@ -242,8 +245,8 @@ def train(cfg: SACConfig, out: str | os.PathLike | None = None, resume: bool = F
     def actor_last(obs_seq, resets):
         """The actor's output at the last step of replayed ``(L, B, D)`` sub-trajectories."""
         if cfg.agent == "instantaneous":
-            return actor.instantaneous(obs_seq[-1])
-        return actor.last_output(obs_seq, actor.initial_state(obs_seq.shape[1]), resets=resets)
+            return actor.instantaneous(obs_seq[-1]).float()
+        return actor.last_output(obs_seq, actor.initial_state(obs_seq.shape[1]), resets=resets).float()
 
     # ----- run state
     obs, _ = env.reset(seed=cfg.seed)
@@ -324,22 +327,24 @@ def train(cfg: SACConfig, out: str | os.PathLike | None = None, resume: bool = F
         if run["step"] > cfg.learning_starts:
             seq, resets, o, a, r, o2, done = buffer.sample(cfg.batch_size, length, rng)
             alpha = log_alpha.exp().detach() if cfg.autotune else torch.tensor(cfg.alpha)
-            with torch.no_grad():
+            with torch.no_grad(), autocast(cfg):
                 nxt = actor_last(seq[1:], resets[1:])
                 a2, logp2 = squash(nxt, scale, bias, generator=gen)
                 q_next = q_targets(o2, a2).min(dim=0).values - alpha * logp2
                 target = r + cfg.gamma * (1 - done) * q_next
-            q_loss = (qs(o, a) - target).pow(2).mean(dim=1).sum()  # the critics' mean squared errors, summed
+            with autocast(cfg):
+                q_loss = (qs(o, a) - target).pow(2).mean(dim=1).sum()  # the critics' mean squared errors, summed
             q_opt.zero_grad()
             q_loss.backward()
             q_opt.step()
             actor_loss = torch.tensor(float("nan"))
             if run["step"] % cfg.policy_frequency == 0:
                 for _ in range(cfg.policy_frequency):  # as CleanRL: catch up on the skipped updates
-                    now = actor_last(seq[:-1], resets[:-1])
-                    a_pi, logp = squash(now, scale, bias, generator=gen)
-                    q_pi = qs(o, a_pi).min(dim=0).values
-                    actor_loss = (alpha * logp - q_pi).mean()
+                    with autocast(cfg):  # a region per update: autocast casts each weight once per region
+                        now = actor_last(seq[:-1], resets[:-1])
+                        a_pi, logp = squash(now, scale, bias, generator=gen)
+                        q_pi = qs(o, a_pi).min(dim=0).values
+                        actor_loss = (alpha * logp - q_pi).mean()
                     actor_opt.zero_grad()
                     actor_loss.backward(inputs=actor_params)  # the critics' gradients are not needed
                     actor_opt.step()
