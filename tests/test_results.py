@@ -130,15 +130,10 @@ def test_stored_summaries_are_recomputed_from_the_archive(name, tmp_path, monkey
         assert sweep.is_finished(run_dir)
 
 
-# Summaries made before results/runs/ existed (their run folders are gone); every other one
-# must come with its archive, so that a clean checkout can recompute it.
-PRE_ARCHIVE = {"minigrid_small"}
-
-
-def test_every_new_summary_has_its_archive():
+def test_every_summary_has_its_archive():
+    """So that a clean checkout can recompute every stored summary."""
     summaries = {p.stem for p in (ROOT / "results").glob("*.csv") if not p.stem.endswith("_curves")}
-    assert PRE_ARCHIVE <= summaries
-    assert summaries - PRE_ARCHIVE == set(ARCHIVED), "a summary without results/runs/<name>/ (is it git-ignored?)"
+    assert summaries and summaries == set(ARCHIVED), "a summary without results/runs/<name>/ (is it git-ignored?)"
 
 
 @pytest.mark.parametrize("name", ["speedup_cpu", "bench_training_cpu"])
