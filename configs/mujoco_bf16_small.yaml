@@ -1,5 +1,5 @@
 # Does SAC learn the same in bf16? Hopper at the scale of mujoco_small.yaml (15k agent steps,
-# learning from step 5000), its best variant at delta = 1, in float32 and in bf16 autocast
+# learning from step 5000), one of its variants at delta = 1, in float32 and in bf16 autocast
 # (precision: bf16), six seeds each. The float32 runs of seeds 0-2 repeat mujoco_small's runs of
 # that variant.
 # About 2 to 5 min per run on one core. Run: python -m minirt sweep configs/mujoco_bf16_small.yaml
