@@ -94,7 +94,7 @@ class TwinQNetwork(nn.Module):
         *hidden, (w, b) = zip(self.weights, self.biases)
         for w_hidden, b_hidden in hidden:
             x = F.relu(torch.baddbmm(b_hidden, x, w_hidden))
-        with torch.autocast("cpu", enabled=False):  # Q in float32 under autocast: bf16 steps are 2 at Q = 300
+        with torch.autocast(x.device.type, enabled=False):  # Q in float32: bf16's steps are 2 at Q = 300
             return torch.baddbmm(b, x.float(), w).squeeze(-1)
 
 
