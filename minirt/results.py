@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import csv
 import itertools
+import math
 from pathlib import Path
 
 from .paper import paper_result
@@ -91,6 +92,11 @@ def leaders(rows: list[dict], key: str = "final_return_mean") -> dict[tuple[str,
             here = max(group, key=lambda r: r[key])["variant"]
             out[env, delta] = (here, max(group, key=lambda r: r["paper_mean"])["variant"])
     return out
+
+
+def difference(a: dict, b: dict, key: str = "final_return") -> tuple[float, float]:
+    """``b - a`` for two summary rows' ``<key>_mean``, and its standard error (their ``<key>_se`` combined)."""
+    return b[f"{key}_mean"] - a[f"{key}_mean"], math.hypot(a[f"{key}_se"], b[f"{key}_se"])
 
 
 def _paper_groups(rows: list[dict], key: str):

@@ -44,6 +44,12 @@ def test_with_paper_and_ordering_disagreements():
     assert "0.963 ± 0.001" in table and "mine" in table and table.count("\n") == len(rows) + 1
 
 
+def test_difference_combines_the_standard_errors():
+    a, b = row("CNN", 0.5, se=0.3), row("CNN w/ skip", 0.9, se=0.4)
+    assert results.difference(a, b) == pytest.approx((0.4, 0.5))
+    assert results.difference(b, a)[0] == pytest.approx(-0.4)
+
+
 def test_seed_table_shows_every_seed_and_reads_back(tmp_path):
     a = dict(row("PPO", 0.5), seeds="0 1 2", final_returns=[0.0, 0.75, 0.75])
     b = dict(row("CNN", 0.25), seeds="0 2", final_returns=[0.5, 0.0])
