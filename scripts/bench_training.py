@@ -1,7 +1,8 @@
 """Training throughput: env steps/s of minirt PPO and SAC, pipelined actor against instantaneous.
 
     python scripts/bench_training.py [--algos ppo sac] [--ppo-steps 8192] [--sac-steps 3000]
-                                     [--precision fp32 bf16] [--repeats 1] [--out results/bench_training_cpu.json]
+                                     [--precision fp32 bf16] [--repeats 1] [--anatomy]
+                                     [--out results/bench_training_cpu.json]
 
 PPO: MinAtar/Breakout-v0, the paper's CNN with proj-to-action-res, 32 envs x 32 steps.
 SAC: Hopper-v4, 3-layer MLP with proj-from-obs, learning from step 1000 on.
@@ -15,6 +16,12 @@ learning starts, over their time). Seed 0 (the configs' default). With ``--repea
 number is the median of the repeats (the ratio: the median of the repeats' ratios). With
 ``--out``, the numbers are also written as JSON (atomically), with the command, the minirt
 commit, the machine and the wall time.
+
+``--anatomy`` also says where a float32 pipelined SAC step's time goes: the floating-point
+operations of its matrix products (counted by ``torch.utils.flop_counter``), the time they would
+take at this machine's float32 matmul rate on large matrices (``minirt.speedup.measure_matmul``),
+and the step measured again, back to back with the same SAC at every width cut to 16, where almost
+nothing is arithmetic (medians of the repeats).
 """
 import argparse
 import statistics
@@ -22,12 +29,13 @@ import time
 from functools import partial
 
 import torch
+from torch.utils.flop_counter import FlopCounterMode
 
 from minirt.paper import PUBLIC_CODE_STEPS_PER_S
 from minirt.provenance import command_line, git_commit, write_json
 from minirt.rl import ppo, sac
 from minirt.rl.common import PRECISIONS
-from minirt.speedup import machine_description
+from minirt.speedup import machine_description, measure_matmul
 
 
 def ppo_rate(agent, steps, precision="fp32"):
@@ -38,13 +46,41 @@ def ppo_rate(agent, steps, precision="fp32"):
     return sum(rates) / len(rates)
 
 
-def sac_rate(agent, steps, precision="fp32"):
+def sac_rate(agent, steps, precision="fp32", hidden=256):
     cfg = sac.SACConfig(env_id="Hopper-v4", total_steps=steps, skip="proj-from-obs", agent=agent,
-                        learning_starts=1000, log_every=500, precision=precision)
+                        learning_starts=1000, log_every=500, precision=precision, hidden=hidden)
     rows = sac.train(cfg, progress=False)
     steps = [(b["agent_steps"] - a["agent_steps"], b["steps_per_sec"]) for a, b in zip(rows, rows[1:])
              if a["agent_steps"] >= 1000]
     return sum(n for n, _ in steps) / sum(n / rate for n, rate in steps)  # all learning steps over their time
+
+
+def sac_matmul_flop_per_step(learning_steps=20):
+    """Floating-point operations of the matrix products in one learning step of the benchmark's SAC."""
+    def counted(total):
+        cfg = sac.SACConfig(env_id="Hopper-v4", total_steps=total, skip="proj-from-obs", learning_starts=10,
+                            eval_episodes=0, log_every=total)
+        with FlopCounterMode(display=False) as counter:
+            sac.train(cfg, progress=False)
+        return counter.get_total_flops()
+
+    # learning steps alternate with and without actor updates (policy_frequency 2): count an even number
+    return (counted(10 + learning_steps) - counted(10)) / learning_steps
+
+
+def sac_anatomy(steps, repeats, narrow_hidden=16):
+    """Where a float32 pipelined SAC step's time goes: its matrix products against the step, and the
+    step at widths ``narrow_hidden`` (measured back to back with the full-width one, repeat by repeat)."""
+    flop = sac_matmul_flop_per_step()
+    matmul_gflop_s = measure_matmul()
+    pairs = [(sac_rate("pipelined", steps), sac_rate("pipelined", steps, hidden=narrow_hidden))
+             for _ in range(repeats)]
+    full, narrow = (statistics.median(rates) for rates in zip(*pairs))
+    return dict(matmul_flop_per_step=flop, matmul_gflop_per_s=round(matmul_gflop_s, 1),
+                step_ms_at_matmul_rate=round(flop / matmul_gflop_s / 1e6, 3),
+                steps_per_s=round(full, 1), step_ms=round(1e3 / full, 2), narrow_hidden=narrow_hidden,
+                narrow_steps_per_s=round(narrow, 1), narrow_step_ms=round(1e3 / narrow, 2),
+                repeats=[[round(f, 3), round(n, 3)] for f, n in pairs])
 
 
 def main():
@@ -58,6 +94,8 @@ def main():
     parser.add_argument("--repeats", type=int, default=1,
                         help="measure each case this many times (pipelined, then instantaneous) and report medians; "
                              "a shared machine's speed drifts by tens of percent")
+    parser.add_argument("--anatomy", action="store_true",
+                        help="also say where a float32 SAC step's time goes (needs --algos sac and fp32)")
     parser.add_argument("--out", help="also write the results to this JSON file")
     args = parser.parse_args()
     if args.repeats < 1:
@@ -66,6 +104,8 @@ def main():
         parser.error(f"--ppo-steps must be at least 1024 (one PPO iteration); got {args.ppo_steps}")
     if args.sac_steps <= 1000:
         parser.error(f"--sac-steps must be more than 1000 (learning starts at step 1000); got {args.sac_steps}")
+    if args.anatomy and ("sac" not in args.algos or "fp32" not in args.precision):
+        parser.error("--anatomy describes the float32 SAC step: it needs sac in --algos and fp32 in --precision")
     machine = machine_description()
     print(f"# {machine['cpu']}, {machine['cores']} cores, torch {machine['torch']}, {torch.get_num_threads()} threads")
     cases = []
@@ -94,10 +134,19 @@ def main():
               f"{pipelined:.0f} steps/s ({pipelined / public:.2f}x the public code's {public:.0f}), "
               f"instantaneous {instant:.0f} steps/s, ratio {ratio:.2f} "
               f"({time.perf_counter() - t0:.0f} s{spread})", flush=True)
+    extra = {}
+    if args.anatomy:
+        t0 = time.perf_counter()
+        a = extra["sac_anatomy"] = sac_anatomy(args.sac_steps, args.repeats)
+        print(f"SAC float32 pipelined step: matrix products {a['matmul_flop_per_step'] / 1e6:.0f} MFLOP, "
+              f"{a['step_ms_at_matmul_rate']:.2f} ms at this machine's {a['matmul_gflop_per_s']:.0f} GFLOP/s "
+              f"(large float32 matmuls); measured {a['step_ms']:.1f} ms per step, and "
+              f"{a['narrow_step_ms']:.1f} ms with widths {a['narrow_hidden']} "
+              f"({time.perf_counter() - t0:.0f} s)", flush=True)
     if args.out:
         write_json(args.out, dict(command=command_line(), minirt_commit=git_commit(), seed=0,
                                   threads=torch.get_num_threads(), wall_time_s=round(time.perf_counter() - t_all, 1),
-                                  machine=machine, results=results))
+                                  machine=machine, results=results, **extra))
         print(f"wrote {args.out}")
 
 

@@ -181,12 +181,13 @@ def test_training_benchmark_writes_its_numbers_with_provenance(tmp_path):
     root = Path(__file__).resolve().parents[1]
     out = tmp_path / "bench.json"
     done = subprocess.run([sys.executable, str(root / "scripts" / "bench_training.py"), "--algos", "sac",
-                           "--sac-steps", "1050", "--precision", "bf16", "--repeats", "2", "--out", str(out)],
-                          capture_output=True, text=True, timeout=600)
+                           "--sac-steps", "1050", "--precision", "fp32", "bf16", "--repeats", "2", "--anatomy",
+                           "--out", str(out)], capture_output=True, text=True, timeout=600)
     assert done.returncode == 0, done.stderr
     data = json.loads(out.read_text())
     assert data["command"].endswith("--out " + str(out)) and data["minirt_commit"] and data["wall_time_s"] > 0
-    (row,) = data["results"]
+    fp32, row = data["results"]
+    assert fp32["precision"] == "fp32"
     assert row["algo"] == "sac" and row["steps"] == 1050 and row["precision"] == "bf16"
     assert len(row["repeats"]) == 2
     assert row["pipelined_steps_per_s"] == pytest.approx(np.median([p for p, _ in row["repeats"]]), abs=0.1)
@@ -194,6 +195,43 @@ def test_training_benchmark_writes_its_numbers_with_provenance(tmp_path):
     assert row["public_code_steps_per_s"] == 40.0
     assert row["times_public_code"] == pytest.approx(row["pipelined_steps_per_s"] / 40.0, abs=0.01)
     assert "x the public code's 40)" in done.stdout
-    bad = subprocess.run([sys.executable, str(root / "scripts" / "bench_training.py"), "--sac-steps", "10"],
-                         capture_output=True, text=True, timeout=60)
-    assert bad.returncode != 0 and "--sac-steps" in bad.stderr
+    anatomy = data["sac_anatomy"]
+    assert anatomy["matmul_flop_per_step"] == sac_step_matmul_flop(obs_dim=11, act_dim=3)
+    assert anatomy["step_ms"] == pytest.approx(1e3 / np.median([f for f, _ in anatomy["repeats"]]), rel=1e-2)
+    assert anatomy["narrow_step_ms"] == pytest.approx(1e3 / np.median([n for _, n in anatomy["repeats"]]), rel=1e-2)
+    assert anatomy["step_ms_at_matmul_rate"] == pytest.approx(
+        anatomy["matmul_flop_per_step"] / anatomy["matmul_gflop_per_s"] / 1e6, rel=1e-2)
+    assert anatomy["narrow_hidden"] == 16 and anatomy["narrow_steps_per_s"] > 0
+    assert "MFLOP" in done.stdout
+    for args, word in ((["--sac-steps", "10"], "--sac-steps"), (["--precision", "bf16", "--anatomy"], "--anatomy")):
+        bad = subprocess.run([sys.executable, str(root / "scripts" / "bench_training.py"), *args],
+                             capture_output=True, text=True, timeout=60)
+        assert bad.returncode != 0 and word in bad.stderr
+
+
+def sac_step_matmul_flop(obs_dim, act_dim, hidden=256, batch=256):
+    """The matrix products of one learning step of SAC with a 3-layer proj-from-obs actor (delta 1),
+    counted by hand: each layer of the actor evaluated at one tick of the replayed windows, no
+    critic weight gradients in the actor update, one actor update per step on average."""
+    h, b = hidden, batch
+    critic = 2 * b * ((obs_dim + act_dim) * h + h * h + h)       # both copies, forward
+    critic_input_grads = 2 * b * (h * h + h)                     # through layers 3 and 2 (not into the data)
+    actor = b * (obs_dim * h + (h + obs_dim) * h + (h + obs_dim) * 2 * act_dim)
+    actor_input_grads = b * ((h + obs_dim) * 2 * act_dim + (h + obs_dim) * h)
+    target = actor + critic
+    critic_update = critic + critic + critic_input_grads         # forward, weight gradients, input gradients
+    actor_update = actor + critic + critic + actor + actor_input_grads  # critic backward: input gradients only
+    acting = (obs_dim * h + (h + obs_dim) * h + (h + obs_dim) * 2 * act_dim)  # one observation, one tick
+    return 2 * (target + critic_update + actor_update + acting)   # a multiply-add is two operations
+
+
+def test_the_benchmark_counts_the_matrix_products_of_a_sac_step():
+    """Counted with torch's flop counter on the real training loop, equal to the count by hand."""
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "scripts" / "bench_training.py"
+    spec = importlib.util.spec_from_file_location("bench_training", path)
+    bench = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bench)
+    assert bench.sac_matmul_flop_per_step(learning_steps=4) == sac_step_matmul_flop(obs_dim=11, act_dim=3)
