@@ -46,9 +46,14 @@ def ppo_rate(agent, steps, precision="fp32"):
     return sum(rates) / len(rates)
 
 
+def sac_config(**overrides):
+    """The benchmark's SAC: Hopper, 3-layer MLP with proj-from-obs (``overrides``: the other settings)."""
+    return sac.SACConfig(env_id="Hopper-v4", skip="proj-from-obs", **overrides)
+
+
 def sac_rate(agent, steps, precision="fp32", hidden=256):
-    cfg = sac.SACConfig(env_id="Hopper-v4", total_steps=steps, skip="proj-from-obs", agent=agent,
-                        learning_starts=1000, log_every=500, precision=precision, hidden=hidden)
+    cfg = sac_config(total_steps=steps, agent=agent, learning_starts=1000, log_every=500, precision=precision,
+                     hidden=hidden)
     rows = sac.train(cfg, progress=False)
     steps = [(b["agent_steps"] - a["agent_steps"], b["steps_per_sec"]) for a, b in zip(rows, rows[1:])
              if a["agent_steps"] >= 1000]
@@ -58,8 +63,7 @@ def sac_rate(agent, steps, precision="fp32", hidden=256):
 def sac_matmul_flop_per_step(learning_steps=20):
     """Floating-point operations of the matrix products in one learning step of the benchmark's SAC."""
     def counted(total):
-        cfg = sac.SACConfig(env_id="Hopper-v4", total_steps=total, skip="proj-from-obs", learning_starts=10,
-                            eval_episodes=0, log_every=total)
+        cfg = sac_config(total_steps=total, learning_starts=10, eval_episodes=0, log_every=total)
         with FlopCounterMode(display=False) as counter:
             sac.train(cfg, progress=False)
         return counter.get_total_flops()
