@@ -216,13 +216,13 @@ def sac_step_matmul_flop(obs_dim, act_dim, hidden=256, batch=256):
     h, b = hidden, batch
     critic = 2 * b * ((obs_dim + act_dim) * h + h * h + h)       # both copies, forward
     critic_input_grads = 2 * b * (h * h + h)                     # through layers 3 and 2 (not into the data)
-    actor = b * (obs_dim * h + (h + obs_dim) * h + (h + obs_dim) * 2 * act_dim)
+    actor_row = obs_dim * h + (h + obs_dim) * h + (h + obs_dim) * 2 * act_dim  # one observation, one tick
+    actor = b * actor_row
     actor_input_grads = b * ((h + obs_dim) * 2 * act_dim + (h + obs_dim) * h)
     target = actor + critic
     critic_update = critic + critic + critic_input_grads         # forward, weight gradients, input gradients
     actor_update = actor + critic + critic + actor + actor_input_grads  # critic backward: input gradients only
-    acting = (obs_dim * h + (h + obs_dim) * h + (h + obs_dim) * 2 * act_dim)  # one observation, one tick
-    return 2 * (target + critic_update + actor_update + acting)   # a multiply-add is two operations
+    return 2 * (target + critic_update + actor_update + actor_row)  # acting: actor_row; a multiply-add is 2 FLOP
 
 
 def test_the_benchmark_counts_the_matrix_products_of_a_sac_step():
