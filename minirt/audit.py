@@ -19,6 +19,11 @@ and an existing one a nonzero value (for all but a measure-zero set of weights).
 the polynomial in z of the scaling method (every weight times z), its coefficients kept
 apart instead of fitted. If a path crossed more layers than the copies allow, the top
 copy fills and the measurement repeats with more copies.
+
+Action inputs are measured the same way (``inputs="action"``): a net with ``last_action_dim >
+0`` reads, at tick tau, the actions of ticks tau-1 ... tau-K (``num_last_actions = K`` slots,
+most recent first); group (tau, p) gets a random vector in slot p at tick tau only, which is
+the action ``a_{tau-1-p}`` (of tick >= 1), of lag ``H - tau + 1 + p`` from the output at tick H.
 """
 
 from __future__ import annotations
@@ -33,7 +38,10 @@ from torch import nn
 
 from .dag import DelayConstraintError, PipelineDAG
 
-__all__ = ["observation_lags", "measure_paths", "audit", "AuditReport"]
+__all__ = ["observation_lags", "measure_paths", "audit", "AuditReport", "INPUTS"]
+
+INPUTS = ("observation", "action")
+"""What :func:`measure_paths` traces to the output: the observations, or the agent's last actions."""
 
 _ACTIVATIONS = (nn.ReLU, nn.ReLU6, nn.LeakyReLU, nn.ELU, nn.SELU, nn.GELU, nn.SiLU, nn.Mish,
                 nn.Tanh, nn.Sigmoid, nn.Softplus, nn.Hardtanh, nn.Dropout)
@@ -85,23 +93,30 @@ def _linearise(module: nn.Module, shift) -> int:
     return count
 
 
-def measure_paths(net: nn.Module, horizon: int | None = None, seed: int = 0) -> dict[int, tuple[int, ...]]:
+def measure_paths(net: nn.Module, horizon: int | None = None, seed: int = 0,
+                  inputs: str = "observation") -> dict[int, tuple[int, ...]]:
     """``{lag k: sorted numbers of weight layers on the paths from s_{t-k}}`` for the output
-    at tick ``horizon``, measured on ``net`` started from zero state.
+    at tick ``horizon``, measured on ``net`` started from zero state; with ``inputs="action"``
+    the paths from the agent's own last actions ``a_{t-k}`` instead (empty for a net without
+    action input).
 
     ``net`` must follow the minirt interface (``initial_state``, ``net(obs, state)``, an
-    ``obs_shape`` or ``obs_dim``; optionally ``last_action_dim``) and build its computation
-    from modules. Default horizon: ``2 * num_layers + 2`` ticks.
+    ``obs_shape`` or ``obs_dim``; optionally ``last_action_dim`` and ``num_last_actions``) and
+    build its computation from modules. Default horizon: ``2 * num_layers + 2`` ticks.
     """
     n = getattr(net, "num_layers", 4)
     horizon = 2 * n + 2 if horizon is None else horizon
     if isinstance(horizon, bool) or not isinstance(horizon, int) or horizon < 1:
         raise ValueError(f"horizon must be an integer >= 1; got {horizon!r}")
+    if inputs not in INPUTS:
+        raise ValueError(f"inputs must be one of {INPUTS}; got {inputs!r}")
+    if inputs == "action" and not getattr(net, "last_action_dim", 0):
+        return {}
     weighted = sum(1 for m in net.modules() if isinstance(m, _WEIGHTED + (nn.LSTMCell,)))
     cap = weighted * (horizon + 1)  # no path can cross more weight layers than this
     budget = min(cap, getattr(net, "layers_per_tick", 1) * (horizon + 1) + weighted)
     while True:
-        found = _measure(net, horizon, budget, seed)
+        found = _measure(net, horizon, budget, seed, inputs)
         if found is not None:
             return found
         if budget >= cap:
@@ -110,7 +125,7 @@ def measure_paths(net: nn.Module, horizon: int | None = None, seed: int = 0) -> 
         budget = min(cap, 2 * budget)
 
 
-def _measure(net, horizon, budget, seed):
+def _measure(net, horizon, budget, seed, inputs="observation"):
     """One measurement with depth copies 0..budget+1; None if a path went deeper."""
     copies, ticks = budget + 2, horizon + 1
     model = copy.deepcopy(net).double().eval()
@@ -126,24 +141,41 @@ def _measure(net, horizon, budget, seed):
             if name.endswith("bias"):
                 p.zero_()  # biases would fill every depth copy
         _linearise(model, shift)
-        # batch layout (copy, source tick): group tau receives a random observation at tick tau only
+        # batch layout (copy, group): observation group tau receives a random observation at tick
+        # tau only; action group (tau, p) a random action in slot p of the last-action input at tick tau
         obs_shape = tuple(getattr(model, "obs_shape", None) or (model.obs_dim,))
         gen = torch.Generator().manual_seed(seed)
-        batch = copies * ticks
-        state = model.initial_state(batch)
         la_dim = getattr(model, "last_action_dim", 0)
-        kwargs = {"last_action": torch.zeros((batch, la_dim), dtype=torch.float64)} if la_dim else {}
+        slots = getattr(model, "num_last_actions", 1) or 1
+        width = la_dim // slots if la_dim else 0
+        if inputs == "observation":
+            groups = [(tau, None, horizon - tau) for tau in range(ticks)]
+        else:
+            # the outputs of ticks >= 1 only: the DAG's first tick is the net's tick 1 (an observation
+            # given at tick 0 is read at tick 1), and the DAG counts no action before it
+            groups = [(tau, p, horizon - tau + 1 + p) for tau in range(ticks) for p in range(slots) if tau - 1 - p >= 1]
+        batch = copies * len(groups)
+        state = model.initial_state(batch)
         out = None
         for tau in range(ticks):
-            x = torch.zeros((copies, ticks, *obs_shape), dtype=torch.float64)
-            x[0, tau] = torch.rand(obs_shape, generator=gen, dtype=torch.float64) + 0.5
+            x = torch.zeros((copies, len(groups), *obs_shape), dtype=torch.float64)
+            acts = torch.zeros((copies, len(groups), la_dim), dtype=torch.float64)
+            for g, (source_tick, slot, _) in enumerate(groups):
+                if source_tick != tau:
+                    continue
+                if slot is None:
+                    x[0, g] = torch.rand(obs_shape, generator=gen, dtype=torch.float64) + 0.5
+                else:
+                    acts[0, g, slot * width:(slot + 1) * width] = torch.rand(width, generator=gen,
+                                                                             dtype=torch.float64) + 0.5
+            kwargs = {"last_action": acts.reshape(batch, la_dim)} if la_dim else {}
             out, state = model(x.reshape(batch, *obs_shape), state, **kwargs)
     if any(overflow):
         return None
-    nonzero = out.reshape(copies, ticks, -1).abs().amax(dim=-1) > 0  # (depth, source tick)
-    found: dict[int, list[int]] = {}
-    for d, tau in nonzero.nonzero().tolist():
-        found.setdefault(horizon - tau, []).append(d)
+    nonzero = out.reshape(copies, len(groups), -1).abs().amax(dim=-1) > 0  # (depth, group)
+    found: dict[int, set[int]] = {}
+    for d, g in nonzero.nonzero().tolist():
+        found.setdefault(groups[g][2], set()).add(d)
     return {k: tuple(sorted(found[k])) for k in sorted(found)}
 
 
@@ -161,10 +193,13 @@ class AuditReport:
     delta: Fraction
     violations: list[tuple[int, int]] = field(default_factory=list)   # (lag, layers)
     mismatch: str = ""
+    action_paths: dict[int, tuple[int, ...]] = field(default_factory=dict)   # from a_{t-k}; empty: no action input
+    dag_action_paths: dict[int, tuple[int, ...]] | None = None
+    action_violations: list[tuple[int, int]] = field(default_factory=list)  # (lag, layers)
 
     @property
     def ok(self) -> bool:
-        return not self.violations and not self.mismatch
+        return not self.violations and not self.action_violations and not self.mismatch
 
     @property
     def lags(self) -> list[int]:
@@ -173,10 +208,11 @@ class AuditReport:
     def summary(self) -> str:
         """One line per lag: the lag, the layers on its paths, the allowed maximum."""
         lines = []
-        for k, depths in self.paths.items():
-            limit = math.floor(Fraction(k) / self.delta)
-            flag = "" if max(depths) <= limit else "   <-- breaks L <= floor(k/δ)"
-            lines.append(f"s_(t-{k}): through {', '.join(map(str, depths))} layers (allowed <= {limit}){flag}")
+        for name, paths in (("s", self.paths), ("a", self.action_paths)):
+            for k, depths in paths.items():
+                limit = math.floor(Fraction(k) / self.delta)
+                flag = "" if max(depths) <= limit else "   <-- breaks L <= floor(k/δ)"
+                lines.append(f"{name}_(t-{k}): through {', '.join(map(str, depths))} layers (allowed <= {limit}){flag}")
         if self.mismatch:
             lines.append(self.mismatch)
         lines.append("audit passed" if self.ok else "audit FAILED")
@@ -187,7 +223,8 @@ def audit(net: nn.Module, horizon: int | None = None, dag: PipelineDAG | None = 
           raise_on_failure: bool = True) -> AuditReport:
     """Audit ``net`` against the delay constraint and against its DAG.
 
-    Measures the paths (:func:`measure_paths`), checks ``L(s_{t-k}, a) <= floor(k/δ)`` with
+    Measures the paths (:func:`measure_paths`) from the observations and from the agent's last
+    actions, checks ``L(s_{t-k}, a_t) <= floor(k/δ)`` and ``L(a_{t-k}, a_t) <= floor(k/δ)`` with
     δ = 1/``net.layers_per_tick`` (one tick per env step), and compares lags and depths with
     ``dag`` (default: ``PipelineDAG.from_net(net)``; pass ``dag=False`` to skip). Raises
     :class:`minirt.DelayConstraintError` on any violation or difference unless
@@ -197,20 +234,27 @@ def audit(net: nn.Module, horizon: int | None = None, dag: PipelineDAG | None = 
     delta = Fraction(1, m)
     h = 2 * getattr(net, "num_layers", 4) + 2 if horizon is None else horizon
     paths = measure_paths(net, h)
-    violations = [(k, d) for k, depths in paths.items() for d in depths if d > math.floor(Fraction(k) / delta)]
-    dag_paths, mismatch = None, ""
+    action_paths = measure_paths(net, h, inputs="action")
+
+    def over(found):
+        return [(k, d) for k, depths in found.items() for d in depths if d > math.floor(Fraction(k) / delta)]
+
+    dag_paths, dag_action_paths, mismatch = None, None, ""
     if dag is not False:
         if dag is None:
             if not hasattr(net, "architecture"):
                 raise ValueError("net declares no `architecture`; pass dag=PipelineDAG(...) to compare "
                                  "with, or dag=False to check the constraint only")
             dag = PipelineDAG.from_net(net, horizon=h + 1)
-        dag_paths = dag.path_depths(h)
-        if dag_paths != paths:
-            diff = [f"lag {k}: module {paths.get(k, ())} vs DAG {dag_paths.get(k, ())}"
-                    for k in sorted(set(paths) | set(dag_paths)) if paths.get(k) != dag_paths.get(k)]
+        dag_paths, dag_action_paths = dag.path_depths(h), dag.action_path_depths(h)
+        diff = []
+        for name, module_found, dag_found in (("s", paths, dag_paths), ("a", action_paths, dag_action_paths)):
+            diff += [f"{name}_(t-{k}): module {module_found.get(k, ())} vs DAG {dag_found.get(k, ())}"
+                     for k in sorted(set(module_found) | set(dag_found)) if module_found.get(k) != dag_found.get(k)]
+        if diff:
             mismatch = f"module and {dag!r} disagree: " + "; ".join(diff)
-    report = AuditReport(paths, dag_paths, delta, violations, mismatch)
+    report = AuditReport(paths, dag_paths, delta, over(paths), mismatch, action_paths, dag_action_paths,
+                         over(action_paths))
     if raise_on_failure and not report.ok:
         raise DelayConstraintError(f"audit of {type(net).__name__} failed:\n{report.summary()}")
     return report

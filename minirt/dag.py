@@ -21,6 +21,12 @@ sequential mode one tick is a whole forward pass of ``num_layers * delta`` steps
 
 With a fractional delta the lags differ by one between steps (observations arrive at
 integer times): the deepest path of a vanilla net sees ``s_{t-ceil(N delta)}`` at best.
+
+Action inputs (``action_layers``, ``num_last_actions=K``): layer j in ``action_layers`` reads,
+at tick ``tau``, the outputs of ticks ``tau-1, ..., tau-K`` (the agent's own last K actions)
+through one weight layer, undelayed; the output of tick ``sigma`` is the action of env step
+``ceil(finish_time(N, sigma))``. The same constraint applies to them: ``a_{t-k}`` may reach
+``a_t`` through at most ``floor(k / delta)`` layers (:meth:`action_paths`).
 """
 
 from __future__ import annotations
@@ -79,6 +85,9 @@ class PipelineDAG:
             ``proj-to-action-res``, none otherwise.
         recurrent_layers: LSTM stages (their own state carries over ticks; through ``h`` it
             crosses a weight layer, through the cell ``c`` it does not).
+        action_layers: layers that also read the agent's last actions (a net's fully connected
+            layers when it has ``last_action_dim > 0``); empty: no action input.
+        num_last_actions: K, how many past actions those layers read (0 with no action layers).
         reads: ``"previous-tick"`` (the correct pipeline). ``"same-tick"`` and ``"both"``
             describe *leaky* designs, where a layer reads the output the layer below computes
             in the same tick (alone, or next to the previous tick's, as in the paper's public
@@ -93,7 +102,7 @@ class PipelineDAG:
     def __init__(self, num_layers: int, skip: str = "none", delta=1, mode: str = "parallel",
                  layers_per_tick: int = 1, residual_layers: Iterable[int] | None = None,
                  recurrent_layers: Iterable[int] = (), reads: str = "previous-tick",
-                 horizon: int | None = None):
+                 horizon: int | None = None, action_layers: Iterable[int] = (), num_last_actions: int = 0):
         self.num_layers = n = check_positive_int("num_layers", num_layers)
         self.skip = check_skip(skip)
         self.delta = as_fraction(delta)
@@ -109,8 +118,13 @@ class PipelineDAG:
         self.residual_layers = tuple(sorted(default_residual_layers(n, skip) if residual_layers is None
                                             else residual_layers))
         self.recurrent_layers = tuple(sorted(recurrent_layers))
+        self.action_layers = tuple(sorted(action_layers))
+        self.num_last_actions = check_positive_int("num_last_actions", num_last_actions, minimum=0)
+        if bool(self.action_layers) != bool(self.num_last_actions):
+            raise ValueError(f"action_layers and num_last_actions go together: got action_layers="
+                             f"{self.action_layers}, num_last_actions={num_last_actions}")
         for name, layers in (("residual_layers", self.residual_layers),
-                             ("recurrent_layers", self.recurrent_layers)):
+                             ("recurrent_layers", self.recurrent_layers), ("action_layers", self.action_layers)):
             bad = [j for j in layers if not (isinstance(j, int) and 1 <= j <= n)]
             if bad:
                 raise ValueError(f"{name} must hold layer numbers in 1..{n}; got {bad}")
@@ -123,7 +137,8 @@ class PipelineDAG:
         self.horizon = check_positive_int("horizon", horizon)
         self.num_ticks = math.ceil(Fraction(self.horizon) / self.tick_duration) + 1
         self._edges = self._make_edges()
-        self._reach = self._propagate()
+        self._reach = self._propagate("observation")
+        self._action_reach = self._propagate("action")
 
     @classmethod
     def from_net(cls, net, delta=None, **kwargs) -> "PipelineDAG":
@@ -164,17 +179,23 @@ class PipelineDAG:
             nodes.append((i, tau - 1))
         return nodes
 
-    def _propagate(self):
-        """reach[node] = {observation tick: Counter(depth -> number of paths)}."""
+    def _propagate(self, inputs: str):
+        """reach[node] = {source tick: Counter(depth -> number of paths)}, where the sources are the
+        observations read at each tick (``inputs="observation"``) or the actions output at each
+        tick and read back by the action layers (``"action"``)."""
         reach = {}
+        action_layers = set(self.action_layers)
         for tau in range(self.num_ticks):
-            reach[(0, tau)] = {tau: Counter({0: 1})}
+            reach[(0, tau)] = {tau: Counter({0: 1})} if inputs == "observation" else {}
             for j in range(1, self.num_layers + 1):
                 acc = defaultdict(Counter)
                 for src, w, _ in self._edges[(j, tau)]:
-                    for obs_tick, depths in reach[src].items():
+                    for source_tick, depths in reach[src].items():
                         for d, c in depths.items():
-                            acc[obs_tick][d + w] += c
+                            acc[source_tick][d + w] += c
+                if inputs == "action" and j in action_layers:
+                    for sigma in range(max(0, tau - self.num_last_actions), tau):
+                        acc[sigma][1] += 1
                 reach[(j, tau)] = dict(acc)
         return reach
 
@@ -257,6 +278,24 @@ class PipelineDAG:
         """``{lag k: sorted distinct numbers of layers on the paths from s_{t-k}}``."""
         return {k: tuple(d) for k, d in self.paths(step).items()}
 
+    def action_step(self, tick: int) -> int:
+        """The env step whose action the output of ``tick`` is (the step in which it finishes)."""
+        return math.ceil(self.finish_time(self.num_layers, tick))
+
+    def action_paths(self, step: int | None = None) -> dict[int, dict[int, int]]:
+        """``{lag k: {layers crossed: number of paths}}`` from the agent's own action ``a_{t-k}``
+        (read back through ``action_layers``) to the action at env step ``step``; empty without
+        action inputs. ``step=None``: the last agent action within the horizon."""
+        t, tau = self._reference_step(step)
+        out = {}
+        for sigma, depths in self._action_reach[(self.num_layers, tau)].items():
+            out.setdefault(t - self.action_step(sigma), Counter()).update(depths)
+        return {k: dict(sorted(out[k].items())) for k in sorted(out)}
+
+    def action_path_depths(self, step: int | None = None) -> dict[int, tuple[int, ...]]:
+        """``{lag k: sorted distinct numbers of layers on the paths from a_{t-k}}``."""
+        return {k: tuple(d) for k, d in self.action_paths(step).items()}
+
     def observation_lags(self, step: int | None = None) -> list[int]:
         """Sorted lags k (env steps) whose observation ``s_{t-k}`` reaches the action."""
         return list(self.paths(step))
@@ -275,27 +314,38 @@ class PipelineDAG:
         return self._extreme_path_delay(step, max)
 
     def violations(self) -> list[tuple[int, int, int]]:
-        """Every ``(step, lag, layers)`` within the horizon with layers > floor(lag / delta)."""
+        """Every ``(step, lag, layers)`` within the horizon with layers > floor(lag / delta), on the
+        paths from the observations."""
+        return self._violations(self.path_depths)
+
+    def action_violations(self) -> list[tuple[int, int, int]]:
+        """The same as :meth:`violations`, on the paths from the agent's own last actions."""
+        return self._violations(self.action_path_depths)
+
+    def _violations(self, depths_at):
         bad = []
         for row in self.timeline():
             if row.actor != "agent":
                 continue
-            for k, depths in self.path_depths(row.step).items():
+            for k, depths in depths_at(row.step).items():
                 limit = math.floor(Fraction(k) / self.delta)
                 bad += [(row.step, k, d) for d in depths if d > limit]
         return bad
 
     def check(self) -> bool:
-        """Raise :class:`DelayConstraintError` unless every path satisfies L <= floor(k/delta)."""
-        bad = self.violations()
+        """Raise :class:`DelayConstraintError` unless every path, from an observation or from one of
+        the agent's last actions, satisfies L <= floor(k/delta)."""
+        bad = [("s", *v) for v in self.violations()] + [("a", *v) for v in self.action_violations()]
         if bad:
-            shown = "; ".join(f"step {t}: s_(t-{k}) through {d} layers > floor({k}/{self.delta})"
-                              for t, k, d in bad[:5])
+            shown = "; ".join(f"step {t}: {x}_(t-{k}) through {d} layers > floor({k}/{self.delta})"
+                              for x, t, k, d in bad[:5])
             raise DelayConstraintError(f"{len(bad)} paths break the delay constraint ({self!r}): {shown}")
         return True
 
     def __repr__(self) -> str:
         extra = f", reads={self.reads!r}" if self.reads != "previous-tick" else ""
+        if self.num_last_actions:
+            extra += f", action_layers={self.action_layers}, num_last_actions={self.num_last_actions}"
         return (f"PipelineDAG(num_layers={self.num_layers}, skip={self.skip!r}, delta={self.delta}, "
                 f"mode={self.mode!r}, layers_per_tick={self.layers_per_tick}{extra})")
 

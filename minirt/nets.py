@@ -90,10 +90,17 @@ class _PipelinedNet(nn.Module):
     """
 
     # ------------------------------------------------------------------ construction
-    def _init_common(self, skip: str, layers_per_tick: int, lstm: bool, last_action_dim: int):
+    def _init_common(self, skip: str, layers_per_tick: int, lstm: bool, last_action_dim: int,
+                     num_last_actions: int = 1):
         self.skip = check_skip(skip)
         self.layers_per_tick = check_positive_int("layers_per_tick", layers_per_tick)
         self.last_action_dim = check_positive_int("last_action_dim", last_action_dim, minimum=0)
+        self.num_last_actions = check_positive_int("num_last_actions", num_last_actions)
+        if self.last_action_dim % self.num_last_actions:
+            raise ValueError(f"last_action_dim ({last_action_dim}) must be a multiple of num_last_actions "
+                             f"({num_last_actions}): the input holds num_last_actions actions of equal width")
+        if not self.last_action_dim:
+            self.num_last_actions = 0
         if not isinstance(lstm, bool):
             raise ValueError(f"lstm must be True or False; got {lstm!r}")
         self.lstm = lstm
@@ -141,12 +148,14 @@ class _PipelinedNet(nn.Module):
         self.layers = nn.ModuleList(layers)
         self.residual_layers = tuple(residual)
         self._fc_layers = tuple(j for j in range(1, n + 1) if kinds[j - 1] != "conv")
+        self.action_layers = self._fc_layers if self.last_action_dim else ()
 
     @property
     def architecture(self) -> dict:
         """The declared wiring, enough to build the matching :class:`minirt.PipelineDAG`."""
         return dict(num_layers=self.num_layers, skip=self.skip, layers_per_tick=self.layers_per_tick,
-                    residual_layers=self.residual_layers, recurrent_layers=self.recurrent_layers)
+                    residual_layers=self.residual_layers, recurrent_layers=self.recurrent_layers,
+                    action_layers=self.action_layers, num_last_actions=self.num_last_actions)
 
     # ------------------------------------------------------------------ state
     def _dtype(self) -> torch.dtype:
@@ -245,8 +254,10 @@ class _PipelinedNet(nn.Module):
             state: the dict from :meth:`initial_state` or the previous call.
             reset: optional ``(B,)`` bool; true where this ``obs`` starts a new episode, so the
                 state of that environment is zeroed before the tick.
-            last_action: ``(B, last_action_dim)``, the action taken at the previous tick (e.g.
-                one-hot), required when ``last_action_dim > 0``.
+            last_action: ``(B, last_action_dim)``, the actions taken at the previous
+                ``num_last_actions`` ticks, most recent first (each e.g. one-hot), required when
+                ``last_action_dim > 0``. They are read in this tick, undelayed: the action of
+                tick t-1 was the output of tick t-1, so it is as old as a latched value.
 
         Returns:
             ``(out, state)`` with ``out`` of shape ``(B, out_dim)``.
@@ -379,7 +390,7 @@ class _PipelinedNet(nn.Module):
     def extra_repr(self) -> str:
         return (f"num_layers={self.num_layers}, skip={self.skip!r}, layers_per_tick={self.layers_per_tick}, "
                 f"residual_layers={self.residual_layers}, recurrent_layers={self.recurrent_layers}, "
-                f"last_action_dim={self.last_action_dim}")
+                f"last_action_dim={self.last_action_dim}, num_last_actions={self.num_last_actions}")
 
 
 class PipelinedMLP(_PipelinedNet):
@@ -392,7 +403,9 @@ class PipelinedMLP(_PipelinedNet):
         num_layers: N, the number of weight layers (= pipeline stages at ``layers_per_tick=1``).
         skip: one of :data:`SKIPS`.
         lstm: replace layer N-1 (the second-last) by an LSTM stage.
-        last_action_dim: if > 0, every layer also reads the previous tick's action.
+        last_action_dim: if > 0, every layer also reads the last actions, undelayed (see
+            :meth:`forward`): ``num_last_actions`` actions of ``last_action_dim // num_last_actions``.
+        num_last_actions: K, how many past actions the last-action input holds.
         layers_per_tick: m, layers grouped into one macro layer per tick (delta = 1/m).
 
     Shapes: ``obs`` ``(B, obs_dim)``; output ``(B, out_dim)``.
@@ -400,13 +413,13 @@ class PipelinedMLP(_PipelinedNet):
 
     def __init__(self, obs_dim: int, out_dim: int, hidden: int = 256, num_layers: int = 3,
                  skip: str = "none", lstm: bool = False, last_action_dim: int = 0,
-                 layers_per_tick: int = 1):
+                 layers_per_tick: int = 1, num_last_actions: int = 1):
         super().__init__()
         self.obs_dim = check_positive_int("obs_dim", obs_dim)
         self.out_dim = check_positive_int("out_dim", out_dim)
         check_positive_int("hidden", hidden)
         check_positive_int("num_layers", num_layers)
-        self._init_common(skip, layers_per_tick, lstm, last_action_dim)
+        self._init_common(skip, layers_per_tick, lstm, last_action_dim, num_last_actions)
         if lstm and num_layers < 2:
             raise ValueError(f"lstm=True needs num_layers >= 2 (the LSTM replaces layer N-1); got {num_layers}")
         shapes = [(obs_dim,)] + [(hidden,)] * (num_layers - 1) + [(out_dim,)]
@@ -440,7 +453,9 @@ class PipelinedCNN(_PipelinedNet):
         channels, strides, kernel_size: the conv layers.
         hidden: width of the fully connected layer.
         lstm: replace that fully connected layer (layer N-1) by an LSTM stage.
-        last_action_dim: if > 0, the fully connected layers also read the previous action.
+        last_action_dim: if > 0, the fully connected layers also read the last actions,
+            undelayed (see :meth:`forward`).
+        num_last_actions: K, how many past actions the last-action input holds.
         layers_per_tick: m, layers grouped into one macro layer per tick (delta = 1/m).
         input_scale: multiplies the observation; ``None`` means 1/255 for uint8 and 1 otherwise.
 
@@ -451,7 +466,8 @@ class PipelinedCNN(_PipelinedNet):
     def __init__(self, obs_shape: Sequence[int], out_dim: int, skip: str = "none",
                  channels: Sequence[int] = (32, 64, 64), strides: Sequence[int] = (1, 1, 1),
                  kernel_size: int = 3, hidden: int = 512, lstm: bool = False,
-                 last_action_dim: int = 0, layers_per_tick: int = 1, input_scale: float | None = None):
+                 last_action_dim: int = 0, layers_per_tick: int = 1, input_scale: float | None = None,
+                 num_last_actions: int = 1):
         super().__init__()
         obs_shape = tuple(obs_shape)
         if len(obs_shape) != 3 or any(not isinstance(s, int) or s < 1 for s in obs_shape):
@@ -468,7 +484,7 @@ class PipelinedCNN(_PipelinedNet):
         self.obs_shape = obs_shape
         self.out_dim = check_positive_int("out_dim", out_dim)
         self.input_scale = input_scale
-        self._init_common(skip, layers_per_tick, lstm, last_action_dim)
+        self._init_common(skip, layers_per_tick, lstm, last_action_dim, num_last_actions)
         h, w, c = obs_shape
         shapes = [(c, h, w)]
         pad = kernel_size // 2

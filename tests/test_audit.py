@@ -171,3 +171,55 @@ def test_audit_bad_horizon():
 def test_report_summary_reads_well():
     text = minirt.audit(PipelinedMLP(3, 2, hidden=4, skip="proj-to-action")).summary()
     assert "s_(t-1): through 1 layers (allowed <= 1)" in text and text.endswith("audit passed")
+
+
+# --------------------------------------------------------------------------- action inputs
+@pytest.mark.parametrize("make", [
+    lambda: PipelinedMLP(3, 4, hidden=6, num_layers=3, skip="proj-from-obs", last_action_dim=6, num_last_actions=3),
+    lambda: PipelinedCNN((6, 6, 2), 3, skip="proj-to-action-res", last_action_dim=3, num_last_actions=1, **SMALL_CNN),
+    lambda: PipelinedCNN((6, 6, 2), 3, last_action_dim=6, num_last_actions=2, **SMALL_CNN),
+])
+def test_the_actor_input_sees_each_of_its_last_k_actions_through_one_layer(make):
+    net = make()
+    report = minirt.audit(net, horizon=8)
+    k = net.num_last_actions
+    assert report.ok and report.dag_action_paths == report.action_paths
+    for lag in range(1, k + 1):  # a_(t-1) ... a_(t-K) reach a_t through the output layer alone
+        assert report.action_paths[lag][0] == 1
+    assert min(report.action_paths) == 1 and 0 not in report.action_paths  # never a_t itself
+    assert "a_(t-1): through 1 layers" in report.summary()
+
+
+def test_nets_without_action_input_have_no_action_paths():
+    net = PipelinedMLP(3, 2, hidden=4)
+    assert minirt.measure_paths(net, inputs="action") == {}
+    assert minirt.audit(net).action_paths == {}
+    with pytest.raises(ValueError, match="inputs"):
+        minirt.measure_paths(net, inputs="reward")
+
+
+class ActionPeekMLP(LeakyMLP):
+    """A correct three-layer pipeline on the observations, but the last action enters layer 1 and
+    flows through layers 2 and 3 in the same tick: a_(t-1) through 3 layers in one tick."""
+
+    last_action_dim, num_last_actions = 2, 1
+    architecture = dict(num_layers=3, skip="none", layers_per_tick=1, residual_layers=(),
+                        recurrent_layers=(), action_layers=(1, 2, 3), num_last_actions=1)
+
+    def __init__(self):
+        super().__init__("previous-tick")
+        self.la = nn.Linear(2, 4)
+        self.l2b, self.l3b = nn.Linear(4, 4), nn.Linear(4, 2)
+
+    def forward(self, obs, state, last_action):
+        out, new_state = super().forward(obs, state)
+        return out + self.l3b(self.l2b(self.la(last_action.to(out.dtype)))), new_state
+
+
+def test_audit_catches_an_action_read_through_too_many_layers():
+    report = minirt.audit(ActionPeekMLP(), raise_on_failure=False)
+    assert report.paths == {3: (3,)} and not report.violations  # the observations are fine
+    assert report.action_paths == {1: (3,)} and report.action_violations == [(1, 3)]
+    assert not report.ok and "disagree" in report.mismatch
+    with pytest.raises(DelayConstraintError, match="a_\\(t-1\\): through 3 layers"):
+        minirt.audit(ActionPeekMLP())

@@ -126,3 +126,21 @@ def test_bad_step():
         dag.paths(step=dag.horizon - 1 if dag.timeline()[-2].actor == "default" else dag.horizon)
     with pytest.raises(ValueError, match="horizon"):
         dag.paths(step=dag.horizon + 1)
+
+
+def test_action_inputs_in_the_dag():
+    # a vanilla 3-layer net whose layers all read the last 3 actions: a_(t-k) through at most k layers
+    dag = PipelineDAG(3, action_layers=(1, 2, 3), num_last_actions=3)
+    assert dag.action_path_depths() == {1: (1,), 2: (1, 2), 3: (1, 2, 3), 4: (2, 3), 5: (3,)}
+    assert dag.path_depths() == {3: (3,)} and dag.check()
+    assert PipelineDAG(3).action_path_depths() == {}
+    # delta = 2 (one tick per two env steps): lags double, layers stay
+    assert PipelineDAG(3, delta=2, action_layers=(3,), num_last_actions=2).action_path_depths() == {2: (1,), 4: (1,)}
+    # one layer per tick at delta = 2/5: the previous tick's output is the same env step's action, so
+    # feeding it back breaks the constraint, and check() says so
+    leaky = PipelineDAG(5, delta="2/5", action_layers=(4, 5), num_last_actions=1)
+    assert not leaky.violations() and (1, 0, 1) in leaky.action_violations()
+    with pytest.raises(minirt.DelayConstraintError, match="a_\\(t-0\\)"):
+        leaky.check()
+    with pytest.raises(ValueError, match="go together"):
+        PipelineDAG(3, action_layers=(3,))

@@ -15,7 +15,8 @@ def cfg(**kw):
 
 
 def strip_timing(rows):
-    return [{k: v for k, v in r.items() if k != "steps_per_sec"} for r in rows]
+    """The rows without their timing; NaN (no episode ended yet) as None, so that equal rows compare equal."""
+    return [{k: (None if v != v else v) for k, v in r.items() if k != "steps_per_sec"} for r in rows]
 
 
 @pytest.mark.parametrize("kwargs", [
@@ -26,6 +27,9 @@ def strip_timing(rows):
     dict(env_id="CartPole-v1", skip="proj-from-obs", lstm=True, hidden=8),
     dict(skip="all", delta="2"),
     dict(skip="proj-to-action", delta="1/2"),
+    dict(skip="proj-to-action-res", last_actions=1, last_actions_input="actor"),
+    dict(skip="none", agent="sequential", last_actions=2, last_actions_input="actor"),
+    dict(skip="proj-to-action", delta="1/2", last_actions=1, last_actions_input="actor", precision="bf16"),
 ])
 def test_short_runs(kwargs):
     rows = ppo.train(cfg(**kwargs), progress=False)
@@ -167,3 +171,88 @@ def test_tensorboard_logging(tmp_path):
     assert [e.step for e in acc.Scalars("train/policy_loss")] == [32, 64]
     with pytest.raises(ValueError, match="output folder"):
         ppo.train(cfg(), progress=False, tensorboard=True)
+
+
+def test_the_actor_reads_its_own_last_actions_undelayed(monkeypatch):
+    """With last_actions_input='actor', every acting tick reads (a_(t-1), ..., a_(t-K)) of its env,
+    one-hot, zero across episode starts; the update re-reads exactly the histories of the rollout."""
+    import numpy as np
+    import torch
+    from gymnasium.vector import SyncVectorEnv
+
+    from minirt.nets import PipelinedCNN
+
+    calls, taken = [], []
+    unroll = PipelinedCNN.unroll
+
+    def recording_unroll(self, obs_seq, state, resets=None, last_actions=None):
+        calls.append((obs_seq.shape[0], resets.clone(), last_actions.clone()))
+        return unroll(self, obs_seq, state, resets=resets, last_actions=last_actions)
+
+    step = SyncVectorEnv.step
+
+    def recording_step(self, actions):
+        taken.append(np.array(actions))
+        return step(self, actions)
+
+    monkeypatch.setattr(PipelinedCNN, "unroll", recording_unroll)
+    monkeypatch.setattr(SyncVectorEnv, "step", recording_step)
+    k, n = 2, 6
+    ppo.train(cfg(skip="proj-to-action-res", last_actions=k, last_actions_input="actor", total_steps=32,
+                  eval_episodes=0), progress=False)
+    acting = [c for c in calls if c[0] == 1]
+    assert len(acting) == 8 and len(taken) == 8
+    hist = torch.stack([c[2][0] for c in acting])                      # (T, B, K * n)
+    resets = torch.stack([c[1][0] for c in acting])                    # (T, B)
+    onehot = torch.nn.functional.one_hot(torch.as_tensor(np.stack(taken)), n).float()
+    assert (hist[0] == 0).all()
+    for t in range(1, 8):
+        for slot in range(k):
+            if t - 1 - slot < 0:
+                continue
+            want = onehot[t - 1 - slot].clone()
+            # zero unless a_(t-1-slot) belongs to the episode running at t
+            fresh = resets[t - slot:t + 1].any(dim=0)
+            want[fresh] = 0
+            torch.testing.assert_close(hist[t][:, slot * n:(slot + 1) * n], want)
+    updates = [c for c in calls if c[0] == 8]
+    assert updates
+    for _, _, seen in updates:  # each minibatch column is one env's rollout history
+        for b in range(seen.shape[1]):
+            assert any(torch.equal(seen[:, b], hist[:, e]) for e in range(hist.shape[1]))
+
+
+def test_actor_input_bad_settings():
+    with pytest.raises(ValueError, match="last_actions_input"):
+        ppo.train(cfg(last_actions=1, last_actions_input="critic"), progress=False)
+    with pytest.raises(ValueError, match="last_actions >= 1"):
+        ppo.train(cfg(last_actions_input="actor"), progress=False)
+    with pytest.raises(ValueError, match="delayed agent"):
+        ppo.train(cfg(agent="instantaneous", last_actions=1, last_actions_input="actor"), progress=False)
+    with pytest.raises(ValueError, match="seed"):
+        ppo.train(cfg(seed=2**16), progress=False)
+
+
+def test_runs_of_different_seeds_share_no_env_seed(monkeypatch):
+    """Training envs and evaluation episodes: no seed is used by two runs of a sweep, or twice in one."""
+    from minirt.rl import common
+
+    used = {}
+
+    def fake_evaluate(envs, policy, state, seed, max_steps=0):
+        used.setdefault("eval", []).append([seed + i for i in range(envs.num_envs)])
+        return dict(episodes=envs.num_envs, return_mean=0.0, return_se=0.0, length_mean=0.0, unfinished=0)
+
+    monkeypatch.setattr(common, "evaluate", fake_evaluate)
+    seeds = {}
+    for run_seed in (0, 1, 2):
+        used.clear()
+        config = cfg(seed=run_seed, eval_every=32, eval_episodes=16, total_steps=96)
+        ppo.train(config, progress=False)
+        train = [common.train_env_seed(config, config.num_envs) + i for i in range(config.num_envs)]
+        seeds[run_seed] = (set(train), [s for batch in used["eval"] for s in batch])
+    all_eval = [s for _, ev in seeds.values() for s in ev]
+    assert len(all_eval) == len(set(all_eval)) == 3 * 3 * 16       # no evaluation episode repeats
+    all_train = [s for tr, _ in seeds.values() for s in tr]
+    assert len(all_train) == len(set(all_train))                      # no training env seed repeats
+    assert not set(all_train) & set(all_eval)

@@ -28,6 +28,8 @@ def strip_timing(rows):
     dict(agent="sequential", last_actions=2),
     dict(skip="proj-to-action-res", lstm=True, history=2),
     dict(env_id="Hopper-v5", skip="proj-to-action", delta="1/2"),
+    dict(skip="proj-from-obs", last_actions=2, last_actions_input="actor", precision="bf16"),
+    dict(agent="sequential", last_actions=1, last_actions_input="actor", delta="2"),
 ])
 def test_short_runs(kwargs):
     rows = sac.train(cfg(**kwargs), progress=False)
@@ -235,3 +237,38 @@ def test_the_benchmark_counts_the_matrix_products_of_a_sac_step():
     bench = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(bench)
     assert bench.sac_matmul_flop_per_step(learning_steps=4) == sac_step_matmul_flop(obs_dim=11, act_dim=3)
+
+
+def test_replay_gives_the_last_actions_of_each_step_within_its_episode():
+    buf = sac.ReplayBuffer(40, obs_dim=1, act_dim=1)
+    start = 0
+    for step in range(100):  # episodes of length 6; action = step index; capacity wraps
+        if step and step % 6 == 0:
+            start = step
+        buf.add([step], [step + 1], [float(step)], 0.0, 0.0, start)
+    rng = np.random.default_rng(1)
+    k, length = 3, 4
+    obs, resets, o, a, *_, last = buf.sample(300, length=length, rng=rng, num_last_actions=k)
+    assert last.shape == (length + 1, 300, k)
+    for b in range(300):
+        t = int(o[b, 0])
+        episode_start = t - t % 6
+        for i in range(length + 1):
+            s = t - length + 1 + i  # the step at position i (the last position: t + 1)
+            for p in range(k):
+                want = float(s - 1 - p) if s - 1 - p >= episode_start and s >= episode_start else 0.0
+                if s < episode_start:
+                    continue  # before the reset: never reaches the output
+                assert float(last[i, b, p]) == want, (t, i, p)
+    # without last actions: an empty last axis
+    assert buf.sample(5, length=2, rng=rng)[-1].shape == (3, 5, 0)
+
+
+def test_sac_with_the_last_actions_in_the_actor_resumes_exactly(tmp_path):
+    config = cfg(skip="proj-from-obs", last_actions=2, last_actions_input="actor", total_steps=160,
+                 checkpoint_every=80, eval_every=80, eval_episodes=2)
+    full = sac.train(config, out=tmp_path / "full", progress=False)
+    sac.train(config, out=tmp_path / "cut", progress=False, stop_after=100)
+    resumed = sac.train(config, out=tmp_path / "cut", progress=False, resume=True)
+    assert strip_timing(resumed) == strip_timing(full)
+    assert (tmp_path / "cut" / "eval.csv").read_text() == (tmp_path / "full" / "eval.csv").read_text()

@@ -24,10 +24,17 @@ from ..provenance import command_line, git_commit, write_json
 
 AGENTS = ("pipelined", "instantaneous", "sequential")
 PRECISIONS = ("fp32", "bf16")
+#: Where ``last_actions`` go: appended to the observation (so a pipelined actor receives them as late
+#: as the observation, like the public code's SAC), or into the actor's fully connected layers undelayed
+#: (the agent's own a_(t-1) ... a_(t-K), Proposition 2's augmentation; the public code's PPO does this
+#: with K = 1).
+LAST_ACTION_INPUTS = ("observation", "actor")
 EPISODE_FIELDS = ["env_steps", "return", "length"]
 #: The columns of ``eval.csv``: one row per evaluation.
 EVAL_FIELDS = ["agent_steps", "episodes", "return_mean", "return_se", "length_mean", "unfinished"]
-EVAL_SEED_OFFSET = 1_000_003  # evaluation envs never share a seed with the training envs
+MAX_SEED = 2**16  # run seeds 0 .. MAX_SEED - 1: every env seed below stays under gymnasium's 2**32
+EVAL_SEED_OFFSET = 2**31  # evaluation envs never share a seed with the training envs (all below 2**31)
+EVAL_SEEDS_PER_RUN = 2**14  # evaluation episodes one run may play; run seed s owns a block of this many
 
 
 @dataclass
@@ -39,7 +46,11 @@ class RunConfig:
     agent: str = field(default="pipelined", metadata={"help": f"one of {AGENTS}"})
     skip: str = field(default="none", metadata={"help": f"skip connections of the actor, one of {SKIPS}"})
     delta: str = field(default="1", metadata={"help": "neural execution time: an integer, or 1/m"})
-    last_actions: int = field(default=0, metadata={"help": "last actions appended to the observation"})
+    last_actions: int = field(default=0, metadata={"help": "K: the agent's last K actions as an input"})
+    last_actions_input: str = field(default="observation", metadata={
+        "help": f"{LAST_ACTION_INPUTS}: where the last actions go: appended to the observation (they reach a "
+                "pipelined actor as late as the observation), or into the actor's fully connected layers, "
+                "undelayed (a_(t-1) ... a_(t-K))"})
     frames: int = field(default=1, metadata={"help": "stacked frames in the observation"})
     lstm: bool = field(default=False, metadata={"help": "LSTM stage in place of the second-last layer"})
     eval_every: int = field(default=0, metadata={"help": "agent steps between evaluations (0: only at the end)"})
@@ -62,12 +73,48 @@ def check_run_config(cfg: RunConfig, positive=()) -> None:
     for name in ("total_steps", *positive):
         if int(getattr(cfg, name)) < 1:
             raise ValueError(f"{name} must be >= 1; got {getattr(cfg, name)}")
+    if isinstance(cfg.seed, bool) or not isinstance(cfg.seed, int) or not 0 <= cfg.seed < MAX_SEED:
+        raise ValueError(f"seed must be an integer in 0 .. {MAX_SEED - 1}; got {cfg.seed!r}")
     if cfg.last_actions < 0 or cfg.frames < 1:
         raise ValueError("last_actions must be >= 0 and frames >= 1")
+    if cfg.last_actions_input not in LAST_ACTION_INPUTS:
+        raise ValueError(f"last_actions_input must be one of {LAST_ACTION_INPUTS}; got {cfg.last_actions_input!r}")
+    if cfg.last_actions_input == "actor" and cfg.last_actions < 1:
+        raise ValueError("last_actions_input='actor' needs last_actions >= 1 (how many actions the actor reads)")
+    if cfg.last_actions_input == "actor" and cfg.agent == "instantaneous":
+        raise ValueError("last_actions_input='actor' needs a delayed agent ('pipelined' or 'sequential'): the "
+                         "instantaneous agent sees the current observation and has no delay to make up for")
     if cfg.eval_every < 0 or cfg.eval_episodes < 0:
         raise ValueError(f"eval_every and eval_episodes must be >= 0; got {cfg.eval_every}, {cfg.eval_episodes}")
+    evaluations = (cfg.total_steps // cfg.eval_every + 1) if cfg.eval_every else 1
+    if evaluations * cfg.eval_episodes > EVAL_SEEDS_PER_RUN:
+        raise ValueError(f"eval_episodes x evaluations ({cfg.eval_episodes} x {evaluations}) must be <= "
+                         f"{EVAL_SEEDS_PER_RUN}, the evaluation seeds a run owns; raise eval_every or lower eval_episodes")
     if cfg.agent == "sequential" and delta_layers_per_tick(cfg.delta) != 1:
         raise ValueError("the sequential agent needs an integer delta")
+
+
+def env_last_actions(cfg: RunConfig) -> int:
+    """How many last actions the environment appends to the observation."""
+    return cfg.last_actions if cfg.last_actions_input == "observation" else 0
+
+
+def actor_last_actions(cfg: RunConfig) -> int:
+    """K, how many last actions the actor reads undelayed (``num_last_actions`` of its net)."""
+    return cfg.last_actions if cfg.last_actions_input == "actor" else 0
+
+
+def push_action(history: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
+    """The last-action input of the next tick: ``action (B, W)`` in front of ``history (B, K * W)``,
+    the oldest dropped (most recent first, as the nets read it)."""
+    width = action.shape[1]
+    return torch.cat([action.to(history.dtype), history[:, :history.shape[1] - width]], dim=1)
+
+
+def train_env_seed(cfg: RunConfig, num_envs: int) -> int:
+    """The seed of a run's first training env; env i gets this + i. Runs of different seeds with
+    the same number of envs never share an env seed (seed s owns ``s * num_envs`` ... + num_envs - 1)."""
+    return cfg.seed * num_envs
 
 
 def autocast(cfg: RunConfig):
@@ -149,10 +196,11 @@ def record_evaluation(cfg: RunConfig, files: "RunFiles", evals: list, agent_step
     """Run the next evaluation of a run and keep it: ``make_envs(num_envs, seed)`` builds the
     evaluation envs; the row (with ``agent_steps``) is appended to ``evals`` and to ``eval.csv``.
 
-    Evaluation ``k`` of a run resets its envs with seeds from ``seed + EVAL_SEED_OFFSET +
-    k * eval_episodes`` on, so evaluations never repeat an episode or share a training seed.
+    Evaluation ``k`` of a run of seed s resets its envs with seeds from ``EVAL_SEED_OFFSET +
+    s * EVAL_SEEDS_PER_RUN + k * eval_episodes`` on: no two evaluations, of one run or of two runs
+    of different seeds, share an episode seed, and none shares a training seed.
     """
-    seed = cfg.seed + EVAL_SEED_OFFSET + len(evals) * cfg.eval_episodes
+    seed = EVAL_SEED_OFFSET + cfg.seed * EVAL_SEEDS_PER_RUN + len(evals) * cfg.eval_episodes
     row = {"agent_steps": agent_steps, **evaluate(make_envs(cfg.eval_episodes, seed), policy, state, seed)}
     evals.append(row)
     files.log_eval(row)

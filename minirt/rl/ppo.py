@@ -34,8 +34,9 @@ from torch import nn
 
 from ..envs import delta_layers_per_tick, make_env, make_vec_env, repeats_for_delta
 from ..nets import PipelinedCNN, PipelinedMLP
-from .common import (RunConfig, RunFiles, autocast, check_run_config, due_for_eval, make_rngs, record_evaluation,
-                     restore_rng, rng_state)
+from .common import (RunConfig, RunFiles, actor_last_actions, autocast, check_run_config, due_for_eval,
+                     env_last_actions, make_rngs, push_action, record_evaluation, restore_rng, rng_state,
+                     train_env_seed)
 
 NETS = ("auto", "cnn", "mlp")
 
@@ -83,12 +84,16 @@ def make_envs(cfg: PPOConfig, num_layers: int, num_envs: int | None = None, seed
     delta = repeats_for_delta(cfg.delta)
     if cfg.agent == "sequential":
         delta *= num_layers
-    return make_vec_env(cfg.env_id, num_envs or cfg.num_envs, delta=delta, num_last_actions=cfg.last_actions,
-                        num_frames=cfg.frames, seed=cfg.seed if seed is None else seed)
+    num_envs = num_envs or cfg.num_envs
+    return make_vec_env(cfg.env_id, num_envs, delta=delta, num_last_actions=env_last_actions(cfg),
+                        num_frames=cfg.frames, seed=train_env_seed(cfg, num_envs) if seed is None else seed)
 
 
 def make_net(cfg: PPOConfig, obs_space, out_dim: int, layers_per_tick: int = 1, actor: bool = True):
-    """A pipelined CNN (image observations) or MLP (vectors) for the actor or the critic."""
+    """A pipelined CNN (image observations) or MLP (vectors) for the actor or the critic.
+
+    With ``last_actions_input="actor"`` the actor also reads its last K actions, one-hot over the
+    ``out_dim`` actions, undelayed in its fully connected layers."""
     image = len(obs_space.shape) == 3
     kind = ("cnn" if image else "mlp") if cfg.net == "auto" else cfg.net
     if kind == "cnn" and not image:
@@ -97,12 +102,14 @@ def make_net(cfg: PPOConfig, obs_space, out_dim: int, layers_per_tick: int = 1, 
         raise ValueError(f"net='mlp' needs vector observations; {cfg.env_id} gives shape {obs_space.shape}")
     skip = cfg.skip if actor else "none"
     lstm = cfg.lstm and actor
+    k = actor_last_actions(cfg) if actor else 0
+    actions = dict(last_action_dim=k * out_dim, num_last_actions=max(k, 1))
     if kind == "cnn":
         strides = tuple(cfg.strides) or ((4, 2, 1) if obs_space.shape[0] >= 40 else (1,) * len(cfg.channels))
         return PipelinedCNN(obs_space.shape, out_dim, skip=skip, channels=tuple(cfg.channels), strides=strides,
-                            hidden=cfg.hidden, lstm=lstm, layers_per_tick=layers_per_tick)
+                            hidden=cfg.hidden, lstm=lstm, layers_per_tick=layers_per_tick, **actions)
     return PipelinedMLP(obs_space.shape[0], out_dim, hidden=cfg.hidden, num_layers=cfg.mlp_layers, skip=skip,
-                        lstm=lstm, layers_per_tick=layers_per_tick)
+                        lstm=lstm, layers_per_tick=layers_per_tick, **actions)
 
 
 METRIC_FIELDS = ["iteration", "agent_steps", "env_steps", "episodes", "recent_return", "policy_loss",
@@ -125,7 +132,7 @@ def train(cfg: PPOConfig, out: str | os.PathLike | None = None, resume: bool = F
     gen, rng = make_rngs(cfg.seed)  # gen: action sampling; rng: minibatches / replay
 
     # ----- environments and networks
-    probe = make_env(cfg.env_id, num_last_actions=cfg.last_actions, num_frames=cfg.frames)
+    probe = make_env(cfg.env_id, num_last_actions=env_last_actions(cfg), num_frames=cfg.frames)
     obs_space, act_space = probe.observation_space, probe.action_space
     probe.close()
     if not isinstance(act_space, spaces.Discrete):
@@ -151,9 +158,11 @@ def train(cfg: PPOConfig, out: str | os.PathLike | None = None, resume: bool = F
     envs_per_mb = cfg.num_envs // cfg.num_minibatches
 
     # ----- run state (everything a checkpoint must hold)
-    obs_np, info = envs.reset(seed=[cfg.seed + i for i in range(cfg.num_envs)])
+    first_seed = train_env_seed(cfg, cfg.num_envs)
+    obs_np, info = envs.reset(seed=[first_seed + i for i in range(cfg.num_envs)])
     next_obs = torch.as_tensor(obs_np)
     next_reset = torch.zeros(cfg.num_envs, dtype=torch.bool)
+    next_history = torch.zeros(cfg.num_envs, actor.last_action_dim)  # a_(t-1) ... a_(t-K), one-hot; width 0 if unused
     with torch.no_grad():
         actor_state = actor.initial_state(cfg.num_envs, obs=next_obs)  # instantaneous pass, as the paper
     env_steps_seen = np.asarray(info.get("env_steps", np.zeros(cfg.num_envs)), dtype=np.int64)
@@ -166,6 +175,7 @@ def train(cfg: PPOConfig, out: str | os.PathLike | None = None, resume: bool = F
         restore_rng(ck, gen, rng)
         envs = pickle.loads(ck["envs"])
         next_obs, next_reset, actor_state = ck["next_obs"], ck["next_reset"], ck["actor_state"]
+        next_history = ck["next_history"]
         env_steps_seen, state = ck["env_steps_seen"], ck["state"]
     else:
         files.start()
@@ -175,33 +185,47 @@ def train(cfg: PPOConfig, out: str | os.PathLike | None = None, resume: bool = F
             return
         files.save(state["rows"], state["episodes"], state["evals"], **rng_state(gen, rng), actor=actor.state_dict(),
                    critic=critic.state_dict(), optimizer=optimizer.state_dict(), envs=pickle.dumps(envs), next_obs=next_obs,
-                   next_reset=next_reset, actor_state=actor_state, env_steps_seen=env_steps_seen,
+                   next_reset=next_reset, next_history=next_history, actor_state=actor_state,
+                   env_steps_seen=env_steps_seen,
                    state={**state, "wall_time_s": state["wall_time_s"] + time.perf_counter() - t_start})
 
-    def act_logits(obs_seq, start_state, resets):
-        """Actor outputs (float32) over a (T, B) sequence: delayed, or instantaneous for the baseline."""
+    def act_logits(obs_seq, start_state, resets, histories):
+        """Actor outputs (float32) over a (T, B) sequence: delayed, or instantaneous for the baseline.
+        ``histories (T, B, K * actions)``: the last actions read at each tick (unused when K = 0)."""
         with autocast(cfg):
             if cfg.agent == "instantaneous":
                 logits = actor.instantaneous(obs_seq.flatten(0, 1)).unflatten(0, obs_seq.shape[:2])
                 return logits.float(), start_state
-            logits, end_state = actor.unroll(obs_seq, start_state, resets=resets)
+            logits, end_state = actor.unroll(obs_seq, start_state, resets=resets,
+                                             last_actions=histories if actor.last_action_dim else None)
             return logits.float(), end_state
+
+    def after_step(history, action, done):
+        """The next tick's last actions: ``action`` pushed in front, all cleared where an episode ended."""
+        if not actor.last_action_dim:
+            return history
+        history = push_action(history, nn.functional.one_hot(action, n_actions).float())
+        return history * torch.as_tensor(~done, dtype=history.dtype)[:, None]
 
     def value(obs):
         """The undelayed critic's value (float32) of a batch of observations."""
         with autocast(cfg):
             return critic.instantaneous(obs).float().squeeze(-1)
 
-    def greedy(obs, actor_state, reset):
+    def greedy(obs, policy_state, reset):
         """The evaluation policy: the most likely action, the actor stepped one tick."""
-        logits, actor_state = act_logits(obs[None], actor_state, reset[None])
-        return logits[0].argmax(-1).numpy(), actor_state
+        actor_state, history = policy_state
+        history = history * (~reset).to(history.dtype)[:, None]
+        logits, actor_state = act_logits(obs[None], actor_state, reset[None], history[None])
+        action = logits[0].argmax(-1)
+        return action.numpy(), (actor_state, after_step(history, action, np.zeros(len(action), bool)))
 
     def run_evaluation():
         with autocast(cfg):  # one autocast region: the weights are cast once, not at every step
             return record_evaluation(cfg, files, state["evals"], state["agent_steps"],
                                      lambda n, seed: make_envs(cfg, num_layers, n, seed), greedy,
-                                     lambda obs: actor.initial_state(obs.shape[0], obs=obs))
+                                     lambda obs: (actor.initial_state(obs.shape[0], obs=obs),
+                                                  torch.zeros(obs.shape[0], actor.last_action_dim)))
 
     bar = None
     if progress:
@@ -220,20 +244,22 @@ def train(cfg: PPOConfig, out: str | os.PathLike | None = None, resume: bool = F
         obs_buf = torch.zeros((T, B, *next_obs.shape[1:]), dtype=next_obs.dtype)
         resets = torch.zeros((T, B), dtype=torch.bool)
         actions = torch.zeros((T, B), dtype=torch.long)
+        histories = torch.zeros((T, B, actor.last_action_dim))
         logprobs = torch.zeros((T, B))
         rewards = torch.zeros((T, B))
         dones = torch.zeros((T, B))
         start_state = {k: v.clone() for k, v in actor_state.items()}
         with torch.no_grad(), autocast(cfg):  # one autocast region: the weights are cast once per rollout
             for t in range(T):
-                obs_buf[t], resets[t] = next_obs, next_reset
-                logits, actor_state = act_logits(next_obs[None], actor_state, next_reset[None])
+                obs_buf[t], resets[t], histories[t] = next_obs, next_reset, next_history
+                logits, actor_state = act_logits(next_obs[None], actor_state, next_reset[None], next_history[None])
                 logits = logits[0]
                 dist = torch.distributions.Categorical(logits=logits)
                 action = torch.multinomial(dist.probs, 1, generator=gen).squeeze(1)
                 actions[t], logprobs[t] = action, dist.log_prob(action)
                 obs_np, reward, term, trunc, info = envs.step(action.numpy())
                 done = np.logical_or(term, trunc)
+                next_history = after_step(next_history, action, done)
                 rewards[t] = torch.as_tensor(reward, dtype=torch.float32)
                 dones[t] = torch.as_tensor(done, dtype=torch.float32)
                 next_obs, next_reset = torch.as_tensor(obs_np), torch.as_tensor(done)
@@ -266,7 +292,7 @@ def train(cfg: PPOConfig, out: str | os.PathLike | None = None, resume: bool = F
             for k in range(cfg.num_minibatches):
                 mb = torch.as_tensor(order[k * envs_per_mb:(k + 1) * envs_per_mb])
                 mb_state = {key: v[mb] for key, v in start_state.items()}
-                logits, _ = act_logits(obs_buf[:, mb], mb_state, resets[:, mb])
+                logits, _ = act_logits(obs_buf[:, mb], mb_state, resets[:, mb], histories[:, mb])
                 dist = torch.distributions.Categorical(logits=logits)
                 new_logprob = dist.log_prob(actions[:, mb])
                 ratio = (new_logprob - logprobs[:, mb]).exp()

@@ -33,8 +33,8 @@ from torch import nn
 
 from ..envs import delta_layers_per_tick, make_env, make_vec_env, repeats_for_delta
 from ..nets import PipelinedMLP
-from .common import (RunConfig, RunFiles, autocast, check_run_config, due_for_eval, make_rngs, record_evaluation,
-                     restore_rng, rng_state)
+from .common import (RunConfig, RunFiles, actor_last_actions, autocast, check_run_config, due_for_eval,
+                     env_last_actions, make_rngs, push_action, record_evaluation, restore_rng, rng_state)
 
 LOG_STD_MIN, LOG_STD_MAX = -5.0, 2.0
 
@@ -118,11 +118,13 @@ class ReplayBuffer:
         self.rewards[i], self.terminated[i], self.episode_start[i] = reward, terminated, episode_start
         self.size += 1
 
-    def sample(self, batch: int, length: int, rng: np.random.Generator):
+    def sample(self, batch: int, length: int, rng: np.random.Generator, num_last_actions: int = 0):
         """``length`` observations ending at a uniformly drawn step t, plus the one after t.
 
         Returns ``obs (length+1, B, D)``, ``resets (length+1, B)`` (true at the episode's first
-        step, if it lies in the window), and the transition at t.
+        step, if it lies in the window), the transition at t, and ``last_actions (length+1, B, K * A)``
+        with K = ``num_last_actions``: at the position of step s, the actions of steps s-1 ... s-K
+        (zero where they lie before the episode's first step).
         """
         oldest = max(0, self.size - self.capacity)
         t = rng.integers(oldest + length - 1, self.size, size=batch) if self.size - oldest >= length \
@@ -137,9 +139,19 @@ class ReplayBuffer:
         first = np.argmax(valid, axis=0)                                  # first position in the episode
         resets[first, np.arange(batch)] = True
         j = t % self.capacity
+        steps = np.concatenate([absolute, t[None, :] + 1], axis=0)                  # (length+1, B)
+        first_valid = np.maximum(start, oldest)[None, :]
+        slots = []
+        for p in range(num_last_actions):  # slot p: the action of step s-1-p
+            before = steps - 1 - p
+            ok = before >= first_valid
+            slots.append(np.where(ok[..., None], self.actions[np.where(ok, before, t[None, :]) % self.capacity], 0.0))
+        last_actions = (np.concatenate(slots, axis=-1) if slots
+                        else np.zeros((length + 1, batch, 0), np.float32)).astype(np.float32)
         return (torch.as_tensor(obs), torch.as_tensor(resets), torch.as_tensor(self.obs[j]),
                 torch.as_tensor(self.actions[j]), torch.as_tensor(self.rewards[j]),
-                torch.as_tensor(self.next_obs[j]), torch.as_tensor(self.terminated[j]))
+                torch.as_tensor(self.next_obs[j]), torch.as_tensor(self.terminated[j]),
+                torch.as_tensor(last_actions))
 
 
 def squash(out: torch.Tensor, scale, bias, generator=None, deterministic=False):
@@ -214,7 +226,7 @@ def train(cfg: SACConfig, out: str | os.PathLike | None = None, resume: bool = F
     gen, rng = make_rngs(cfg.seed)  # gen: action sampling; rng: minibatches / replay
 
     # ----- environment and networks
-    probe = make_env(cfg.env_id, num_last_actions=cfg.last_actions, num_frames=cfg.frames)
+    probe = make_env(cfg.env_id, num_last_actions=env_last_actions(cfg), num_frames=cfg.frames)
     obs_space, act_space = probe.observation_space, probe.action_space
     probe.close()
     if not isinstance(act_space, spaces.Box) or len(act_space.shape) != 1:
@@ -224,9 +236,12 @@ def train(cfg: SACConfig, out: str | os.PathLike | None = None, resume: bool = F
     obs_dim, act_dim = obs_space.shape[0], act_space.shape[0]
     repeats = repeats_for_delta(cfg.delta) * (cfg.num_layers if cfg.agent == "sequential" else 1)
     layers_per_tick = cfg.num_layers if cfg.agent == "sequential" else delta_layers_per_tick(cfg.delta)
-    env = make_env(cfg.env_id, delta=repeats, num_last_actions=cfg.last_actions, num_frames=cfg.frames, seed=cfg.seed)
+    env = make_env(cfg.env_id, delta=repeats, num_last_actions=env_last_actions(cfg), num_frames=cfg.frames,
+                   seed=cfg.seed)
+    k = actor_last_actions(cfg)  # the actor's own last k actions, read undelayed
     actor = PipelinedMLP(obs_dim, 2 * act_dim, hidden=cfg.hidden, num_layers=cfg.num_layers, skip=cfg.skip,
-                         lstm=cfg.lstm, layers_per_tick=layers_per_tick)
+                         lstm=cfg.lstm, layers_per_tick=layers_per_tick, last_action_dim=k * act_dim,
+                         num_last_actions=max(k, 1))
     qs = TwinQNetwork(obs_dim, act_dim, cfg.hidden)
     q_targets = copy.deepcopy(qs)
     actor_params = list(actor.parameters())
@@ -242,16 +257,19 @@ def train(cfg: SACConfig, out: str | os.PathLike | None = None, resume: bool = F
     length = 1 if cfg.agent == "instantaneous" else stages + 1 + cfg.history
     buffer = ReplayBuffer(min(cfg.buffer_size, cfg.total_steps), obs_dim, act_dim)
 
-    def actor_last(obs_seq, resets):
-        """The actor's output at the last step of replayed ``(L, B, D)`` sub-trajectories."""
+    def actor_last(obs_seq, resets, histories):
+        """The actor's output at the last step of replayed ``(L, B, D)`` sub-trajectories
+        (``histories (L, B, k * A)``: the last actions at each step, unused when k = 0)."""
         if cfg.agent == "instantaneous":
             return actor.instantaneous(obs_seq[-1]).float()
-        return actor.last_output(obs_seq, actor.initial_state(obs_seq.shape[1]), resets=resets).float()
+        return actor.last_output(obs_seq, actor.initial_state(obs_seq.shape[1]), resets=resets,
+                                 last_actions=histories if k else None).float()
 
     # ----- run state
     obs, _ = env.reset(seed=cfg.seed)
     run = dict(step=0, episode_start=0, new_episode=True, episodes=[], rows=[], episodes_written=0,
-               act_state=actor.initial_state(1), obs=obs, losses=[], evals=[], wall_time_s=0.0)
+               act_state=actor.initial_state(1), action_history=torch.zeros(1, k * act_dim), obs=obs, losses=[], evals=[],
+               wall_time_s=0.0)
     if resume:
         ck = files.load()
         for module, key in ((actor, "actor"), (qs, "qs"), (q_targets, "q_targets"), (actor_opt, "actor_opt"),
@@ -274,22 +292,25 @@ def train(cfg: SACConfig, out: str | os.PathLike | None = None, resume: bool = F
                    buffer=buffer, env=get_env_state(env),
                    run={**run, "wall_time_s": run["wall_time_s"] + time.perf_counter() - t_start})
 
-    def mean_action(obs, act_state, reset):
+    def mean_action(obs, policy_state, reset):
         """The evaluation policy: the mean action, the actor stepped one tick (or undelayed)."""
+        act_state, recent = policy_state  # recent: the last k actions, (B, k * A)
         obs = obs.to(torch.float32)
         if cfg.agent == "instantaneous":
             out = actor.instantaneous(obs)
         else:
-            out, act_state = actor(obs, act_state, reset=reset)
-        return squash(out, scale, bias, deterministic=True)[0].numpy(), act_state
+            recent = recent * (~reset).to(recent.dtype)[:, None]
+            out, act_state = actor(obs, act_state, reset=reset, last_action=recent if k else None)
+        action = squash(out, scale, bias, deterministic=True)[0]
+        return action.numpy(), (act_state, push_action(recent, action) if k else recent)
 
     def run_evaluation():
         def make_envs(n, seed):
-            return make_vec_env(cfg.env_id, n, delta=repeats, num_last_actions=cfg.last_actions,
+            return make_vec_env(cfg.env_id, n, delta=repeats, num_last_actions=env_last_actions(cfg),
                                 num_frames=cfg.frames, seed=seed)
 
         return record_evaluation(cfg, files, run["evals"], run["step"], make_envs, mean_action,
-                                 actor.initial_state(cfg.eval_episodes))
+                                 (actor.initial_state(cfg.eval_episodes), torch.zeros(cfg.eval_episodes, k * act_dim)))
 
     bar = None
     if progress:
@@ -308,11 +329,16 @@ def train(cfg: SACConfig, out: str | os.PathLike | None = None, resume: bool = F
             if cfg.agent == "instantaneous":
                 out_now = actor.instantaneous(x)
             else:
-                out_now, run["act_state"] = actor(x, run["act_state"], reset=torch.tensor([run["new_episode"]]))
+                if run["new_episode"]:
+                    run["action_history"] = torch.zeros_like(run["action_history"])
+                out_now, run["act_state"] = actor(x, run["act_state"], reset=torch.tensor([run["new_episode"]]),
+                                                  last_action=run["action_history"] if k else None)
             if step < cfg.learning_starts:
                 action = torch.as_tensor(rng.uniform(act_space.low, act_space.high), dtype=torch.float32)
             else:
                 action = squash(out_now, scale, bias, generator=gen)[0][0]
+        if k:
+            run["action_history"] = push_action(run["action_history"], action[None])
         next_obs, reward, term, trunc, info = env.step(action.numpy())
         env_steps = int(info.get("env_steps", env_steps))
         buffer.add(run["obs"], next_obs, action.numpy(), reward, float(term), run["episode_start"])
@@ -325,10 +351,10 @@ def train(cfg: SACConfig, out: str | os.PathLike | None = None, resume: bool = F
         run["step"] = step + 1
         # ----- learn
         if run["step"] > cfg.learning_starts:
-            seq, resets, o, a, r, o2, done = buffer.sample(cfg.batch_size, length, rng)
+            seq, resets, o, a, r, o2, done, hist = buffer.sample(cfg.batch_size, length, rng, k)
             alpha = log_alpha.exp().detach() if cfg.autotune else torch.tensor(cfg.alpha)
             with torch.no_grad(), autocast(cfg):
-                nxt = actor_last(seq[1:], resets[1:])
+                nxt = actor_last(seq[1:], resets[1:], hist[1:])
                 a2, logp2 = squash(nxt, scale, bias, generator=gen)
                 q_next = q_targets(o2, a2).min(dim=0).values - alpha * logp2
                 target = r + cfg.gamma * (1 - done) * q_next
@@ -341,7 +367,7 @@ def train(cfg: SACConfig, out: str | os.PathLike | None = None, resume: bool = F
             if run["step"] % cfg.policy_frequency == 0:
                 for _ in range(cfg.policy_frequency):  # as CleanRL: catch up on the skipped updates
                     with autocast(cfg):  # a region per update: autocast casts each weight once per region
-                        now = actor_last(seq[:-1], resets[:-1])
+                        now = actor_last(seq[:-1], resets[:-1], hist[:-1])
                         a_pi, logp = squash(now, scale, bias, generator=gen)
                         q_pi = qs(o, a_pi).min(dim=0).values
                         actor_loss = (alpha * logp - q_pi).mean()
