@@ -12,7 +12,8 @@ exactly, under the observation models of a real-time agent.
   certified bounds on the gain), :func:`solve_finite` (backward induction over ``t`` steps,
   undiscounted, as the paper's ``G`` of appendix I), :func:`evaluate_average`.
 - Observation models: :func:`optimal_gain` (instantaneous), :func:`delayed_gain` (on
-  ``s_{t-d}``, with or without the actions since), :func:`delay_regret`,
+  ``s_{t-d}``, with or without the actions since), :func:`deterministic_memoryless_best` and
+  :func:`stochastic_memoryless_best` (on ``s_{t-d}`` alone, each policy class), :func:`delay_regret`,
   :func:`inaction_regret`, :func:`pipelined_delay` for an N-layer actor.
 - Toys: :func:`sticky_guessing`, :func:`action_chain`, :func:`inaction_model`.
 - Learning on samples: :func:`q_learning` in the delayed process.
@@ -29,7 +30,8 @@ from .dag import PipelineDAG, as_fraction
 from .skips import check_positive_int
 
 __all__ = ["TabularMDP", "DelayedMDP", "AverageSolution", "p_minimax", "solve_average", "solve_finite",
-           "evaluate_average", "optimal_gain", "delayed_gain", "memoryless_best", "delay_regret",
+           "evaluate_average", "optimal_gain", "delayed_gain", "memoryless_best", "deterministic_memoryless_best",
+           "stochastic_memoryless_best", "MemorylessBounds", "memoryless_gain", "delay_regret",
            "delay_regret_curve", "actor_gain", "actor_regret", "pipelined_delay", "action_pattern", "schedule_mdp", "inaction_regret",
            "sticky_guessing", "sticky_delay_regret", "action_chain", "inaction_model",
            "transition_given_delayed_state", "q_learning"]
@@ -260,9 +262,10 @@ def _lazy_limit(dist, step, tol=1e-13, max_iter=1_000_000, tau=0.2):
     raise RuntimeError("the chain did not reach its limit")
 
 
-def memoryless_best(mdp: TabularMDP, delay: int, horizon: int | None = None, max_policies: int = 4096,
-                    max_chain: int = 1024, prehistory_action: int = 0):
-    """The best deterministic memoryless policy on ``s_{t-d}`` (a vanilla pipelined actor).
+def deterministic_memoryless_best(mdp: TabularMDP, delay: int, horizon: int | None = None,
+                                  max_policies: int = 4096, max_chain: int = 1024, prehistory_action: int = 0):
+    """The best *deterministic* memoryless policy on ``s_{t-d}``; stochastic ones can do better
+    when the actions move the state (:func:`stochastic_memoryless_best`), never when they do not.
 
     Returns ``(value, policy)``: value is the average reward (``horizon=None``) or the array
     ``G(t)`` for t = 0..horizon (the best such policy for each t). Exact methods:
@@ -309,6 +312,10 @@ def memoryless_best(mdp: TabularMDP, delay: int, horizon: int | None = None, max
     return values.max(axis=0), policies[values[:, -1].argmax()]
 
 
+memoryless_best = deterministic_memoryless_best
+"""The old name of :func:`deterministic_memoryless_best`."""
+
+
 def _memoryless_values(mdp, d, policies, horizon, prehistory_action):
     """Average reward (or G(t)) of memoryless policies on s_{t-d}, for a batch ``policies[p, s]``.
 
@@ -347,12 +354,210 @@ def _memoryless_values(mdp, d, policies, horizon, prehistory_action):
 
 def delayed_gain(mdp: TabularMDP, delay: int, augment_actions: bool = True, **kwargs) -> float:
     """Best average reward of an agent that observes ``s_{t-d}``, with the actions
-    ``a_{t-d:t-1}`` (``augment_actions=True``, exact on :class:`DelayedMDP`) or without
-    (the best deterministic memoryless policy, :func:`memoryless_best`)."""
+    ``a_{t-d:t-1}`` (``augment_actions=True``: the optimum over all policies of that input, exact
+    on :class:`DelayedMDP`, where a deterministic policy is optimal) or without them (the best
+    *deterministic* memoryless policy, :func:`deterministic_memoryless_best`; for stochastic ones
+    see :func:`stochastic_memoryless_best`)."""
     d = check_positive_int("delay", delay, minimum=0)
     if augment_actions:
         return solve_average(DelayedMDP(mdp, d, **kwargs)).gain
-    return memoryless_best(mdp, d, **kwargs)[0]
+    return deterministic_memoryless_best(mdp, d, **kwargs)[0]
+
+
+@dataclass
+class MemorylessBounds:
+    """Result of :func:`stochastic_memoryless_best`: ``lower <= best gain <= upper``, both certified.
+
+    ``lower`` is the exact average reward of ``policy`` (shape ``(S, A)``, rows are distributions
+    over actions given ``s_{t-d}``); ``upper`` bounds every stochastic memoryless policy.
+    ``boxes`` counts the policy boxes the search split.
+    """
+    lower: float
+    upper: float
+    policy: np.ndarray
+    boxes: int
+
+    @property
+    def gap(self) -> float:
+        return self.upper - self.lower
+
+
+class _MemorylessChain:
+    """The chain of ``x = (s_{t-d}, a_{t-d:t-1})`` under memoryless policies on ``s_{t-d}``."""
+
+    def __init__(self, mdp: TabularMDP, d: int, prehistory_action: int, max_chain: int):
+        S, A = mdp.num_states, mdp.num_actions
+        if S * A ** d > max_chain:
+            raise ValueError(f"the chain of (s_(t-d), a_(t-d:t-1)) has |S|*|A|^d = {S * A ** d:,} states, "
+                             f"more than max_chain={max_chain:,}; use a smaller delay")
+        self.delayed = DelayedMDP(mdp, d, prehistory_action=prehistory_action)
+        self.moves = self.delayed.to_tabular().P                        # (X, A, X)
+        self.flat = self.moves.reshape(-1, self.moves.shape[2])          # (X * A, X)
+        self.lagged = np.arange(self.delayed.num_states) // A ** d      # s_{t-d} of each x
+        self.S, self.A = S, A
+
+    def gain(self, policy: np.ndarray) -> float:
+        """Exact average reward of ``policy (S, A)`` from the start distribution (Cesaro limit)."""
+        pi = policy[self.lagged]                                        # (X, A)
+        T = np.einsum("xa,xay->xy", pi, self.moves)
+        M = 0.2 * np.eye(len(T)) + 0.8 * T
+        for _ in range(64):
+            M2 = M @ M
+            M2 /= M2.sum(axis=1, keepdims=True)  # keep rows stochastic against rounding
+            if np.abs(M2 - M).max() < 1e-13:
+                break
+            M = M2
+        return float(self.delayed.start @ M2 @ (pi * self.delayed.R).sum(axis=1))
+
+    def upper(self, lo: np.ndarray, hi: np.ndarray, h: np.ndarray, iterations: int = 300, tau: float = 0.2):
+        """A certified upper bound on the gain of every policy with ``lo <= policy <= hi``.
+
+        Relaxation: let the action distribution depend on all of x (not only on s_{t-d}), within
+        the box. That is an MDP whose Bellman operator is a greedy fill of the box; for any h,
+        ``max_x (T h - h)(x)`` bounds the gain of each of its stationary policies (averaging
+        ``T_pi h - h >= ...`` under pi's stationary law gives pi's gain), so the bound holds
+        after any number of iterations; more iterations only tighten it. Returns (bound, h).
+        """
+        X, A = len(self.lagged), self.A
+        low, room = lo[self.lagged], (hi - lo)[self.lagged]
+        free = 1 - low.sum(axis=1)
+        rows = np.arange(X)
+        bound = np.inf
+        for _ in range(iterations):
+            Q = self.delayed.R + (1 - tau) * (self.flat @ h).reshape(X, A)
+            order = np.argsort(-Q, axis=1, kind="stable")
+            q, rest = low.copy(), free.copy()
+            for k in range(A):
+                a = order[:, k]
+                add = np.minimum(room[rows, a], rest)
+                q[rows, a] += add
+                rest = rest - add
+            th = tau * h + (q * Q).sum(axis=1)
+            diff = th - h
+            bound = min(bound, float(diff.max()))
+            if diff.max() - diff.min() < 1e-12:
+                break
+            h = th - th[0]
+        return bound, h
+
+
+def _tighten(lo, hi):
+    """Shrink a box of action distributions to the part that sums to 1 (None if empty)."""
+    hi = np.minimum(hi, 1 - (lo.sum(axis=1, keepdims=True) - lo))
+    lo = np.maximum(lo, 1 - (hi.sum(axis=1, keepdims=True) - hi))
+    if (lo > hi + 1e-12).any():
+        return None
+    return lo, hi
+
+
+def _ascend(chain: _MemorylessChain, policy: np.ndarray, lo, hi, rounds: int = 3, grid: int = 9):
+    """Improve ``policy`` inside the box by coordinate search: move mass between two actions of one
+    state along a grid of steps, keep the best. Returns (gain, policy)."""
+    best, value = policy.copy(), chain.gain(policy)
+    S, A = policy.shape
+    for _ in range(rounds):
+        improved = False
+        for s in range(S):
+            for a in range(A):
+                for b in range(A):
+                    if a == b:
+                        continue
+                    for frac in np.linspace(0, 1, grid)[1:]:
+                        move = min(best[s, b] - lo[s, b], hi[s, a] - best[s, a]) * frac
+                        if move <= 1e-12:
+                            continue
+                        cand = best.copy()
+                        cand[s, a] += move
+                        cand[s, b] -= move
+                        g = chain.gain(cand)
+                        if g > value + 1e-12:
+                            best, value, improved = cand, g, True
+        if not improved:
+            break
+    return value, best
+
+
+def stochastic_memoryless_best(mdp: TabularMDP, delay: int, tol: float = 1e-3, max_boxes: int = 2000,
+                               stop_below: float | None = None, max_chain: int = 1024,
+                               prehistory_action: int = 0) -> MemorylessBounds:
+    """The best *stochastic* memoryless policy on ``s_{t-d}``, by a certified branch and bound.
+
+    The average reward is a rational function of the policy ``pi(a | s_{t-d})`` and need not be
+    maximised at a deterministic policy when the actions move the state. The search splits the
+    box ``[0, 1]^(S x A)`` of action probabilities; each box gets a certified upper bound
+    (:meth:`_MemorylessChain.upper`) and candidate policies whose gains are computed exactly (the
+    best deterministic policy among them). It stops when ``upper - lower <= tol``, when the upper
+    bound falls below ``stop_below`` (enough to show that no such policy reaches a value), or
+    after ``max_boxes`` splits; the bounds hold in every case.
+
+    Exact without search when the dynamics ignore the action: the law of the states does not
+    depend on the policy, the gain is linear in each ``pi(. | s)``, so a deterministic policy is
+    optimal (:func:`deterministic_memoryless_best`).
+    """
+    d = check_positive_int("delay", delay, minimum=0)
+    check_positive_int("max_boxes", max_boxes, minimum=0)
+    if not (isinstance(tol, (int, float)) and tol >= 0):
+        raise ValueError(f"tol must be a number >= 0; got {tol!r}")
+    S, A = mdp.num_states, mdp.num_actions
+    if mdp.action_independent() or A == 1:
+        value, det = deterministic_memoryless_best(mdp, d, prehistory_action=prehistory_action)
+        return MemorylessBounds(float(value), float(value), np.eye(A)[det], 0)
+    chain = _MemorylessChain(mdp, d, prehistory_action, max_chain)
+    lower, policy = -np.inf, None
+
+    def offer(candidate, lo, hi, ascend=False):
+        nonlocal lower, policy
+        g, cand = _ascend(chain, candidate, lo, hi) if ascend else (chain.gain(candidate), candidate)
+        if g > lower:
+            lower, policy = g, cand
+
+    lo, hi = np.zeros((S, A)), np.ones((S, A))
+    if A ** S <= 4096:
+        offer(np.eye(A)[deterministic_memoryless_best(mdp, d, max_chain=max_chain,
+                                                      prehistory_action=prehistory_action)[1]], lo, hi, ascend=True)
+    offer(np.full((S, A), 1.0 / A), lo, hi, ascend=True)
+    bound, h = chain.upper(lo, hi, np.zeros(len(chain.lagged)), iterations=3000)
+    heap, boxes, counter = [(-bound, 0, lo, hi, h)], 0, 1
+    import heapq
+
+    while heap:
+        top = -heap[0][0]
+        if top - lower <= tol or boxes >= max_boxes or (stop_below is not None and top < stop_below):
+            break
+        _, _, lo, hi, h = heapq.heappop(heap)
+        boxes += 1
+        if boxes % 64 == 0 and policy is not None:  # now and then, polish the best policy found so far
+            offer(policy, np.zeros((S, A)), np.ones((S, A)), ascend=True)
+        width = hi - lo
+        s, a = np.unravel_index(int(np.argmax(width)), width.shape)
+        middle = (lo[s, a] + hi[s, a]) / 2
+        for part in (0, 1):
+            lo2, hi2 = lo.copy(), hi.copy()
+            (hi2 if part == 0 else lo2)[s, a] = middle
+            box = _tighten(lo2, hi2)
+            if box is None:
+                continue
+            lo2, hi2 = box
+            centre = (lo2 + hi2) / 2
+            centre = lo2 + (hi2 - lo2) * np.clip((1 - lo2.sum(1, keepdims=True))
+                                                 / np.maximum((hi2 - lo2).sum(1, keepdims=True), 1e-300), 0, 1)
+            offer(centre, lo2, hi2)
+            bound2, h2 = chain.upper(lo2, hi2, h)
+            if bound2 > lower + tol:
+                heapq.heappush(heap, (-bound2, counter, lo2, hi2, h2))
+                counter += 1
+    upper = max(-heap[0][0], lower) if heap else lower
+    return MemorylessBounds(float(lower), float(upper), policy, boxes)
+
+
+def memoryless_gain(mdp: TabularMDP, delay: int, policy, max_chain: int = 1024, prehistory_action: int = 0) -> float:
+    """Exact average reward of the stochastic memoryless policy ``policy[s_{t-d}, a]`` (shape ``(S, A)``)."""
+    d = check_positive_int("delay", delay, minimum=0)
+    policy = np.asarray(policy, dtype=float)
+    S, A = mdp.num_states, mdp.num_actions
+    if policy.shape != (S, A) or (policy < 0).any() or not np.allclose(policy.sum(axis=1), 1):
+        raise ValueError(f"policy must be a stochastic matrix of shape (S, A) = {(S, A)}")
+    return _MemorylessChain(mdp, d, prehistory_action, max_chain).gain(policy)
 
 
 def delay_regret(mdp: TabularMDP, delay: int, augment_actions: bool = True, **kwargs) -> float:

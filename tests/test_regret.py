@@ -170,6 +170,62 @@ def test_markov_property_of_the_augmented_state():
         np.testing.assert_allclose(np.nansum(plain[0], axis=2)[~np.isnan(plain[0][..., 0])], 1)
 
 
+# ------------------------------------------------------------------ stochastic memoryless policies
+@pytest.mark.parametrize("n,d", [(2, 1), (3, 1), (3, 2), (3, 3)])
+def test_a_stochastic_memoryless_policy_catches_a_static_target(n, d):
+    """By hand: "stay if seen on the target, else step with probability 1/2". Once the agent has
+    been seen on the target twice in a row it stays there for good, and that happens with
+    probability 1, so the average reward is exactly 1 = the largest reward: no policy does better.
+    Every deterministic memoryless policy loses (it can cycle forever, off the target)."""
+    m = rg.action_chain(n, 1.0)
+    hand = np.array([[1.0, 0.0] if x == y else [0.5, 0.5] for x in range(n) for y in range(n)])
+    assert rg.memoryless_gain(m, d, hand) == pytest.approx(1.0, abs=1e-9)
+    bounds = rg.stochastic_memoryless_best(m, d)
+    assert bounds.lower == pytest.approx(1.0, abs=1e-9) and bounds.upper == pytest.approx(1.0, abs=1e-9)
+    assert rg.memoryless_gain(m, d, bounds.policy) == pytest.approx(bounds.lower, abs=1e-12)
+    assert rg.deterministic_memoryless_best(m, d)[0] < 0.7
+
+
+@pytest.mark.parametrize("K,p,d", [(3, 0.7, 2), (4, 0.5, 1), (2, 0.9, 3)])
+def test_stochastic_equals_deterministic_when_actions_do_not_move_the_state(K, p, d):
+    m = rg.sticky_guessing(K, p)
+    bounds = rg.stochastic_memoryless_best(m, d)
+    closed = p ** d + (1 - p ** d) / K  # name the likeliest current state: the one seen
+    assert bounds.lower == pytest.approx(closed) and bounds.upper == pytest.approx(closed) and bounds.boxes == 0
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_stochastic_memoryless_bounds_are_sound(seed):
+    m = random_mdp(3, 2, seed=seed)
+    d = 1 + seed % 2
+    bounds = rg.stochastic_memoryless_best(m, d, tol=1e-6, max_boxes=400)
+    rng = np.random.default_rng(seed)
+    sampled = [rg.memoryless_gain(m, d, rng.dirichlet(np.ones(2), size=3)) for _ in range(200)]
+    assert max(sampled) <= bounds.upper + 1e-9                  # no policy beats the upper bound
+    assert rg.deterministic_memoryless_best(m, d)[0] <= bounds.lower + 1e-12
+    assert bounds.lower == pytest.approx(rg.memoryless_gain(m, d, bounds.policy), abs=1e-12)
+    assert bounds.upper <= rg.delayed_gain(m, d) + 1e-9         # remembering the actions never hurts
+
+
+def test_even_the_best_stochastic_memoryless_policy_loses_on_a_moving_target():
+    m = rg.action_chain(3, 0.8)
+    for d in (1, 2, 3):
+        with_actions = rg.delayed_gain(m, d)
+        bounds = rg.stochastic_memoryless_best(m, d, stop_below=with_actions - 0.05)
+        assert bounds.upper < with_actions - 0.05
+        assert bounds.lower > rg.deterministic_memoryless_best(m, d)[0]  # stochastic helps, not enough
+
+
+def test_stochastic_memoryless_validation():
+    m = rg.action_chain(3, 0.5)
+    with pytest.raises(ValueError, match="tol"):
+        rg.stochastic_memoryless_best(m, 1, tol=-1)
+    with pytest.raises(ValueError, match="max_chain"):
+        rg.stochastic_memoryless_best(m, 7)
+    with pytest.raises(ValueError, match="policy"):
+        rg.memoryless_gain(m, 1, np.ones((9, 2)))
+
+
 # ------------------------------------------------------------------ inaction
 @pytest.mark.parametrize("n", [1, 2, 3, 5])
 @pytest.mark.parametrize("delta", [0.5, 1, 1.5, 2, 3])
