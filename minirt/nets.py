@@ -443,7 +443,7 @@ class PipelinedCNN(_PipelinedNet):
     N = 5 layers. For MiniGrid's 56x56x3 view use ``strides=(4, 2, 1)`` (56 -> 14 -> 7 -> 7).
     Skip sources of a different spatial size are max-pooled: to the reading conv layer's
     input size, and to the last conv layer's size before being flattened for the fully
-    connected layers (paper appendix H).
+    connected layers (paper appendix E).
 
     Args:
         obs_shape: ``(H, W, C)``, channels last, as the environments give it.

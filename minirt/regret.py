@@ -10,12 +10,14 @@ exactly, under the observation models of a real-time agent.
   implicitly so that a million states fit.
 - Solvers: :func:`solve_average` (relative value iteration on the aperiodic transform, with
   certified bounds on the gain), :func:`solve_finite` (backward induction over ``t`` steps,
-  undiscounted, as the paper's ``G`` of appendix I), :func:`evaluate_average`.
+  undiscounted, as the paper's ``G`` of appendix F), :func:`evaluate_average`.
 - Observation models: :func:`optimal_gain` (instantaneous), :func:`delayed_gain` (on
   ``s_{t-d}``, with or without the actions since), :func:`deterministic_memoryless_best` and
   :func:`stochastic_memoryless_best` (on ``s_{t-d}`` alone, each policy class), :func:`delay_regret`,
   :func:`inaction_regret`, :func:`pipelined_delay` for an N-layer actor.
-- Toys: :func:`sticky_guessing`, :func:`action_chain`, :func:`inaction_model`.
+- Toys: :func:`sticky_guessing`, :func:`guessing_game` (and :func:`search_guessing_regret`, which
+  looks for the largest delay regret at a given ``p_minimax``), :func:`action_chain`,
+  :func:`inaction_model`.
 - Learning on samples: :func:`q_learning` in the delayed process.
 """
 
@@ -33,7 +35,8 @@ __all__ = ["TabularMDP", "DelayedMDP", "AverageSolution", "p_minimax", "solve_av
            "evaluate_average", "optimal_gain", "delayed_gain", "memoryless_best", "deterministic_memoryless_best",
            "stochastic_memoryless_best", "MemorylessBounds", "memoryless_gain", "delay_regret",
            "delay_regret_curve", "actor_gain", "actor_regret", "pipelined_delay", "action_pattern", "schedule_mdp", "inaction_regret",
-           "sticky_guessing", "sticky_delay_regret", "action_chain", "inaction_model",
+           "sticky_guessing", "sticky_delay_regret", "guessing_game", "search_guessing_regret", "action_chain",
+           "inaction_model",
            "transition_given_delayed_state", "q_learning"]
 
 MAX_DELAYED_STATES = 4_000_000
@@ -681,9 +684,11 @@ def _check_prob(name, p):
 
 
 def sticky_guessing(num_states: int, p: float) -> TabularMDP:
-    """The worst case for delay: K states, stay with probability p, else jump uniformly
+    """A guessing game for delay: K states, stay with probability p, else jump uniformly
     (``P = p I + (1-p) U``); reward 1 iff the action names the current state. Actions do
-    not move the state, so remembering them cannot help."""
+    not move the state, so remembering them cannot help. An instance of the paper's
+    Proposition 1 bound, not the worst case at its ``p_minimax`` (:func:`search_guessing_regret`
+    finds chains with the same ``p_minimax`` and a larger regret for d >= 2)."""
     K = check_positive_int("num_states", num_states, minimum=2)
     p = _check_prob("p", p)
     chain = p * np.eye(K) + (1 - p) / K
@@ -694,6 +699,58 @@ def sticky_guessing(num_states: int, p: float) -> TabularMDP:
 def sticky_delay_regret(num_states: int, p: float, delay: int) -> float:
     """Closed form for :func:`sticky_guessing`: ``(1 - p^d)(1 - 1/K)`` per step."""
     return (1 - p ** delay) * (1 - 1 / num_states)
+
+
+def guessing_game(chain) -> TabularMDP:
+    """The guessing game on a Markov chain ``chain (K, K)`` that the actions do not move: K
+    actions, reward 1 iff the action names the current state (:func:`sticky_guessing` is one)."""
+    chain = np.asarray(chain, dtype=float)
+    if chain.ndim != 2 or chain.shape[0] != chain.shape[1]:
+        raise ValueError(f"chain must be a square matrix; got shape {chain.shape}")
+    K = chain.shape[0]
+    return TabularMDP(np.repeat(chain[:, None, :], K, axis=1), np.eye(K), name=f"guessing_game(K={K})")
+
+
+def search_guessing_regret(num_states: int, p_minimax: float, delay: int, trials: int = 300,
+                           steps: int = 300, seed: int = 0):
+    """Search guessing games (:func:`guessing_game`) whose rows all have largest entry
+    ``p_minimax`` (so the paper's stochasticity measure is exactly that) for a large delay regret.
+
+    Random rows first (``trials`` chains), then ``steps`` random local changes that keep the
+    constraint, kept when the regret grows. A search, not a proof: it returns a lower bound on
+    the worst regret at that ``p_minimax``, as ``(regret, mdp)`` with the regret computed by the
+    exact solver (:func:`delay_regret`).
+    """
+    K = check_positive_int("num_states", num_states, minimum=2)
+    q = _check_prob("p_minimax", p_minimax)
+    if q < 1 / K:
+        raise ValueError(f"p_minimax must be >= 1/num_states = {1 / K:.4g} (a row's largest entry); got {q}")
+    d = check_positive_int("delay", delay, minimum=0)
+    check_positive_int("trials", trials)
+    check_positive_int("steps", steps, minimum=0)
+    rng = np.random.default_rng(seed)
+
+    def row():
+        while True:  # the largest entry q at a random place, the rest at most q
+            rest = rng.dirichlet(np.ones(K - 1)) * (1 - q)
+            if rest.max() <= q + 1e-15:
+                return np.insert(rest, rng.integers(K), q)
+
+    def value(chain):  # 1 - E_mu[max_s' P^d(s, s')]: the regret of guessing on s_{t-d}
+        mu = _lazy_limit(np.full(K, 1 / K), lambda x: x @ chain)
+        return 1 - float(mu @ np.linalg.matrix_power(chain, d).max(axis=1))
+
+    best = max((np.array([row() for _ in range(K)]) for _ in range(trials)), key=value)
+    best_value = value(best)
+    for _ in range(steps):
+        cand = best.copy()
+        s = rng.integers(K)
+        cand[s] = row()
+        v = value(cand)
+        if v > best_value:
+            best, best_value = cand, v
+    mdp = guessing_game(best)
+    return delay_regret(mdp, d), mdp
 
 
 def action_chain(num_cells: int = 3, target_stay: float = 1.0) -> TabularMDP:

@@ -12,7 +12,7 @@ from __future__ import annotations
 import numbers
 
 SKIPS = ("none", "proj-from-obs", "proj-to-action", "proj-to-action-res", "all")
-"""Allowed values of ``skip`` (paper section 5.2 and appendix H)."""
+"""Allowed values of ``skip`` (paper section 5.2 and appendix E)."""
 
 
 def check_skip(skip: str) -> str:

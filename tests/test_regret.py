@@ -226,6 +226,18 @@ def test_stochastic_memoryless_validation():
         rg.memoryless_gain(m, 1, np.ones((9, 2)))
 
 
+def test_sticky_guessing_is_not_the_worst_case_at_its_p_minimax():
+    sticky = rg.sticky_delay_regret(4, 0.7, 3)                # p_minimax = 0.7 + 0.3 / 4 = 0.775
+    found, mdp = rg.search_guessing_regret(4, 0.775, 3)
+    assert rg.p_minimax(mdp) == pytest.approx(0.775) and mdp.action_independent()
+    assert found == pytest.approx(rg.delay_regret(mdp, 3)) and found > sticky + 0.01
+    # at d = 1 every such chain loses exactly 1 - p_minimax: the search cannot beat sticky guessing
+    one, _ = rg.search_guessing_regret(4, 0.775, 1, trials=20, steps=20)
+    assert one == pytest.approx(1 - 0.775) == pytest.approx(rg.sticky_delay_regret(4, 0.7, 1))
+    with pytest.raises(ValueError, match="p_minimax"):
+        rg.search_guessing_regret(4, 0.2, 2)
+
+
 # ------------------------------------------------------------------ inaction
 @pytest.mark.parametrize("n", [1, 2, 3, 5])
 @pytest.mark.parametrize("delta", [0.5, 1, 1.5, 2, 3])

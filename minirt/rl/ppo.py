@@ -1,4 +1,4 @@
-"""PPO with a pipelined actor (the paper's appendix B), in one file, top to bottom.
+"""PPO with a pipelined actor (the paper's appendix A, algorithm 2), in one file, top to bottom.
 
 The actor is a minirt pipelined network: it acts on the delayed observations the pipeline
 gives it, and is trained by re-unrolling it over each rollout from the state it had when the
@@ -16,7 +16,7 @@ Agents (``agent=``):
   its forward pass (the paper's "sequential" rows). Run as a one-stage pipeline
   (``layers_per_tick=N``) on an env that repeats each action ``N * delta`` times.
 
-Hyperparameter defaults are the paper's (its table 5, and CleanRL's PPO, which its code follows).
+Hyperparameter defaults are the paper's (its table 7, and CleanRL's PPO, which its code follows).
 """
 
 from __future__ import annotations

@@ -12,7 +12,7 @@ first observation, so nothing before it reaches t.
 The critics are two ordinary (undelayed) Q-networks on the true current observation, as the
 paper trains them, stacked into one module so that both run in the same batched products.
 Baselines: ``agent="instantaneous"`` (the paper's "SAC") and ``"sequential"`` (one action per
-N * delta env steps). Defaults are the paper's table 5 and CleanRL's SAC. With
+N * delta env steps). Defaults are the paper's table 7 and CleanRL's SAC. With
 ``precision="bf16"`` the updates' matrix products run in bfloat16 (weights, Q-values, losses and
 Adam stay float32); acting and evaluation, one observation at a time, stay float32.
 """
