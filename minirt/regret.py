@@ -615,7 +615,16 @@ def actor_regret(mdp: TabularMDP, num_layers: int, delta=1, skip: str = "none",
 
 def pipelined_delay(num_layers: int, delta=1, skip: str = "none") -> int:
     """Observation delay of an N-layer pipelined actor's freshest input, in env steps:
-    ``ceil(N delta)`` without skips, ``ceil(delta)`` with any skip variant (paper section 4.1)."""
+    ``ceil(N delta)`` without skips, ``ceil(delta)`` with any skip variant (paper section 3.1's
+    ``h_delta`` and section 4.1).
+
+    This is the delay at the best phase. :class:`minirt.PipelineDAG` keeps observations and
+    actions on the env's integer steps, and at a fractional delta a pass need not start when an
+    observation arrives nor end when an action is applied: its lag is ``ceil(N delta)`` at some
+    steps and one more at others (e.g. N = 5, delta = 0.4: 2 and 3 on alternate steps, since a
+    2-step pass ends at a whole step only every other time). With delta = 1/m or an integer the
+    two agree at every step (tested). The regret functions here use this best-phase delay.
+    """
     n = check_positive_int("num_layers", num_layers)
     d = as_fraction(delta)
     PipelineDAG(n, skip=skip)  # validates skip

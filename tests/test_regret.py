@@ -170,6 +170,19 @@ def test_markov_property_of_the_augmented_state():
         np.testing.assert_allclose(np.nansum(plain[0], axis=2)[~np.isnan(plain[0][..., 0])], 1)
 
 
+@pytest.mark.parametrize("delta", ["2/5", "1/2", "1/3", "3/4", "1", "3/2", "2", "3"])
+def test_pipelined_delay_is_the_dag_lag_at_the_best_phase(delta):
+    for n in range(1, 7):
+        for skip, pick in (("none", max), ("proj-to-action", min)):
+            dag = minirt.PipelineDAG(n, skip=skip, delta=delta)
+            rows = [r for r in dag.timeline()[dag.horizon // 2:] if r.lags]
+            lags = {pick(r.lags) for r in rows}   # the deepest path's lag, or the freshest input's
+            d = rg.pipelined_delay(n, Fraction(delta), skip)
+            assert min(lags) == d and max(lags) <= d + 1, (n, skip, lags, d)
+            if Fraction(delta).denominator == 1 or Fraction(delta).numerator == 1:
+                assert lags == {d}                # integer delta or 1/m: every step
+
+
 # ------------------------------------------------------------------ stochastic memoryless policies
 @pytest.mark.parametrize("n,d", [(2, 1), (3, 1), (3, 2), (3, 3)])
 def test_a_stochastic_memoryless_policy_catches_a_static_target(n, d):
