@@ -2,7 +2,10 @@
 
 For an N-layer MLP of width H (ReLU; the paper's figure 1a uses H = 256, batch 1):
 
-(a) ``sequential``: the ordinary forward pass, layer after layer (N small matmuls);
+(a) ``sequential``: the ordinary forward pass, layer after layer: N calls of the very kernel a
+    pipelined tick makes once (``torch.baddbmm`` on one layer's slice of the same prepared
+    weights, into preallocated buffers), so at N = 1 it *is* the tick, and the speed-up measures
+    pipelining alone, not an implementation difference;
 (b) ``stacked``: one pipeline tick of all layers as a single ``torch.baddbmm`` over the stacked
     weights ``(N, H, H)``: layer j reads the latched output of layer j-1;
 (c) ``blockdiag``: the paper's method: the latched inputs concatenated into one ``(B, N*H)``
@@ -14,8 +17,9 @@ layer: (b) adds one matmul of the concatenated latches with the stacked projecti
 (d) get the extra blocks in their last block row.
 
 A pipelined *action* is one tick (all layers at once); a sequential action is N layers one after
-the other. Speed-up % = (t_sequential / t_method - 1) * 100 (the paper's measure); the ideal is
-(N - 1) * 100 %. The roofline is the least time a tick can take on this machine: every weight
+the other. Speed-up % = (t_sequential / t_method - 1) * 100: the paper reports speed-ups in %
+without a formula, and this is the plain reading (the time saved per action relative to the
+pipelined time); the ideal is (N - 1) * 100 %. The roofline is the least time a tick can take on this machine: every weight
 must be read once (bytes / measured memory bandwidth) and every multiply-add done (flops /
 measured matmul throughput).
 """
@@ -105,17 +109,23 @@ class PipelineWeights:
 
 
 # ----------------------------------------------------------------------------- the four methods
-def sequential_action(w: PipelineWeights, x: torch.Tensor) -> torch.Tensor:
-    """(a) The ordinary forward pass on observation ``x`` ``(B, H)``: all N layers in turn."""
-    h = x
-    hidden = [x]
+def sequential_action(w: PipelineWeights, x: torch.Tensor, prepared=None) -> torch.Tensor:
+    """(a) The ordinary forward pass on observation ``x`` ``(B, H)``: all N layers in turn.
+
+    ``prepared`` (from :func:`prepare`): the transposed weights and the output buffers; each layer
+    is one ``torch.baddbmm`` on its slice, the kernel :func:`stacked_tick` calls once for all."""
+    Wt, bias, bufs = prepared if prepared is not None else prepare(w, "sequential", batch=x.shape[0])
     N = w.num_layers
-    for j in range(N - 1):
-        h = torch.relu(torch.addmm(w.b[j], h, w.W[j].T))
-        hidden.append(h)
-    out = torch.addmm(w.b[N - 1], h, w.W[N - 1].T)
-    if w.P is not None:
-        out = out + sum(hidden[i] @ w.P[i].T for i in range(N - 1))
+    h = x.unsqueeze(0)
+    for j in range(N):
+        torch.baddbmm(bias[j:j + 1], h, Wt[j:j + 1], out=bufs[j:j + 1])
+        h = bufs[j:j + 1]
+        if j < N - 1:
+            h.relu_()
+    out = bufs[N - 1]
+    if w.P is not None:  # the output layer's projections of the observation and hidden layers 1..N-2
+        inputs = torch.cat([x.unsqueeze(0), bufs[:N - 2]]) if N > 2 else x.unsqueeze(0)
+        out += inputs.transpose(0, 1).reshape(x.shape[0], -1) @ w._P_flat
     return out
 
 
@@ -145,12 +155,16 @@ def block_tick(w: PipelineWeights, row: torch.Tensor, M, bias_row: torch.Tensor,
     return y
 
 
-def prepare(w: PipelineWeights, method: str):
+def prepare(w: PipelineWeights, method: str, batch: int = 1):
     """Precompute the layouts a method needs (not timed)."""
-    if method == "stacked":
+    if method in ("stacked", "sequential"):
         if w.P is not None:
             w._P_flat = w.P.permute(0, 2, 1).reshape(-1, w.hidden).contiguous()  # (N-1)*H x H
-        return w.W.transpose(1, 2).contiguous()
+        Wt = w.W.transpose(1, 2).contiguous()
+        if method == "stacked":
+            return Wt
+        bufs = torch.empty(w.num_layers, batch, w.hidden, dtype=w.W.dtype, device=w.W.device)
+        return Wt, w.b.unsqueeze(1).contiguous(), bufs
     if method in ("blockdiag", "blocksparse"):
         M = w.block_matrix()
         if method == "blockdiag":
@@ -172,10 +186,10 @@ def run_method(w: PipelineWeights, method: str, latches: torch.Tensor, prepared=
     """
     if method not in METHODS:
         raise ValueError(f"method must be one of {METHODS}; got {method!r}")
-    if method == "sequential":
-        return sequential_action(w, latches[0])
-    prepared = prepare(w, method) if prepared is None else prepared
     N, B, H = latches.shape
+    prepared = prepare(w, method, batch=B) if prepared is None else prepared
+    if method == "sequential":
+        return sequential_action(w, latches[0], prepared)
     if method == "stacked":
         return stacked_tick(w, latches, prepared)
     row = latches.transpose(0, 1).reshape(B, N * H)
@@ -258,7 +272,7 @@ def time_method(w: PipelineWeights, method: str, batch: int, repeats: int = 7, m
     device = w.W.device
     N, H = w.num_layers, w.hidden
     latches = torch.randn(N, batch, H, device=device, dtype=w.W.dtype)
-    prepared = prepare(w, method)
+    prepared = prepare(w, method, batch=batch)
     with torch.no_grad():
         fn = lambda: run_method(w, method, latches, prepared)  # noqa: E731
         if cuda_graph and device.type == "cuda":

@@ -44,3 +44,12 @@ def test_bad_arguments():
         sp.PipelineWeights.random(3, 8, skip="all")
     with pytest.raises(ValueError, match="method"):
         sp.run_method(sp.PipelineWeights.random(2, 4), "magic", torch.zeros(2, 1, 4))
+
+
+@pytest.mark.parametrize("skip", sp.SPEEDUP_SKIPS)
+def test_at_one_layer_the_sequential_pass_is_the_pipelined_tick(skip):
+    """The baseline computes each layer with the tick's own kernel, so at N = 1 the two are the
+    same computation (bit for bit), and a speed-up there could only be noise."""
+    w = sp.PipelineWeights.random(1, 16, skip=skip)
+    latches = torch.randn(1, 4, 16)
+    assert torch.equal(sp.run_method(w, "sequential", latches), sp.run_method(w, "stacked", latches)[-1])
