@@ -1,11 +1,15 @@
 """The paper's published results, to be shown beside minirt's small-scale ones.
 
 Copied from the appendix tables of "Handling Delay in Real-Time Reinforcement Learning"
-(ICLR 2025; LaTeX source labels in ``source``): mean and standard error over seeds, at the
-paper's scale (``scale``). Only the rows that minirt's sweep files also run are kept.
+(ICLR 2025; LaTeX source labels in ``source``): mean and standard error over ``n_seeds`` seeds,
+at the paper's scale (``scale``). The seed counts are the tables' captions: 3 everywhere but
+table 8 (``table:mujoco_mean``), whose agents without augmentation (three layers, w/
+proj-from-obs) have 10. Tables: ``minigrid`` is the paper's table 11, ``minatari`` table 10,
+``mujoco_mean`` table 8, ``mujoco-sticky`` table 6. Only the rows that minirt's sweep files also run are kept.
 Variant names are those of the sweep files (``configs/*.yaml``). At delta = 2 the paper's
 undelayed SAC row is "SAC-repeat-2" (each action repeated twice), which is what minirt's
-instantaneous agent does at delta = 2.
+instantaneous agent does at delta = 2. MuJoCo rows are the evaluation return of the mean action
+(table 8's caption); MinAtar and MiniGrid rows are average returns.
 """
 
 from __future__ import annotations
@@ -13,60 +17,67 @@ from __future__ import annotations
 import csv
 import io
 
-_TABLE = """source,env_id,variant,delta,mean,se,scale
-table:minigrid,MiniGrid-Empty-Random-5x5-v0,PPO,1,0.963,0.0013,10M states
-table:minigrid,MiniGrid-Empty-Random-5x5-v0,CNN,1,0.812,0.0137,10M states
-table:minigrid,MiniGrid-Empty-Random-5x5-v0,CNN w/ aug,1,0.894,0.0036,10M states
-table:minigrid,MiniGrid-Empty-Random-5x5-v0,CNN w/ skip,1,0.924,0.0025,10M states
-table:minigrid,MiniGrid-Empty-Random-5x5-v0,CNN w/ skip & aug,1,0.932,0.0031,10M states
-table:minigrid,MiniGrid-DoorKey-5x5-v0,PPO,1,0.961,0.0015,10M states
-table:minigrid,MiniGrid-DoorKey-5x5-v0,CNN,1,0.613,0.0053,10M states
-table:minigrid,MiniGrid-DoorKey-5x5-v0,CNN w/ aug,1,0.859,0.0064,10M states
-table:minigrid,MiniGrid-DoorKey-5x5-v0,CNN w/ skip,1,0.930,0.0020,10M states
-table:minigrid,MiniGrid-DoorKey-5x5-v0,CNN w/ skip & aug,1,0.922,0.0047,10M states
-table:minatari,MinAtar/Breakout-v0,PPO,1,20.81,0.15,10M samples
-table:minatari,MinAtar/Breakout-v0,CNN,1,7.92,0.84,10M samples
-table:minatari,MinAtar/Breakout-v0,CNN w/ skip,1,14.46,1.81,10M samples
-table:minatari,MinAtar/Breakout-v0,CNN w/ skip & aug,1,16.96,0.58,10M samples
-table:minatari,MinAtar/Breakout-v0,Sequential CNN w/ aug,1,0.79,0.06,10M samples
-table:minatari,MinAtar/Freeway-v0,PPO,1,64.68,0.93,10M samples
-table:minatari,MinAtar/Freeway-v0,CNN,1,28.865,4.31,10M samples
-table:minatari,MinAtar/Freeway-v0,CNN w/ skip,1,52.11,2.43,10M samples
-table:minatari,MinAtar/Freeway-v0,CNN w/ skip & aug,1,50.79,2.06,10M samples
-table:minatari,MinAtar/Freeway-v0,Sequential CNN w/ aug,1,28.68,0.18,10M samples
-table:minatari,MinAtar/SpaceInvaders-v0,PPO,1,297.49,69.86,10M samples
-table:minatari,MinAtar/SpaceInvaders-v0,CNN,1,35.39,1.52,10M samples
-table:minatari,MinAtar/SpaceInvaders-v0,CNN w/ skip,1,69.80,1.42,10M samples
-table:minatari,MinAtar/SpaceInvaders-v0,CNN w/ skip & aug,1,73.58,3.72,10M samples
-table:minatari,MinAtar/SpaceInvaders-v0,Sequential CNN w/ aug,1,14.29,0.93,10M samples
-table:mujoco_mean,Hopper-v4,SAC,1,2672,463,1M states
-table:mujoco_mean,Hopper-v4,three layers,1,3115,173,1M states
-table:mujoco_mean,Hopper-v4,three layers w/ proj-from-obs,1,3187,195,1M states
-table:mujoco_mean,Hopper-v4,three layers w/ proj-from-obs & aug,1,3499,30,1M states
-table:mujoco-sticky,Hopper-v4,SAC,2,3520,140,1M states
-table:mujoco_mean,Hopper-v4,three layers,2,2538,281,1M states
-table:mujoco_mean,Hopper-v4,three layers w/ proj-from-obs,2,3569,63,1M states
-table:mujoco_mean,Hopper-v4,three layers w/ proj-from-obs & aug,2,3665,9,1M states
-table:mujoco_mean,Walker2d-v4,SAC,1,4415,227,1M states
-table:mujoco_mean,Walker2d-v4,three layers,1,4459,176,1M states
-table:mujoco_mean,Walker2d-v4,three layers w/ proj-from-obs,1,4497,140,1M states
-table:mujoco_mean,Walker2d-v4,three layers w/ proj-from-obs & aug,1,3561,682,1M states
+_TABLE = """source,env_id,variant,delta,mean,se,scale,n_seeds
+table:minigrid,MiniGrid-Empty-Random-5x5-v0,PPO,1,0.963,0.0013,10M states,3
+table:minigrid,MiniGrid-Empty-Random-5x5-v0,CNN,1,0.812,0.0137,10M states,3
+table:minigrid,MiniGrid-Empty-Random-5x5-v0,CNN w/ aug,1,0.894,0.0036,10M states,3
+table:minigrid,MiniGrid-Empty-Random-5x5-v0,CNN w/ skip,1,0.924,0.0025,10M states,3
+table:minigrid,MiniGrid-Empty-Random-5x5-v0,CNN w/ skip & aug,1,0.932,0.0031,10M states,3
+table:minigrid,MiniGrid-DoorKey-5x5-v0,PPO,1,0.961,0.0015,10M states,3
+table:minigrid,MiniGrid-DoorKey-5x5-v0,CNN,1,0.613,0.0053,10M states,3
+table:minigrid,MiniGrid-DoorKey-5x5-v0,CNN w/ aug,1,0.859,0.0064,10M states,3
+table:minigrid,MiniGrid-DoorKey-5x5-v0,CNN w/ skip,1,0.930,0.0020,10M states,3
+table:minigrid,MiniGrid-DoorKey-5x5-v0,CNN w/ skip & aug,1,0.922,0.0047,10M states,3
+table:minatari,MinAtar/Breakout-v0,PPO,1,20.81,0.15,10M samples,3
+table:minatari,MinAtar/Breakout-v0,CNN,1,7.92,0.84,10M samples,3
+table:minatari,MinAtar/Breakout-v0,CNN w/ skip,1,14.46,1.81,10M samples,3
+table:minatari,MinAtar/Breakout-v0,CNN w/ skip & aug,1,16.96,0.58,10M samples,3
+table:minatari,MinAtar/Breakout-v0,Sequential CNN w/ aug,1,0.79,0.06,10M samples,3
+table:minatari,MinAtar/Freeway-v0,PPO,1,64.68,0.93,10M samples,3
+table:minatari,MinAtar/Freeway-v0,CNN,1,28.865,4.31,10M samples,3
+table:minatari,MinAtar/Freeway-v0,CNN w/ skip,1,52.11,2.43,10M samples,3
+table:minatari,MinAtar/Freeway-v0,CNN w/ skip & aug,1,50.79,2.06,10M samples,3
+table:minatari,MinAtar/Freeway-v0,Sequential CNN w/ aug,1,28.68,0.18,10M samples,3
+table:minatari,MinAtar/SpaceInvaders-v0,PPO,1,297.49,69.86,10M samples,3
+table:minatari,MinAtar/SpaceInvaders-v0,CNN,1,35.39,1.52,10M samples,3
+table:minatari,MinAtar/SpaceInvaders-v0,CNN w/ skip,1,69.80,1.42,10M samples,3
+table:minatari,MinAtar/SpaceInvaders-v0,CNN w/ skip & aug,1,73.58,3.72,10M samples,3
+table:minatari,MinAtar/SpaceInvaders-v0,Sequential CNN w/ aug,1,14.29,0.93,10M samples,3
+table:mujoco_mean,Hopper-v4,SAC,1,2672,463,1M states,3
+table:mujoco_mean,Hopper-v4,three layers,1,3115,173,1M states,10
+table:mujoco_mean,Hopper-v4,three layers w/ proj-from-obs,1,3187,195,1M states,10
+table:mujoco_mean,Hopper-v4,three layers w/ proj-from-obs & aug,1,3499,30,1M states,3
+table:mujoco-sticky,Hopper-v4,SAC,2,3520,140,1M states,3
+table:mujoco_mean,Hopper-v4,three layers,2,2538,281,1M states,10
+table:mujoco_mean,Hopper-v4,three layers w/ proj-from-obs,2,3569,63,1M states,10
+table:mujoco_mean,Hopper-v4,three layers w/ proj-from-obs & aug,2,3665,9,1M states,3
+table:mujoco_mean,Walker2d-v4,SAC,1,4415,227,1M states,3
+table:mujoco_mean,Walker2d-v4,three layers,1,4459,176,1M states,10
+table:mujoco_mean,Walker2d-v4,three layers w/ proj-from-obs,1,4497,140,1M states,10
+table:mujoco_mean,Walker2d-v4,three layers w/ proj-from-obs & aug,1,3561,682,1M states,3
 """
 
 
 #: Training throughput of the paper's public code (github.com/avecplezir/realtime-agent, commit
-#: 4f685ed) with the pipelined actor, in env steps/s, measured on a 2-core CPU machine like the one
-#: ``results/bench_training_cpu.json`` names, on the settings of ``scripts/bench_training.py``:
-#: PPO on MinAtar Breakout with the CNN proj-to-action & res, SAC on Hopper (float32, roughly).
-#: The benchmark prints minirt's pipelined steps/s as a multiple of these.
+#: 4f685ed) with the pipelined actor, in env steps/s: single measurements made on one day on a 2-core
+#: CPU machine of the kind ``results/bench_training_cpu.json`` names (whose speed swings by up to 2x
+#: within minutes), PPO on MinAtar Breakout with the CNN proj-to-action & res, SAC on Hopper, float32.
+#: A note of what was seen, not a measurement to divide by: no ratio is printed against them.
+#: Measured side by side instead (1 thread each, same torch, paired runs), minirt's pipelined PPO
+#: Breakout ran at 1.99x the public code's steps/s and pipelined SAC Hopper at 2.03-2.08x (the project's
+#: reference notes; not stored here with provenance); the two
+#: pipelined PPO set-ups differ (the public actor has 8.5M parameters against minirt's 3.4M, its
+#: critic 1.65M against 3.34M, and it takes 4 optimiser steps per iteration against 16).
 PUBLIC_CODE_STEPS_PER_S = {"ppo": 160.0, "sac": 40.0}
+PUBLIC_CODE_SOURCE = ("single measurements of github.com/avecplezir/realtime-agent at 4f685ed, on one day, on a "
+                      "2-core CPU machine like this one; not run side by side with minirt")
 
 
 def paper_results() -> list[dict]:
     """The rows above as dicts (``mean`` and ``se`` as floats, ``delta`` as a string)."""
     rows = list(csv.DictReader(io.StringIO(_TABLE)))
     for row in rows:
-        row["mean"], row["se"] = float(row["mean"]), float(row["se"])
+        row["mean"], row["se"], row["n_seeds"] = float(row["mean"]), float(row["se"]), int(row["n_seeds"])
     return rows
 
 

@@ -52,58 +52,99 @@ def with_paper(rows: list[dict]) -> list[dict]:
     for row in rows:
         ref = paper_result(row["env_id"], row["variant"], row["delta"])
         out.append({**row, "paper_mean": ref["mean"] if ref else None, "paper_se": ref["se"] if ref else None,
+                    "paper_n_seeds": ref["n_seeds"] if ref else None,
                     "paper_scale": ref["scale"] if ref else None, "paper_source": ref["source"] if ref else None})
     return out
 
 
-def ordering_pairs(rows: list[dict], key: str = "final_return_mean") -> list[tuple[str, str, str, str, bool]]:
-    """Every pair of variants (same env and delta) that both minirt and the paper have a number for.
+ALPHA = 0.05
+ORDERING_TEST = (f"Welch's t-test on the seed means, two-sided, at alpha = {ALPHA}, from each row's mean, "
+                 "standard error and number of seeds (the paper's and ours alike)")
+"""The one test every ordering on the book's pages uses."""
 
-    ``rows`` come from :func:`with_paper`. An item ``(env, delta, a, b, agrees)`` means the paper
-    puts a above b (or level with it), and ``agrees`` says whether minirt does too (a tie in either
-    counts as agreeing). Variants without a paper number, or whose ``key`` is NaN, are left out.
+
+def metric(env_id: str) -> str:
+    """The metric the paper reports for an environment's table: the evaluation return of the mean
+    action for MuJoCo (table 8's caption), the average training return elsewhere. Returns the
+    prefix of the summary columns: ``"eval_return"`` or ``"final_return"``."""
+    return "eval_return" if env_id.split("-")[0] in ("Hopper", "Walker2d", "HalfCheetah", "Ant") else "final_return"
+
+
+def welch(mean_a: float, se_a: float, n_a: int, mean_b: float, se_b: float, n_b: int) -> float:
+    """Two-sided p-value of Welch's t-test that two means over seeds are equal, from summaries.
+
+    ``se`` is the standard error of the mean over ``n`` seeds; the degrees of freedom are
+    Welch-Satterthwaite's. Zero standard errors on both sides: 0 if the means differ, else 1.
     """
-    pairs = []
-    for (env, delta), group in _paper_groups(rows, key):
+    from scipy import stats
+
+    if min(n_a, n_b) < 2:
+        raise ValueError(f"a t-test needs at least 2 seeds per side; got {n_a} and {n_b}")
+    var_a, var_b = se_a ** 2, se_b ** 2
+    total = var_a + var_b
+    if total == 0:
+        return 0.0 if mean_a != mean_b else 1.0
+    t = (mean_a - mean_b) / math.sqrt(total)
+    df = total ** 2 / (var_a ** 2 / (n_a - 1) + var_b ** 2 / (n_b - 1))
+    return float(2 * stats.t.sf(abs(t), df))
+
+
+def _order(mean_a, se_a, n_a, mean_b, se_b, n_b, alpha) -> int:
+    """+1 if a is above b by the test, -1 if below, 0 if the test cannot tell them apart."""
+    if welch(mean_a, se_a, n_a, mean_b, se_b, n_b) >= alpha:
+        return 0
+    return 1 if mean_a > mean_b else -1
+
+
+def ordering_verdicts(rows: list[dict], alpha: float = ALPHA) -> list[dict]:
+    """Every pair of variants (same env and delta) that both minirt and the paper report, tested.
+
+    ``rows`` come from :func:`with_paper`. For each pair, the paper's order and ours are each
+    decided by :data:`ORDERING_TEST` on the metric of :func:`metric` (ours: that column's mean and
+    SE over ``n_seeds``; the paper's: its mean, SE and seed count). ``verdict`` is ``"agree"``
+    when both are decided the same way, ``"disagree"`` when both are decided and opposite, else
+    ``"undecided"``. Each item: ``env, delta, a, b, metric, paper, here`` (+1: a above b, -1: below,
+    0: undecided), ``p_paper, p_here`` and ``verdict``.
+    """
+    out = []
+    by_group = lambda r: (r["env_id"], r["delta"])  # noqa: E731
+    for (env, delta), group in itertools.groupby(sorted(rows, key=by_group), key=by_group):
+        key = metric(env)
+        group = [r for r in group if r["paper_mean"] is not None and r[f"{key}_mean"] == r[f"{key}_mean"]
+                 and r["n_seeds"] >= 2]
         for a, b in itertools.combinations(group, 2):
-            hi, lo = (a, b) if a["paper_mean"] >= b["paper_mean"] else (b, a)
-            pairs.append((env, delta, hi["variant"], lo["variant"],
-                          not (hi["paper_mean"] - lo["paper_mean"]) * (hi[key] - lo[key]) < 0))
-    return pairs
+            here = (a[f"{key}_mean"], a[f"{key}_se"], a["n_seeds"], b[f"{key}_mean"], b[f"{key}_se"], b["n_seeds"])
+            there = (a["paper_mean"], a["paper_se"], a["paper_n_seeds"], b["paper_mean"], b["paper_se"],
+                     b["paper_n_seeds"])
+            paper, ours = _order(*there, alpha), _order(*here, alpha)
+            verdict = "undecided" if paper == 0 or ours == 0 else ("agree" if paper == ours else "disagree")
+            out.append(dict(env=env, delta=delta, a=a["variant"], b=b["variant"], metric=key, paper=paper, here=ours,
+                            p_paper=welch(*there), p_here=welch(*here), verdict=verdict))
+    return out
 
 
-def ordering_disagreements(rows: list[dict], key: str = "final_return_mean") -> list[tuple[str, str, str, str]]:
-    """The pairs of :func:`ordering_pairs` that minirt and the paper order differently.
-
-    An item ``(env, delta, a, b)`` means the paper puts a above b and minirt puts b above a.
-    """
-    return [(env, delta, a, b) for env, delta, a, b, agrees in ordering_pairs(rows, key) if not agrees]
-
-
-def leaders(rows: list[dict], key: str = "final_return_mean") -> dict[tuple[str, str], tuple[str, str]]:
-    """``{(env, delta): (best variant here, best variant in the paper)}`` for :func:`with_paper` rows.
+def leaders(rows: list[dict]) -> dict[tuple[str, str], tuple[str, str]]:
+    """``{(env, delta): (best variant here, best variant in the paper)}`` for :func:`with_paper` rows,
+    by the metric the paper reports for the env (:func:`metric`).
 
     Both are taken among the variants that have a paper number, so that the two are comparable;
-    groups where none has one are left out. Ties go to the first row.
+    groups where none has one are left out. Ties go to the first row. A leader by the mean may
+    not be ahead by the test: see :func:`ordering_verdicts`.
     """
     out = {}
-    for (env, delta), group in _paper_groups(rows, key):
+    by_group = lambda r: (r["env_id"], r["delta"])  # noqa: E731
+    for (env, delta), group in itertools.groupby(sorted(rows, key=by_group), key=by_group):
+        key = f"{metric(env)}_mean"
+        group = [r for r in group if r["paper_mean"] is not None and r[key] == r[key]]
         if group:
-            here = max(group, key=lambda r: r[key])["variant"]
-            out[env, delta] = (here, max(group, key=lambda r: r["paper_mean"])["variant"])
+            out[env, delta] = (max(group, key=lambda r: r[key])["variant"],
+                               max(group, key=lambda r: r["paper_mean"])["variant"])
     return out
 
 
 def difference(a: dict, b: dict, key: str = "final_return") -> tuple[float, float]:
     """``b - a`` for two summary rows' ``<key>_mean``, and its standard error (their ``<key>_se`` combined)."""
     return b[f"{key}_mean"] - a[f"{key}_mean"], math.hypot(a[f"{key}_se"], b[f"{key}_se"])
-
-
-def _paper_groups(rows: list[dict], key: str):
-    """``((env, delta), rows)`` per group, keeping the rows that have a paper number and a ``key`` that is not NaN."""
-    by_group = lambda r: (r["env_id"], r["delta"])  # noqa: E731
-    for group_key, group in itertools.groupby(sorted(rows, key=by_group), key=by_group):
-        yield group_key, [r for r in group if r["paper_mean"] is not None and r[key] == r[key]]
 
 
 def _pm(mean, se, digits: int) -> str:

@@ -9,8 +9,9 @@ SAC: Hopper-v4, 3-layer MLP with proj-from-obs, learning from step 1000 on.
 Each in every precision asked for (bf16: the configs' ``precision``, autocast; fast where the
 CPU has AMX).
 Both are run with the pipelined actor and, in the same process, with an instantaneous actor of
-the same size; the ratio is what to read. The pipelined rate is also given as a multiple of the
-paper's public code on the same settings (``minirt.paper.PUBLIC_CODE_STEPS_PER_S``). Steps/s is
+the same size; the ratio is what to read. No ratio against the paper's public code is printed:
+its figures in ``minirt.paper.PUBLIC_CODE_STEPS_PER_S`` were measured on another day, and a
+ratio against a constant on a machine whose speed swings by 2x is not a measurement. Steps/s is
 the mean over the measured part (PPO: all iterations after the first; SAC: the steps after
 learning starts, over their time). Seed 0 (the configs' default). With ``--repeats``, each
 number is the median of the repeats (the ratio: the median of the repeats' ratios). With
@@ -31,7 +32,6 @@ from functools import partial
 import torch
 from torch.utils.flop_counter import FlopCounterMode
 
-from minirt.paper import PUBLIC_CODE_STEPS_PER_S
 from minirt.provenance import command_line, git_commit, write_json
 from minirt.rl import ppo, sac
 from minirt.rl.common import PRECISIONS
@@ -127,15 +127,12 @@ def main():
         pipelined = statistics.median(p for p, _ in pairs)
         instant = statistics.median(i for _, i in pairs)
         ratio = statistics.median(p / i for p, i in pairs)
-        public = PUBLIC_CODE_STEPS_PER_S[case["algo"]]
         results.append(dict(case, pipelined_steps_per_s=round(pipelined, 1), instantaneous_steps_per_s=round(instant, 1),
-                            ratio=round(ratio, 3), public_code_steps_per_s=public,
-                            times_public_code=round(pipelined / public, 2),
-                            repeats=[[round(p, 3), round(i, 3)] for p, i in pairs]))
+                            ratio=round(ratio, 3), repeats=[[round(p, 3), round(i, 3)] for p, i in pairs]))
         spread = "" if args.repeats == 1 else (f", medians of {args.repeats}; pipelined from "
                                                 f"{min(p for p, _ in pairs):.0f} to {max(p for p, _ in pairs):.0f}")
         print(f"{case['algo'].upper()} {case['env_id']}, {case['actor']}, {case['precision']}: pipelined "
-              f"{pipelined:.0f} steps/s ({pipelined / public:.2f}x the public code's {public:.0f}), "
+              f"{pipelined:.0f} steps/s, "
               f"instantaneous {instant:.0f} steps/s, ratio {ratio:.2f} "
               f"({time.perf_counter() - t0:.0f} s{spread})", flush=True)
     extra = {}

@@ -21,27 +21,39 @@ def test_paper_rows_use_the_names_of_the_sweep_files():
     rows = paper.paper_results()
     assert len(rows) >= 30
     for r in rows:
-        assert r["source"].startswith("table:") and r["se"] >= 0 and r["scale"]
+        assert r["source"].startswith("table:") and r["se"] >= 0 and r["scale"] and r["n_seeds"] in (3, 10)
         assert (r["env_id"], r["variant"]) in names, r
     assert paper.paper_result("MiniGrid-DoorKey-5x5-v0", "CNN w/ skip")["mean"] == 0.930
     assert paper.paper_result("Hopper-v4", "SAC", "2")["source"] == "table:mujoco-sticky"
+    assert paper.paper_result("Hopper-v4", "three layers", "1")["n_seeds"] == 10       # table 8's caption
+    assert paper.paper_result("Hopper-v4", "three layers w/ proj-from-obs & aug", "1")["n_seeds"] == 3
     assert paper.paper_result("Hopper-v4", "no such variant") is None
 
 
-def test_with_paper_and_ordering_disagreements():
+def test_with_paper_and_the_ordering_test():
     rows = results.with_paper([row("PPO", 0.9), row("CNN", 0.7), row("CNN w/ skip", 0.6), row("mine", 0.99)])
-    assert rows[0]["paper_mean"] == 0.963 and rows[3]["paper_mean"] is None
-    # the paper has CNN w/ skip (0.924) above CNN (0.812); here it is below
-    assert results.ordering_disagreements(rows) == [("MiniGrid-Empty-Random-5x5-v0", "1", "CNN w/ skip", "CNN")]
-    pairs = results.ordering_pairs(rows)  # PPO, CNN and CNN w/ skip have paper numbers: 3 pairs
-    assert len(pairs) == 3 and [p[2:] for p in pairs if not p[4]] == [("CNN w/ skip", "CNN", False)]
-    assert ("MiniGrid-Empty-Random-5x5-v0", "1", "PPO", "CNN", True) in pairs
+    assert rows[0]["paper_mean"] == 0.963 and rows[0]["paper_n_seeds"] == 3 and rows[3]["paper_mean"] is None
+    verdicts = {(v["a"], v["b"]): v for v in results.ordering_verdicts(rows)}
+    assert len(verdicts) == 3  # PPO, CNN and CNN w/ skip have paper numbers
+    # the paper has CNN w/ skip (0.924 ± 0.0025) above CNN (0.812 ± 0.0137); here it is 0.1 below, at SE 0.01
+    v = verdicts[("CNN", "CNN w/ skip")]
+    assert v["paper"] == -1 and v["here"] == 1 and v["verdict"] == "disagree" and v["metric"] == "final_return"
+    assert verdicts[("PPO", "CNN")]["verdict"] == "agree"
+    # Welch's test by hand: t = 0.1 / sqrt(2) / 0.01, df = 4 for two rows of 3 seeds and equal SEs
+    from scipy import stats
+    assert results.welch(0.7, 0.01, 3, 0.6, 0.01, 3) == pytest.approx(2 * stats.t.sf(0.1 / (0.01 * 2 ** 0.5), 4))
+    close = results.with_paper([row("CNN", 0.70, se=0.05), row("CNN w/ skip", 0.72, se=0.05)])
+    assert [v["verdict"] for v in results.ordering_verdicts(close)] == ["undecided"]  # too close to tell
     # "mine" (0.99) is highest here but has no paper number: the leader is PPO, as in the paper
     assert results.leaders(rows) == {("MiniGrid-Empty-Random-5x5-v0", "1"): ("PPO", "PPO")}
     swapped = results.with_paper([row("PPO", 0.5), row("CNN", 0.7), row("CNN", 0.1, env="Nowhere-v0")])
     assert results.leaders(swapped) == {("MiniGrid-Empty-Random-5x5-v0", "1"): ("CNN", "PPO")}
     table = results.comparison_table(rows)
     assert "0.963 ± 0.001" in table and "mine" in table and table.count("\n") == len(rows) + 1
+    # MuJoCo tables are ranked by the evaluation of the mean action, as the paper's table 8
+    assert results.metric("Hopper-v4") == "eval_return" and results.metric("MinAtar/Breakout-v0") == "final_return"
+    with pytest.raises(ValueError, match="2 seeds"):
+        results.welch(1, 0.1, 1, 0, 0.1, 3)
 
 
 def test_difference_combines_the_standard_errors():

@@ -194,9 +194,8 @@ def test_training_benchmark_writes_its_numbers_with_provenance(tmp_path):
     assert len(row["repeats"]) == 2
     assert row["pipelined_steps_per_s"] == pytest.approx(np.median([p for p, _ in row["repeats"]]), abs=0.1)
     assert row["ratio"] == pytest.approx(np.median([p / i for p, i in row["repeats"]]), rel=1e-2)
-    assert row["public_code_steps_per_s"] == 40.0
-    assert row["times_public_code"] == pytest.approx(row["pipelined_steps_per_s"] / 40.0, abs=0.01)
-    assert "x the public code's 40)" in done.stdout
+    assert "public_code_steps_per_s" not in row and "times_public_code" not in row  # no ratio against a constant
+    assert "public code" not in done.stdout
     anatomy = data["sac_anatomy"]
     assert anatomy["matmul_flop_per_step"] == sac_step_matmul_flop(obs_dim=11, act_dim=3)
     assert anatomy["step_ms"] == pytest.approx(1e3 / np.median([f for f, _ in anatomy["repeats"]]), rel=1e-2)
