@@ -488,7 +488,8 @@ def stochastic_memoryless_best(mdp: TabularMDP, delay: int, tol: float = 1e-3, m
     The average reward is a rational function of the policy ``pi(a | s_{t-d})`` and need not be
     maximised at a deterministic policy when the actions move the state. The search splits the
     box ``[0, 1]^(S x A)`` of action probabilities; each box gets a certified upper bound
-    (:meth:`_MemorylessChain.upper`) and candidate policies whose gains are computed exactly (the
+    (a relaxation in which the action distribution may depend on the whole delayed state
+    ``(s_{t-d}, a_{t-d:t-1})``, solved as an MDP within the box) and candidate policies whose gains are computed exactly (the
     best deterministic policy among them). It stops when ``upper - lower <= tol``, when the upper
     bound falls below ``stop_below`` (enough to show that no such policy reaches a value), or
     after ``max_boxes`` splits; the bounds hold in every case.
