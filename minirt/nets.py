@@ -404,7 +404,7 @@ class PipelinedMLP(_PipelinedNet):
         skip: one of :data:`SKIPS`.
         lstm: replace layer N-1 (the second-last) by an LSTM stage.
         last_action_dim: if > 0, every layer also reads the last actions, undelayed (see
-            :meth:`forward`): ``num_last_actions`` actions of ``last_action_dim // num_last_actions``.
+            ``forward``): ``num_last_actions`` actions of ``last_action_dim // num_last_actions``.
         num_last_actions: K, how many past actions the last-action input holds.
         layers_per_tick: m, layers grouped into one macro layer per tick (delta = 1/m).
 
@@ -454,7 +454,7 @@ class PipelinedCNN(_PipelinedNet):
         hidden: width of the fully connected layer.
         lstm: replace that fully connected layer (layer N-1) by an LSTM stage.
         last_action_dim: if > 0, the fully connected layers also read the last actions,
-            undelayed (see :meth:`forward`).
+            undelayed (see ``forward``).
         num_last_actions: K, how many past actions the last-action input holds.
         layers_per_tick: m, layers grouped into one macro layer per tick (delta = 1/m).
         input_scale: multiplies the observation; ``None`` means 1/255 for uint8 and 1 otherwise.
