@@ -6,6 +6,8 @@ rollout began (``net.unroll``: one batched call per layer, not a loop over time)
 ``burn_in`` ticks of each re-unroll read activations that the old weights computed, so they
 are left out of the loss. The critic is a separate network of the same shape, *undelayed*: it
 sees the current observation, as the paper trains it. Activations reset at episode ends.
+With ``last_actions_input="actor"`` the actor also reads each env's own last K actions (one-hot,
+cleared at episode starts) undelayed; the rollout stores them and the update re-reads them.
 
 Agents (``agent=``):
 

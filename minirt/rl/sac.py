@@ -7,7 +7,9 @@ the observation after it. The actor is unrolled over them from zero activations 
 paper's SAC), computing only the ticks that reach the last output (``net.last_output``); its
 output at t trains the actor, its output at t+1 gives the critic's target action. A
 sub-trajectory never crosses an episode boundary: the activations are reset at the episode's
-first observation, so nothing before it reaches t.
+first observation, so nothing before it reaches t. With ``last_actions_input="actor"`` the
+actor also reads its own last K actions undelayed; the buffer returns them for every step of a
+sub-trajectory (zero before the episode's first step).
 
 The critics are two ordinary (undelayed) Q-networks on the true current observation, as the
 paper trains them, stacked into one module so that both run in the same batched products.
