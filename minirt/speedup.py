@@ -3,9 +3,9 @@
 For an N-layer MLP of width H (ReLU; the paper's figure 1a uses H = 256, batch 1):
 
 (a) ``sequential``: the ordinary forward pass, layer after layer: N calls of the very kernel a
-    pipelined tick makes once (``torch.baddbmm`` on one layer's slice of the same prepared
-    weights, into preallocated buffers), so at N = 1 it *is* the tick, and the speed-up measures
-    pipelining alone, not an implementation difference;
+    pipelined tick makes once (``torch.baddbmm`` on per-layer views of the same prepared weights,
+    made before timing), so at N = 1 it *is* the tick, and the speed-up measures pipelining
+    alone, not an implementation difference;
 (b) ``stacked``: one pipeline tick of all layers as a single ``torch.baddbmm`` over the stacked
     weights ``(N, H, H)``: layer j reads the latched output of layer j-1;
 (c) ``blockdiag``: the paper's method: the latched inputs concatenated into one ``(B, N*H)``
@@ -110,32 +110,44 @@ class PipelineWeights:
 
 # ----------------------------------------------------------------------------- the four methods
 def sequential_action(w: PipelineWeights, x: torch.Tensor, prepared=None) -> torch.Tensor:
-    """(a) The ordinary forward pass on observation ``x`` ``(B, H)``: all N layers in turn.
+    """(a) The ordinary forward pass on observation ``x`` ``(1, B, H)``: all N layers in turn.
 
-    ``prepared`` (from :func:`prepare`): the transposed weights and the output buffers; each layer
-    is one ``torch.baddbmm`` on its slice, the kernel :func:`stacked_tick` calls once for all."""
-    Wt, bias, bufs = prepared if prepared is not None else prepare(w, "sequential", batch=x.shape[0])
+    ``prepared`` (from :func:`prepare`): per-layer views of the transposed weights and biases; each
+    layer is one ``torch.baddbmm`` on its slice, the kernel :func:`stacked_tick` calls once for all.
+    Returns ``(1, B, H)``."""
+    Wt, bias = prepared if prepared is not None else prepare(w, "sequential")
+    if w.P is not None:
+        return _sequential_with_projections(w, x, Wt, bias)
+    last = w.num_layers - 1
+    h = x
+    for j in range(last):
+        h = torch.baddbmm(bias[j], h, Wt[j]).relu_()
+    return torch.baddbmm(bias[last], h, Wt[last])
+
+
+def _sequential_with_projections(w, x, Wt, bias):
+    """:func:`sequential_action` with ``proj-to-action``: the output layer also projects the
+    observation and hidden layers 1..N-2."""
     N = w.num_layers
-    h = x.unsqueeze(0)
-    for j in range(N):
-        torch.baddbmm(bias[j:j + 1], h, Wt[j:j + 1], out=bufs[j:j + 1])
-        h = bufs[j:j + 1]
-        if j < N - 1:
-            h.relu_()
-    out = bufs[N - 1]
-    if w.P is not None:  # the output layer's projections of the observation and hidden layers 1..N-2
-        inputs = torch.cat([x.unsqueeze(0), bufs[:N - 2]]) if N > 2 else x.unsqueeze(0)
-        out += inputs.transpose(0, 1).reshape(x.shape[0], -1) @ w._P_flat
+    h, hidden = x, [x]
+    for j in range(N - 1):
+        h = torch.baddbmm(bias[j], h, Wt[j]).relu_()
+        hidden.append(h)
+    out = torch.baddbmm(bias[N - 1], h, Wt[N - 1])
+    out += torch.cat(hidden[:N - 1], dim=2) @ w._P_flat
     return out
 
 
-def stacked_tick(w: PipelineWeights, latches: torch.Tensor, Wt: torch.Tensor) -> torch.Tensor:
+def stacked_tick(w: PipelineWeights, latches: torch.Tensor, prepared) -> torch.Tensor:
     """(b) One tick: ``latches`` ``(N, B, H)`` (observation, h1..h_{N-1}) -> new outputs ``(N, B, H)``
-    (h1..h_{N-1}, then the action). ``Wt`` is ``W.transpose(1, 2)``, prepared once."""
-    y = torch.baddbmm(w.b.unsqueeze(1), latches, Wt)
+    (h1..h_{N-1}, then the action). ``prepared``: ``W.transpose(1, 2)`` and the biases as
+    ``(N, 1, H)``, made once by :func:`prepare`."""
+    Wt, bias = prepared
+    y = torch.baddbmm(bias, latches, Wt)
     if w.P is not None:
         y[-1] += latches[:-1].transpose(0, 1).reshape(latches.shape[1], -1) @ w._P_flat
-    y[:-1].relu_()
+    if len(y) > 1:
+        y[:-1].relu_()
     return y
 
 
@@ -155,16 +167,15 @@ def block_tick(w: PipelineWeights, row: torch.Tensor, M, bias_row: torch.Tensor,
     return y
 
 
-def prepare(w: PipelineWeights, method: str, batch: int = 1):
+def prepare(w: PipelineWeights, method: str):
     """Precompute the layouts a method needs (not timed)."""
     if method in ("stacked", "sequential"):
         if w.P is not None:
             w._P_flat = w.P.permute(0, 2, 1).reshape(-1, w.hidden).contiguous()  # (N-1)*H x H
-        Wt = w.W.transpose(1, 2).contiguous()
+        Wt, bias = w.W.transpose(1, 2).contiguous(), w.b.unsqueeze(1).contiguous()
         if method == "stacked":
-            return Wt
-        bufs = torch.empty(w.num_layers, batch, w.hidden, dtype=w.W.dtype, device=w.W.device)
-        return Wt, w.b.unsqueeze(1).contiguous(), bufs
+            return Wt, bias
+        return [Wt[j:j + 1] for j in range(w.num_layers)], [bias[j:j + 1] for j in range(w.num_layers)]
     if method in ("blockdiag", "blocksparse"):
         M = w.block_matrix()
         if method == "blockdiag":
@@ -182,14 +193,14 @@ def run_method(w: PipelineWeights, method: str, latches: torch.Tensor, prepared=
 
     ``latches`` ``(N, B, H)`` holds what the layers read: the observation, then h1..h_{N-1}.
     Pipelined methods return the tick's new outputs ``(N, B, H)`` (h1..h_{N-1}, then the action);
-    ``sequential`` returns the action ``(B, H)`` of a full forward pass on ``latches[0]``.
+    ``sequential`` returns the action ``(1, B, H)`` of a full forward pass on ``latches[:1]``.
     """
     if method not in METHODS:
         raise ValueError(f"method must be one of {METHODS}; got {method!r}")
-    N, B, H = latches.shape
-    prepared = prepare(w, method, batch=B) if prepared is None else prepared
+    prepared = prepare(w, method) if prepared is None else prepared
     if method == "sequential":
-        return sequential_action(w, latches[0], prepared)
+        return sequential_action(w, latches[:1], prepared)
+    N, B, H = latches.shape
     if method == "stacked":
         return stacked_tick(w, latches, prepared)
     row = latches.transpose(0, 1).reshape(B, N * H)
@@ -272,9 +283,15 @@ def time_method(w: PipelineWeights, method: str, batch: int, repeats: int = 7, m
     device = w.W.device
     N, H = w.num_layers, w.hidden
     latches = torch.randn(N, batch, H, device=device, dtype=w.W.dtype)
-    prepared = prepare(w, method, batch=batch)
+    prepared = prepare(w, method)
     with torch.no_grad():
-        fn = lambda: run_method(w, method, latches, prepared)  # noqa: E731
+        if method == "sequential":  # its input is the observation alone, made ready like the tick's latches
+            observation = latches[:1].contiguous()
+            fn = lambda: sequential_action(w, observation, prepared)  # noqa: E731
+        elif method == "stacked":  # called directly too: neither side pays run_method's dispatch
+            fn = lambda: stacked_tick(w, latches, prepared)  # noqa: E731
+        else:
+            fn = lambda: run_method(w, method, latches, prepared)  # noqa: E731
         if cuda_graph and device.type == "cuda":
             for _ in range(3):
                 fn()

@@ -20,7 +20,7 @@ def test_pipelined_methods_equal_the_pipelined_net(skip, n):
     for method in ("stacked", "blockdiag", "blocksparse"):
         torch.testing.assert_close(sp.run_method(w, method, latches), expected, rtol=0, atol=1e-5)
     x = torch.randn(B, H)
-    torch.testing.assert_close(sp.run_method(w, "sequential", x.expand(n, B, H)), net.instantaneous(x),
+    torch.testing.assert_close(sp.run_method(w, "sequential", x.expand(n, B, H))[0], net.instantaneous(x),
                                rtol=0, atol=1e-5)
 
 
@@ -52,4 +52,4 @@ def test_at_one_layer_the_sequential_pass_is_the_pipelined_tick(skip):
     same computation (bit for bit), and a speed-up there could only be noise."""
     w = sp.PipelineWeights.random(1, 16, skip=skip)
     latches = torch.randn(1, 4, 16)
-    assert torch.equal(sp.run_method(w, "sequential", latches), sp.run_method(w, "stacked", latches)[-1])
+    assert torch.equal(sp.run_method(w, "sequential", latches), sp.run_method(w, "stacked", latches))
