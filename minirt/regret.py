@@ -319,6 +319,19 @@ memoryless_best = deterministic_memoryless_best
 """The old name of :func:`deterministic_memoryless_best`."""
 
 
+def _cesaro_limit(T: np.ndarray, tol: float) -> np.ndarray:
+    """The Cesaro limit of the chains ``T (..., X, X)``: ``(0.2 I + 0.8 T)^(2^k)`` until it settles
+    (the aperiodic transform keeps the limit and makes the powers converge)."""
+    M = 0.2 * np.eye(T.shape[-1]) + 0.8 * T
+    for _ in range(64):
+        M2 = M @ M
+        M2 /= M2.sum(axis=-1, keepdims=True)  # keep rows stochastic against rounding
+        if np.abs(M2 - M).max() < tol:
+            return M2
+        M = M2
+    raise RuntimeError("the policy chains did not reach their limit")
+
+
 def _memoryless_values(mdp, d, policies, horizon, prehistory_action):
     """Average reward (or G(t)) of memoryless policies on s_{t-d}, for a batch ``policies[p, s]``.
 
@@ -338,15 +351,7 @@ def _memoryless_values(mdp, d, policies, horizon, prehistory_action):
         T[np.arange(n)[:, None], xs[None], s2 * A ** d + rest[None] * A + acts] = mdp.P[lagged, oldest, s2][None]
     mu = np.broadcast_to(delayed.start, (n, X))
     if horizon is None:
-        M = 0.2 * np.eye(X) + 0.8 * T
-        for _ in range(64):
-            M2 = M @ M
-            M2 /= M2.sum(axis=2, keepdims=True)  # keep rows stochastic against rounding
-            if np.abs(M2 - M).max() < 1e-12:
-                break
-            M = M2
-        else:
-            raise RuntimeError("the policy chains did not reach their limit")
+        M2 = _cesaro_limit(T, 1e-12)
         return np.einsum("px,pxy,py->p", mu, M2, reward_x, optimize=True)
     vals = np.zeros((n, horizon + 1))
     for t in range(horizon):
@@ -402,14 +407,7 @@ class _MemorylessChain:
     def gain(self, policy: np.ndarray) -> float:
         """Exact average reward of ``policy (S, A)`` from the start distribution (Cesaro limit)."""
         pi = policy[self.lagged]                                        # (X, A)
-        T = np.einsum("xa,xay->xy", pi, self.moves)
-        M = 0.2 * np.eye(len(T)) + 0.8 * T
-        for _ in range(64):
-            M2 = M @ M
-            M2 /= M2.sum(axis=1, keepdims=True)  # keep rows stochastic against rounding
-            if np.abs(M2 - M).max() < 1e-13:
-                break
-            M = M2
+        M2 = _cesaro_limit(np.einsum("xa,xay->xy", pi, self.moves), 1e-13)
         return float(self.delayed.start @ M2 @ (pi * self.delayed.R).sum(axis=1))
 
     def upper(self, lo: np.ndarray, hi: np.ndarray, h: np.ndarray, iterations: int = 300, tau: float = 0.2):
