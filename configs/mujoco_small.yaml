@@ -1,7 +1,8 @@
 # MuJoCo Hopper at small scale: 15k agent steps per run (the paper trains 1M), learning from
 # step 5000 (the paper: 10k, which would leave most of such a short run without learning).
 # About 2 to 5 min per run on one core. Run: python -m minirt sweep configs/mujoco_small.yaml
-# Evaluation every 5k steps: 8 episodes with the mean action, in the delayed setting.
+# Evaluation every 5k steps: 8 episodes with the mean action, in the delayed setting, and the same 8
+# episodes with actions sampled from the policy (eval_sampled), on evaluation seeds no other run shares.
 # "& aug" appends the last 2 actions to the observation (as the paper's SAC code does); the exact
 # augmentation, undelayed, is compared with it in configs/mujoco_aug_small.yaml.
 name: mujoco_small
@@ -12,6 +13,7 @@ base:
   checkpoint_every: 5000
   eval_every: 5000
   eval_episodes: 8
+  eval_sampled: true
 grid:
   env_id: [Hopper-v4]
   variant:

@@ -14,7 +14,7 @@ RESULTS_DIR = Path(__file__).resolve().parents[1] / "results"
 """``results/`` of the repository checkout this package lives in."""
 
 _FLOATS = ("final_return_mean", "final_return_se", "eval_return_mean", "eval_return_se", "eval_length_mean",
-           "wall_time_s",
+           "sampled_eval_return_mean", "sampled_eval_return_se", "wall_time_s",
            "return_mean", "return_se")
 _INTS = ("n_seeds", "steps", "env_steps")
 
@@ -188,9 +188,11 @@ def seed_table(rows: list[dict], digits: int = 1) -> str:
 
 
 def read_eval(run_dir) -> list[dict]:
-    """The evaluations of one run (``<run_dir>/eval.csv``), numbers as numbers."""
+    """The evaluations of one run (``<run_dir>/eval.csv``), numbers as numbers; ``policy`` is one of
+    :data:`minirt.rl.common.EVAL_POLICIES`."""
     rows = _read(Path(run_dir) / "eval.csv")
     for row in rows:
+        row["policy"] = row.get("policy") or "deterministic"  # eval.csv before the column: deterministic only
         row["agent_steps"], row["episodes"], row["unfinished"] = (int(row["agent_steps"]), int(row["episodes"]),
                                                                    int(row["unfinished"]))
         row["length_mean"] = float(row["length_mean"])

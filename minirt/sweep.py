@@ -27,7 +27,8 @@ Each finished run's record (``provenance.json``, ``metrics.csv``, ``episodes.csv
 that is committed with the results: a sweep too long for one machine session is finished
 over several, and the summaries can always be recomputed from it. Then :func:`aggregate`
 writes ``results/<name>.csv`` (atomically): per env, variant and delta, the mean and standard
-error over seeds of the final-10% return and of the last evaluation, with the command,
+error over seeds of the final-10% return and of the last evaluation (of the deterministic policy,
+and of the sampled one where the runs have it), with the command,
 steps, seeds, minirt commit and wall time on every row, and ``results/<name>_curves.csv``
 with the learning curves. It refuses to write a summary with fewer seeds than the stored one.
 """
@@ -54,8 +55,8 @@ from .rl import ppo, sac
 
 ALGOS = {"ppo": (ppo.PPOConfig, ppo.train, ppo.check_config), "sac": (sac.SACConfig, sac.train, sac.check_config)}
 RESULT_FIELDS = ["env_id", "variant", "delta", "n_seeds", "seeds", "steps", "env_steps", "final_return_mean",
-                 "final_return_se", "final_returns", "eval_return_mean", "eval_return_se", "eval_episodes", "eval_length_mean", "wall_time_s",
-                 "minirt_commit", "command"]
+                 "final_return_se", "final_returns", "eval_return_mean", "eval_return_se", "eval_episodes", "eval_length_mean",
+                 "sampled_eval_return_mean", "sampled_eval_return_se", "wall_time_s", "minirt_commit", "command"]
 CURVE_FIELDS = ["env_id", "variant", "delta", "env_steps", "n_seeds", "return_mean", "return_se", "seeds",
                 "steps", "minirt_commit", "command"]
 CURVE_BINS = 20
@@ -309,9 +310,11 @@ def final_return(run_dir: Path, fraction: float = 0.1) -> float:
     return float(np.mean(tail)) if tail else rows[-1][1]
 
 
-def final_eval(run_dir: Path) -> tuple[float, int, float]:
-    """The last evaluation of a run (mean return, episodes, mean episode length), or (nan, 0, nan)."""
+def final_eval(run_dir: Path, policy: str = "deterministic") -> tuple[float, int, float]:
+    """The last evaluation of a run with ``policy`` (mean return, episodes, mean episode length), or
+    (nan, 0, nan) if it has none."""
     rows = read_eval(run_dir) if (run_dir / "eval.csv").exists() else []
+    rows = [r for r in rows if r["policy"] == policy]
     if not rows:
         return float("nan"), 0, float("nan")
     return rows[-1]["return_mean"], rows[-1]["episodes"], rows[-1]["length_mean"]
@@ -368,7 +371,8 @@ def aggregate(path, runs_dir="runs", results_dir="results") -> Path:
     (:func:`archive_run`); the summaries are computed from the archive. The first file has
     one row per env, variant and delta: the mean and standard error over seeds of the
     final-10% training return (and, in ``final_returns``, each seed's, in the order of
-    ``seeds``) and of the last evaluation (greedy / mean actions). The second
+    ``seeds``) and of the last evaluation (greedy / mean actions; ``sampled_eval_*``: the sampled
+    policy's, nan where the runs have none). The second
     has the learning curves: per run, the mean return of the episodes ending in each
     twentieth of the run's env steps, then the mean and standard error over seeds.
 
@@ -403,6 +407,7 @@ def aggregate(path, runs_dir="runs", results_dir="results") -> Path:
         final_mean, final_se, n = _mean_se(finals)
         evals = [final_eval(d) for _, d, _ in items]
         eval_mean, eval_se, _ = _mean_se([e for e, _, _ in evals])
+        sampled_mean, sampled_se, _ = _mean_se([final_eval(d, "sampled")[0] for _, d, _ in items])
         env_steps = max(int(p.get("env_steps") or 0) for _, _, p in items)
         rows.append(dict(env_id=env_id, variant=variant, delta=delta, n_seeds=len(items),
                          seeds=" ".join(str(r.seed) for r, _, _ in items), steps=items[0][2].get("steps"),
@@ -411,6 +416,7 @@ def aggregate(path, runs_dir="runs", results_dir="results") -> Path:
                          eval_return_mean=eval_mean, eval_return_se=eval_se,
                          eval_episodes=" ".join(str(k) for _, k, _ in evals),
                          eval_length_mean=_mean_se([length for _, _, length in evals])[0],
+                         sampled_eval_return_mean=sampled_mean, sampled_eval_return_se=sampled_se,
                          wall_time_s=round(sum(p.get("wall_time_s", 0.0) for _, _, p in items), 1),
                          minirt_commit=" ".join(sorted({_short(c) for _, _, p in items for c in run_commits(p)})),
                          command=command))

@@ -81,7 +81,7 @@ def read_csv(path):
 
 def test_resume_matches_an_uninterrupted_run(tmp_path):
     config = cfg(skip="proj-to-action-res", last_actions=1, total_steps=4 * 32, checkpoint_every=2,
-                 eval_every=32, eval_episodes=2)
+                 eval_every=32, eval_episodes=2, eval_sampled=True)
     ppo.train(config, out=tmp_path / "full", progress=False)
     ppo.train(config, out=tmp_path / "cut", progress=False, stop_after=3)  # stops after iteration 3
     assert len(read_csv(tmp_path / "cut" / "metrics.csv")) == 3          # checkpoint is from iteration 2
@@ -106,6 +106,47 @@ def test_evaluation_is_greedy_and_leaves_training_untouched(tmp_path):
     rows = read_csv(tmp_path / "a" / "eval.csv")
     assert rows == read_csv(tmp_path / "b" / "eval.csv")
     assert [int(r["agent_steps"]) for r in rows] == [64, 96] and all(r["episodes"] == "3" for r in rows)
+
+
+def test_sampled_evaluation_replays_the_episodes_with_drawn_actions(tmp_path, monkeypatch):
+    """eval_sampled: each evaluation also plays the stochastic policy, on the same env seeds, with actions
+    drawn from a generator of its own; the deterministic rows and the training are unchanged by it."""
+    from minirt.rl import common
+
+    calls = []
+    real = common.evaluate
+
+    def recording(envs, policy, state, seed, max_steps=27_000):
+        actions = []
+
+        def watched(obs, policy_state, reset):
+            action, policy_state = policy(obs, policy_state, reset)
+            actions.append(action.copy())
+            return action, policy_state
+
+        row = real(envs, watched, state, seed, max_steps)
+        calls.append((seed, actions))
+        return row
+
+    monkeypatch.setattr(common, "evaluate", recording)
+    config = cfg(skip="proj-to-action-res", total_steps=3 * 32, eval_every=64, eval_episodes=3, eval_sampled=True)
+    with_sampled = ppo.train(config, out=tmp_path / "a", progress=False)
+    ppo.train(config, out=tmp_path / "b", progress=False)
+    plain = ppo.train(cfg(skip="proj-to-action-res", total_steps=3 * 32, eval_every=64, eval_episodes=3),
+                      out=tmp_path / "c", progress=False)
+    assert strip_timing(with_sampled) == strip_timing(plain)
+    rows = read_csv(tmp_path / "a" / "eval.csv")
+    assert rows == read_csv(tmp_path / "b" / "eval.csv")                 # the draws are seeded
+    assert [(r["agent_steps"], r["policy"]) for r in rows] == [("64", "deterministic"), ("64", "sampled"),
+                                                               ("96", "deterministic"), ("96", "sampled")]
+    assert [r for r in rows if r["policy"] == "deterministic"] == read_csv(tmp_path / "c" / "eval.csv")
+    (d0, greedy), (s0, drawn) = calls[0], calls[1]
+    assert d0 == s0                                                       # the same episodes, paired
+    n = min(len(greedy), len(drawn))
+    assert any((g != a).any() for g, a in zip(greedy[:n], drawn[:n]))   # ... played with other actions
+    with pytest.raises(ValueError, match="sampled"):
+        common.record_evaluation(cfg(eval_sampled=True, eval_episodes=1), common.RunFiles(None, cfg(), "ppo", []),
+                                 [], 0, None, None, None)
 
 
 def test_resume_with_stacked_frames(tmp_path):

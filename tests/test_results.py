@@ -81,7 +81,13 @@ def test_read_eval_and_missing_results(tmp_path):
     (tmp_path / "eval.csv").write_text("agent_steps,episodes,return_mean,return_se,length_mean,unfinished\n"
                                        "100,4,1.5,0.5,10.0,1\n")
     (ev,) = results.read_eval(tmp_path)
-    assert ev == dict(agent_steps=100, episodes=4, return_mean=1.5, return_se=0.5, length_mean=10.0, unfinished=1)
+    # an eval.csv from before the policy column: its rows are the deterministic policy's
+    assert ev == dict(agent_steps=100, episodes=4, return_mean=1.5, return_se=0.5, length_mean=10.0, unfinished=1,
+                      policy="deterministic")
+    (tmp_path / "eval.csv").write_text("agent_steps,policy,episodes,return_mean,return_se,length_mean,unfinished\n"
+                                       "100,deterministic,4,1.5,0.5,10.0,1\n100,sampled,4,0.5,0.5,12.0,0\n")
+    assert [r["policy"] for r in results.read_eval(tmp_path)] == ["deterministic", "sampled"]
+    assert sweep.final_eval(tmp_path) == (1.5, 4, 10.0) and sweep.final_eval(tmp_path, "sampled") == (0.5, 4, 12.0)
     with pytest.raises(ValueError, match="no stored results"):
         results.load_results("nothing_here", results_dir=tmp_path)
 

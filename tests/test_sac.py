@@ -82,11 +82,12 @@ def read_csv(path):
 @pytest.mark.parametrize("precision", ["fp32", "bf16"])
 def test_resume_matches_an_uninterrupted_run(tmp_path, precision):
     config = cfg(skip="proj-from-obs", last_actions=2, total_steps=160, checkpoint_every=80, eval_every=50,
-                 eval_episodes=2, precision=precision)
+                 eval_episodes=2, precision=precision, eval_sampled=True)
     sac.train(config, out=tmp_path / "full", progress=False)
     sac.train(config, out=tmp_path / "cut", progress=False, stop_after=110)  # checkpoint at 80
     sac.train(config, out=tmp_path / "cut", progress=False, resume=True)
-    assert [r["agent_steps"] for r in read_csv(tmp_path / "full" / "eval.csv")] == ["50", "100", "150", "160"]
+    assert [r["agent_steps"] for r in read_csv(tmp_path / "full" / "eval.csv")] == ["50", "50", "100", "100", "150",
+                                                                                  "150", "160", "160"]
     for name in ("metrics.csv", "episodes.csv", "eval.csv"):
         assert read_csv(tmp_path / "cut" / name) == read_csv(tmp_path / "full" / name)
 
@@ -98,6 +99,14 @@ def test_evaluation_uses_the_mean_action_and_leaves_training_untouched(tmp_path)
     without = sac.train(cfg(skip="proj-from-obs", eval_episodes=0), progress=False)
     assert strip_timing(with_eval) == strip_timing(without)
     assert read_csv(tmp_path / "a" / "eval.csv") == read_csv(tmp_path / "b" / "eval.csv")
+    sampled = sac.train(cfg(skip="proj-from-obs", eval_every=60, eval_episodes=2, eval_sampled=True),
+                        out=tmp_path / "s", progress=False)
+    assert strip_timing(sampled) == strip_timing(without)
+    rows = read_csv(tmp_path / "s" / "eval.csv")
+    assert [r for r in rows if r["policy"] == "deterministic"] == read_csv(tmp_path / "a" / "eval.csv")
+    drawn = [r for r in rows if r["policy"] == "sampled"]
+    assert len(drawn) == len(rows) // 2 and all(d["return_mean"] != r["return_mean"] for d, r in zip(
+        drawn, read_csv(tmp_path / "a" / "eval.csv")))  # the mean action and a drawn one play differently
     out = torch.zeros(1, 6)
     out[0, :3] = torch.tensor([0.3, -2.0, 0.0])
     action, _ = sac.squash(out, torch.ones(3), torch.zeros(3), deterministic=True)

@@ -30,8 +30,11 @@ PRECISIONS = ("fp32", "bf16")
 #: with K = 1).
 LAST_ACTION_INPUTS = ("observation", "actor")
 EPISODE_FIELDS = ["env_steps", "return", "length"]
-#: The columns of ``eval.csv``: one row per evaluation.
-EVAL_FIELDS = ["agent_steps", "episodes", "return_mean", "return_se", "length_mean", "unfinished"]
+#: The policies an evaluation plays: the deterministic one (PPO's most likely action, SAC's mean action),
+#: and, with ``eval_sampled``, the stochastic policy the agent trains (actions drawn from its distribution).
+EVAL_POLICIES = ("deterministic", "sampled")
+#: The columns of ``eval.csv``: one row per evaluation and policy.
+EVAL_FIELDS = ["agent_steps", "policy", "episodes", "return_mean", "return_se", "length_mean", "unfinished"]
 MAX_SEED = 2**16  # run seeds 0 .. MAX_SEED - 1: every env seed below stays under gymnasium's 2**32
 EVAL_SEED_OFFSET = 2**31  # evaluation envs never share a seed with the training envs (all below 2**31)
 EVAL_SEEDS_PER_RUN = 2**14  # evaluation episodes one run may play; run seed s owns a block of this many
@@ -55,6 +58,9 @@ class RunConfig:
     lstm: bool = field(default=False, metadata={"help": "LSTM stage in place of the second-last layer"})
     eval_every: int = field(default=0, metadata={"help": "agent steps between evaluations (0: only at the end)"})
     eval_episodes: int = field(default=8, metadata={"help": "episodes per evaluation, mean/greedy actions (0: none)"})
+    eval_sampled: bool = field(default=False, metadata={
+        "help": "also evaluate the stochastic policy: the same episodes (same env seeds) with actions drawn "
+                "from the actor's distribution, by a generator seeded with the evaluation's seed"})
     precision: str = field(default="fp32", metadata={"help": f"{PRECISIONS}: bf16 runs the networks' matrix products "
                                                               "and convolutions in bfloat16 (torch.autocast), faster "
                                                               "on CPUs with AMX (scripts/bench_training.py); losses, "
@@ -155,12 +161,13 @@ def due_for_eval(cfg: RunConfig, before: int, after: int, total: int) -> bool:
 
 @torch.no_grad()
 def evaluate(envs, policy, state, seed: int, max_steps: int = 27_000) -> dict:
-    """Play one episode in each env of ``envs`` with a deterministic ``policy``, in the delayed setting.
+    """Play one episode in each env of ``envs`` with ``policy``, in the delayed setting.
 
     Args:
         envs: a gymnasium vector env (``minirt.make_vec_env``, same wrappers as training).
         policy: ``policy(obs (B, ...) tensor, state, reset (B,) bool tensor) -> (actions array, state)``,
-            e.g. the pipelined actor stepped one tick with its greedy / mean action.
+            e.g. the pipelined actor stepped one tick with its greedy / mean action (or a sampled one,
+            drawn from a generator of the policy's own, never from a training stream).
         state: the policy's initial state for ``B`` envs, or a function of the first observation.
         seed: the envs are reset with ``seed, seed + 1, ...``; they draw from no training stream.
         max_steps: agent steps after which an episode still running is cut off (counted in
@@ -192,18 +199,31 @@ def evaluate(envs, policy, state, seed: int, max_steps: int = 27_000) -> dict:
 
 
 def record_evaluation(cfg: RunConfig, files: "RunFiles", evals: list, agent_steps: int, make_envs, policy,
-                      state) -> dict:
+                      state, sampled=None) -> dict:
     """Run the next evaluation of a run and keep it: ``make_envs(num_envs, seed)`` builds the
-    evaluation envs; the row (with ``agent_steps``) is appended to ``evals`` and to ``eval.csv``.
+    evaluation envs; each row (with ``agent_steps`` and ``policy``) is appended to ``evals`` and to
+    ``eval.csv``. Returns the deterministic policy's row.
 
     Evaluation ``k`` of a run of seed s resets its envs with seeds from ``EVAL_SEED_OFFSET +
     s * EVAL_SEEDS_PER_RUN + k * eval_episodes`` on: no two evaluations, of one run or of two runs
-    of different seeds, share an episode seed, and none shares a training seed.
+    of different seeds, share an episode seed, and none shares a training seed. With
+    ``cfg.eval_sampled``, ``sampled(generator)`` gives the stochastic policy, which plays the same
+    episodes (a paired comparison) drawing its actions from ``generator``, seeded with that seed.
     """
-    seed = EVAL_SEED_OFFSET + cfg.seed * EVAL_SEEDS_PER_RUN + len(evals) * cfg.eval_episodes
-    row = {"agent_steps": agent_steps, **evaluate(make_envs(cfg.eval_episodes, seed), policy, state, seed)}
+    if cfg.eval_sampled and sampled is None:
+        raise ValueError("eval_sampled=True needs the agent's sampled policy (sampled=)")
+    done = sum(r.get("policy", "deterministic") == "deterministic" for r in evals)
+    seed = EVAL_SEED_OFFSET + cfg.seed * EVAL_SEEDS_PER_RUN + done * cfg.eval_episodes
+    row = {"agent_steps": agent_steps, "policy": "deterministic",
+           **evaluate(make_envs(cfg.eval_episodes, seed), policy, state, seed)}
     evals.append(row)
     files.log_eval(row)
+    if cfg.eval_sampled:
+        generator = torch.Generator().manual_seed(seed)
+        extra = {"agent_steps": agent_steps, "policy": "sampled",
+                 **evaluate(make_envs(cfg.eval_episodes, seed), sampled(generator), state, seed)}
+        evals.append(extra)
+        files.log_eval(extra)
     return row
 
 
@@ -309,7 +329,8 @@ class RunFiles:
         if self.out is not None:
             append_csv(self.out / "eval.csv", EVAL_FIELDS, [row])
         if self.writer is not None:
-            self.writer.add_scalar("eval/return_mean", row["return_mean"], int(row["agent_steps"]))
+            tag = "eval/return_mean" + ("" if row.get("policy", "deterministic") == "deterministic" else "_sampled")
+            self.writer.add_scalar(tag, row["return_mean"], int(row["agent_steps"]))
             self.writer.flush()
 
     def finish(self, wall_time_s: float, steps: int, env_steps: int) -> None:

@@ -214,20 +214,28 @@ def train(cfg: PPOConfig, out: str | os.PathLike | None = None, resume: bool = F
         with autocast(cfg):
             return critic.instantaneous(obs).float().squeeze(-1)
 
-    def greedy(obs, policy_state, reset):
-        """The evaluation policy: the most likely action, the actor stepped one tick."""
-        actor_state, history = policy_state
-        history = history * (~reset).to(history.dtype)[:, None]
-        logits, actor_state = act_logits(obs[None], actor_state, reset[None], history[None])
-        action = logits[0].argmax(-1)
-        return action.numpy(), (actor_state, after_step(history, action, np.zeros(len(action), bool)))
+    def evaluation_policy(generator=None):
+        """The evaluation policy, the actor stepped one tick: the most likely action, or with a
+        ``generator`` an action drawn from the actor's distribution (the policy it trains)."""
+        def policy(obs, policy_state, reset):
+            actor_state, history = policy_state
+            history = history * (~reset).to(history.dtype)[:, None]
+            logits, actor_state = act_logits(obs[None], actor_state, reset[None], history[None])
+            if generator is None:
+                action = logits[0].argmax(-1)
+            else:
+                action = torch.multinomial(torch.softmax(logits[0], -1), 1, generator=generator).squeeze(1)
+            return action.numpy(), (actor_state, after_step(history, action, np.zeros(len(action), bool)))
+
+        return policy
 
     def run_evaluation():
         with autocast(cfg):  # one autocast region: the weights are cast once, not at every step
             return record_evaluation(cfg, files, state["evals"], state["agent_steps"],
-                                     lambda n, seed: make_envs(cfg, num_layers, n, seed), greedy,
+                                     lambda n, seed: make_envs(cfg, num_layers, n, seed), evaluation_policy(),
                                      lambda obs: (actor.initial_state(obs.shape[0], obs=obs),
-                                                  torch.zeros(obs.shape[0], actor.last_action_dim)))
+                                                  torch.zeros(obs.shape[0], actor.last_action_dim)),
+                                     sampled=evaluation_policy)
 
     bar = None
     if progress:

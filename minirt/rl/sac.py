@@ -294,25 +294,30 @@ def train(cfg: SACConfig, out: str | os.PathLike | None = None, resume: bool = F
                    buffer=buffer, env=get_env_state(env),
                    run={**run, "wall_time_s": run["wall_time_s"] + time.perf_counter() - t_start})
 
-    def mean_action(obs, policy_state, reset):
-        """The evaluation policy: the mean action, the actor stepped one tick (or undelayed)."""
-        act_state, recent = policy_state  # recent: the last k actions, (B, k * A)
-        obs = obs.to(torch.float32)
-        if cfg.agent == "instantaneous":
-            out = actor.instantaneous(obs)
-        else:
-            recent = recent * (~reset).to(recent.dtype)[:, None]
-            out, act_state = actor(obs, act_state, reset=reset, last_action=recent if k else None)
-        action = squash(out, scale, bias, deterministic=True)[0]
-        return action.numpy(), (act_state, push_action(recent, action) if k else recent)
+    def evaluation_policy(generator=None):
+        """The evaluation policy, the actor stepped one tick (or undelayed): the mean action, or with a
+        ``generator`` an action drawn from the actor's tanh-Gaussian (the policy it trains)."""
+        def policy(obs, policy_state, reset):
+            act_state, recent = policy_state  # recent: the last k actions, (B, k * A)
+            obs = obs.to(torch.float32)
+            if cfg.agent == "instantaneous":
+                out = actor.instantaneous(obs)
+            else:
+                recent = recent * (~reset).to(recent.dtype)[:, None]
+                out, act_state = actor(obs, act_state, reset=reset, last_action=recent if k else None)
+            action = squash(out, scale, bias, generator=generator, deterministic=generator is None)[0]
+            return action.numpy(), (act_state, push_action(recent, action) if k else recent)
+
+        return policy
 
     def run_evaluation():
         def make_envs(n, seed):
             return make_vec_env(cfg.env_id, n, delta=repeats, num_last_actions=env_last_actions(cfg),
                                 num_frames=cfg.frames, seed=seed)
 
-        return record_evaluation(cfg, files, run["evals"], run["step"], make_envs, mean_action,
-                                 (actor.initial_state(cfg.eval_episodes), torch.zeros(cfg.eval_episodes, k * act_dim)))
+        return record_evaluation(cfg, files, run["evals"], run["step"], make_envs, evaluation_policy(),
+                                 (actor.initial_state(cfg.eval_episodes), torch.zeros(cfg.eval_episodes, k * act_dim)),
+                                 sampled=evaluation_policy)
 
     bar = None
     if progress:
