@@ -10,6 +10,8 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import sys
+import time
+from pathlib import Path
 
 from .rl import ppo, sac
 
@@ -52,8 +54,10 @@ def main(argv=None) -> int:
     train = sub.add_parser("train", help="train one agent", description="Train one agent; metrics go to --out. "
                            "The flags below are those of the chosen --algo (see --algo sac --help for SAC's).")
     train.add_argument("--algo", choices=sorted(CONFIGS), default="ppo", help="ppo (discrete actions) or sac (continuous)")
-    train.add_argument("--out", default=None, help="folder for metrics.csv, episodes.csv, provenance.json, checkpoint.pt")
+    train.add_argument("--out", default=None, help="folder for metrics.csv, episodes.csv, provenance.json, "
+                       "checkpoint.pt (default: a new folder runs/<algo>-<env>-s<seed>-<time>)")
     train.add_argument("--resume", action="store_true", help="continue the run in --out from its checkpoint")
+    train.add_argument("--overwrite", action="store_true", help="replace the run that --out holds")
     train.add_argument("--no-progress", dest="progress", action="store_false", help="no progress bar")
     train.add_argument("--tensorboard", action="store_true", help="also log to OUT/tensorboard (needs tensorboard)")
     _add_config_flags(train, module.PPOConfig if module is ppo else module.SACConfig)
@@ -105,7 +109,7 @@ def main(argv=None) -> int:
 
         try:
             return main_sweep(args)
-        except ValueError as err:
+        except (ValueError, OSError) as err:
             parser.exit(2, f"error: {err}\n")
     config_cls = module.PPOConfig if module is ppo else module.SACConfig
     names = {f.name for f in dataclasses.fields(config_cls)}
@@ -114,12 +118,46 @@ def main(argv=None) -> int:
         if key in values:
             values[key] = tuple(values[key])
     cfg = config_cls(**values)
+    if args.resume and args.overwrite:
+        parser.exit(2, "error: --resume and --overwrite exclude each other\n")
+    if args.resume and args.out is None:
+        parser.exit(2, "error: --resume needs --out, the folder of the run to continue\n")
+    out = Path(args.out) if args.out else default_out(algo, cfg)
     try:
         module.check_config(cfg)
-        module.train(cfg, out=args.out, resume=args.resume, progress=args.progress, tensorboard=args.tensorboard)
+        rows = module.train(cfg, out=out, resume=args.resume, progress=args.progress, tensorboard=args.tensorboard,
+                            overwrite=args.overwrite)
     except ValueError as err:
         parser.exit(2, f"error: {err}\n")
+    print(finished_line(out, rows))
     return 0
+
+
+def default_out(algo: str, cfg) -> Path:
+    """A new folder under ``runs/`` for a run started without ``--out``."""
+    stamp = time.strftime("%Y%m%d-%H%M%S")
+    base = Path("runs") / f"{algo}-{cfg.env_id.replace('/', '-').lower()}-s{cfg.seed}-{stamp}"
+    out, n = base, 1
+    while out.exists():
+        n += 1
+        out = base.with_name(f"{base.name}-{n}")
+    return out
+
+
+def finished_line(out: Path, rows) -> str:
+    """The one line a finished run prints: where its files are, its steps and its recent return."""
+    last = rows[-1] if rows else {}
+    recent = last.get("recent_return", float("nan"))
+    ret = f"return of the last 10 episodes {recent:.4g}" if recent == recent else "no episode finished"
+    line = f"run in {out}: {last.get('agent_steps', 0):,} agent steps, {ret}"
+    evals = out / "eval.csv"
+    if evals.exists():
+        from .results import read_eval
+
+        det = [r for r in read_eval(out) if r["policy"] == "deterministic"]
+        if det:
+            line += f"; last evaluation {det[-1]['return_mean']:.4g} over {det[-1]['episodes']} episodes"
+    return line
 
 
 if __name__ == "__main__":

@@ -29,14 +29,13 @@ the action ``a_{tau-1-p}`` (of tick >= 1), of lag ``H - tau + 1 + p`` from the o
 from __future__ import annotations
 
 import copy
-import math
 from dataclasses import dataclass, field
 from fractions import Fraction
 
 import torch
 from torch import nn
 
-from .dag import DelayConstraintError, PipelineDAG
+from .dag import DelayConstraintError, PipelineDAG, allowed_layers, as_fraction
 
 __all__ = ["observation_lags", "measure_paths", "audit", "AuditReport", "INPUTS"]
 
@@ -210,34 +209,69 @@ class AuditReport:
         lines = []
         for name, paths in (("s", self.paths), ("a", self.action_paths)):
             for k, depths in paths.items():
-                limit = math.floor(Fraction(k) / self.delta)
+                limit = allowed_layers(k, self.delta)
                 flag = "" if max(depths) <= limit else "   <-- breaks L <= floor(k/δ)"
-                lines.append(f"{name}_(t-{k}): through {', '.join(map(str, depths))} layers (allowed <= {limit}){flag}")
+                unit = "layer" if tuple(depths) == (1,) else "layers"
+                lines.append(f"{name}_(t-{k}): through {', '.join(map(str, depths))} {unit} (allowed <= {limit}){flag}")
         if self.mismatch:
             lines.append(self.mismatch)
         lines.append("audit passed" if self.ok else "audit FAILED")
         return "\n".join(lines)
 
 
+def _in_env_steps(paths: dict, ticks: int) -> dict:
+    """Lags measured in ticks, as env steps (``ticks`` env steps per tick)."""
+    return {k * ticks: depths for k, depths in paths.items()}
+
+
 def audit(net: nn.Module, horizon: int | None = None, dag: PipelineDAG | None = None,
-          raise_on_failure: bool = True) -> AuditReport:
+          raise_on_failure: bool = True, delta=None) -> AuditReport:
     """Audit ``net`` against the delay constraint and against its DAG.
 
     Measures the paths (:func:`measure_paths`) from the observations and from the agent's last
-    actions, checks ``L(s_{t-k}, a_t) <= floor(k/δ)`` and ``L(a_{t-k}, a_t) <= floor(k/δ)`` with
-    δ = 1/``net.layers_per_tick`` (one tick per env step), and compares lags and depths with
-    ``dag`` (default: ``PipelineDAG.from_net(net)``; pass ``dag=False`` to skip). Raises
-    :class:`minirt.DelayConstraintError` on any violation or difference unless
-    ``raise_on_failure=False``.
+    actions, checks ``L(s_{t-k}, a_t) <= floor(k/δ)`` and ``L(a_{t-k}, a_t) <= floor(k/δ)``, and
+    compares lags and depths with ``dag`` (default: ``PipelineDAG.from_net(net, delta=delta)``;
+    pass ``dag=False`` to skip). Raises :class:`minirt.DelayConstraintError` on any violation or
+    difference unless ``raise_on_failure=False``.
+
+    ``delta``: the neural execution time the net runs at, default that of ``dag`` if given, else
+    1/``net.layers_per_tick``. An integer δ runs one tick per δ env steps (the env repeats each
+    action), so a lag of k ticks is k δ env steps; δ = 1/m needs ``layers_per_tick = m``. Lags
+    in the report are in env steps.
+
+    ``net`` must follow the minirt interface (see :func:`measure_paths`): a plain module such as
+    ``nn.Linear`` has no pipeline state to audit and is refused with a ``ValueError``.
     """
+    missing = [name for name in ("initial_state",) if not callable(getattr(net, name, None))]
+    if not (getattr(net, "obs_shape", None) or getattr(net, "obs_dim", None)):
+        missing.append("obs_dim or obs_shape")
+    if missing:
+        raise ValueError(f"audit needs a pipelined module with the minirt interface (initial_state(batch), "
+                         f"net(obs, state) -> (out, state), obs_dim or obs_shape); {type(net).__name__} lacks "
+                         f"{', '.join(missing)}. Build it with minirt.PipelinedMLP / PipelinedCNN, or add these")
     m = getattr(net, "layers_per_tick", 1)
-    delta = Fraction(1, m)
+    if delta is None:
+        delta = dag.delta if isinstance(dag, PipelineDAG) else Fraction(1, m)
+    delta = as_fraction(delta)
+    if isinstance(dag, PipelineDAG) and dag.delta != delta:
+        raise ValueError(f"delta={delta} differs from the delta of dag ({dag.delta})")
+    if delta.denominator == 1 and m == 1:
+        ticks = int(delta)  # env steps per tick
+    elif delta.numerator == 1 and delta.denominator == m:
+        ticks = 1
+    elif delta.numerator != 1 and delta.denominator != 1:
+        raise ValueError(f"delta must be an integer or 1/m to audit a module; got {delta}")
+    else:
+        need = 1 if delta.denominator == 1 else delta.denominator
+        runs = f"delta=1/{m}" if m > 1 else "an integer delta"
+        raise ValueError(f"delta={delta} needs a net with layers_per_tick={need}; this one has "
+                         f"layers_per_tick={m} (it runs at {runs})")
     h = 2 * getattr(net, "num_layers", 4) + 2 if horizon is None else horizon
-    paths = measure_paths(net, h)
-    action_paths = measure_paths(net, h, inputs="action")
+    paths = _in_env_steps(measure_paths(net, h), ticks)
+    action_paths = _in_env_steps(measure_paths(net, h, inputs="action"), ticks)
 
     def over(found):
-        return [(k, d) for k, depths in found.items() for d in depths if d > math.floor(Fraction(k) / delta)]
+        return [(k, d) for k, depths in found.items() for d in depths if d > allowed_layers(k, delta)]
 
     dag_paths, dag_action_paths, mismatch = None, None, ""
     if dag is not False:
@@ -245,8 +279,8 @@ def audit(net: nn.Module, horizon: int | None = None, dag: PipelineDAG | None = 
             if not hasattr(net, "architecture"):
                 raise ValueError("net declares no `architecture`; pass dag=PipelineDAG(...) to compare "
                                  "with, or dag=False to check the constraint only")
-            dag = PipelineDAG.from_net(net, horizon=h + 1)
-        dag_paths, dag_action_paths = dag.path_depths(h), dag.action_path_depths(h)
+            dag = PipelineDAG.from_net(net, delta=delta, horizon=(h + 1) * ticks)
+        dag_paths, dag_action_paths = dag.path_depths(h * ticks), dag.action_path_depths(h * ticks)
         diff = []
         for name, module_found, dag_found in (("s", paths, dag_paths), ("a", action_paths, dag_action_paths)):
             diff += [f"{name}_(t-{k}): module {module_found.get(k, ())} vs DAG {dag_found.get(k, ())}"

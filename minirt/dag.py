@@ -49,17 +49,48 @@ class DelayConstraintError(AssertionError):
     """A path lets an action see an observation through more layers than time allows."""
 
 
+def allowed_layers(lag: int, delta) -> int:
+    """The delay constraint's bound: an input from ``lag`` steps back may reach the action through at
+    most ``floor(lag / delta)`` layers (``delta`` an int or a ``Fraction``)."""
+    return math.floor(Fraction(lag) / Fraction(delta))
+
+
 def as_fraction(delta, name: str = "delta") -> Fraction:
-    """Read a positive rational: int, float (by its shortest decimal), Fraction or "2/5"."""
+    """Read a positive rational, the one parser of δ (and other timings) in minirt.
+
+    Accepted: an int, a ``Fraction``, a string ``"3"``, ``"0.4"`` or ``"2/5"``, or a float. A float
+    is read by its shortest decimal (``0.4`` is 2/5, ``2.5`` is 5/2) when that decimal is short;
+    one that only rounding keeps from a fraction of small denominator (``1/3`` is
+    0.3333333333333333) is read as that fraction, with a warning that says so; any other float is
+    refused: pass a ``Fraction`` or a string then.
+    """
     if isinstance(delta, bool):
         raise ValueError(f"{name} must be a positive number; got {delta!r}")
     try:
-        value = Fraction(str(delta)) if isinstance(delta, float) else Fraction(delta)
-    except (TypeError, ValueError, ZeroDivisionError):
-        raise ValueError(f"{name} must be a positive rational number (e.g. 0.4, 1, '3/2'); got {delta!r}") from None
+        value = Fraction(repr(delta)) if isinstance(delta, float) else Fraction(delta)
+    except (TypeError, ValueError, ZeroDivisionError, OverflowError):
+        raise ValueError(f"{name} must be a positive rational number: an int, a Fraction, a float such as 0.4 or "
+                         f"1/3, or a string such as '3/2'; got {delta!r}") from None
+    if isinstance(delta, float) and value.denominator > _MAX_DECIMAL_DENOMINATOR:
+        value = _snap_float(delta, name)
     if value <= 0:
         raise ValueError(f"{name} must be > 0; got {delta!r}")
     return value
+
+
+_MAX_DECIMAL_DENOMINATOR = 10**6   # floats with at most 6 decimals are read as written
+_MAX_SNAP_DENOMINATOR = 1000       # others must be within rounding of p/q with q <= this
+
+
+def _snap_float(x: float, name: str) -> Fraction:
+    import warnings
+
+    near = Fraction(x).limit_denominator(_MAX_SNAP_DENOMINATOR)
+    if abs(float(near) - x) > 4 * math.ulp(x):
+        raise ValueError(f"{name}={x!r} is neither a short decimal nor within rounding of a fraction p/q with "
+                         f"q <= {_MAX_SNAP_DENOMINATOR}; pass a Fraction or a string such as '2/7'")
+    warnings.warn(f"{name}={x!r} read as {near} (the float is that fraction, rounded)", stacklevel=3)
+    return near
 
 
 @dataclass(frozen=True)
@@ -76,7 +107,7 @@ class PipelineDAG:
 
     Args:
         num_layers: N, weight layers from observation to action.
-        skip: one of :data:`minirt.SKIPS`.
+        skip: one of :data:`minirt.skips.SKIPS`.
         delta: neural execution time, env steps per layer (any positive rational).
         mode: ``"parallel"`` (pipelined) or ``"sequential"`` (one layer after the other, the
             next forward pass starts when the previous ends).
@@ -328,16 +359,15 @@ class PipelineDAG:
             if row.actor != "agent":
                 continue
             for k, depths in depths_at(row.step).items():
-                limit = math.floor(Fraction(k) / self.delta)
-                bad += [(row.step, k, d) for d in depths if d > limit]
+                bad += [(row.step, k, d) for d in depths if d > allowed_layers(k, self.delta)]
         return bad
 
     def check(self) -> bool:
-        """Raise :class:`DelayConstraintError` unless every path, from an observation or from one of
-        the agent's last actions, satisfies L <= floor(k/delta)."""
+        """Return True if every path, from an observation or from one of the agent's last actions,
+        satisfies L <= floor(k/delta); otherwise raise :class:`DelayConstraintError` naming the paths."""
         bad = [("s", *v) for v in self.violations()] + [("a", *v) for v in self.action_violations()]
         if bad:
-            shown = "; ".join(f"step {t}: {x}_(t-{k}) through {d} layers > floor({k}/{self.delta})"
+            shown = "; ".join(f"step {t}: {x}_(t-{k}) through {d} layer{'s' if d != 1 else ''} > floor({k}/{self.delta})"
                               for x, t, k, d in bad[:5])
             raise DelayConstraintError(f"{len(bad)} paths break the delay constraint ({self!r}): {shown}")
         return True

@@ -19,6 +19,7 @@ delta = 1/m (m layers per env step) needs no wrapper: build the network with
 from __future__ import annotations
 
 import functools
+import re
 import warnings
 
 import gymnasium as gym
@@ -194,6 +195,10 @@ def make_env(env_id: str, delta=1, num_last_actions: int = 0, num_frames: int = 
         the true number of env steps ``l``; ``info["env_steps"]`` counts all env steps so far.
     """
     family = env_family(env_id)
+    if not isinstance(env_id, str) or not re.search(r"-v\d+$", env_id):
+        versions = sorted(k for k in gym.registry if isinstance(env_id, str) and k.rsplit("-v", 1)[0] == env_id)
+        raise ValueError(f"env_id needs its version, e.g. {', '.join(versions) or 'Hopper-v4'}; got {env_id!r} "
+                         "(gymnasium would pick the newest version with a warning)")
     repeats = repeats_for_delta(delta)
     num_last_actions = check_positive_int("num_last_actions", num_last_actions, minimum=0)
     num_frames = check_positive_int("num_frames", num_frames)

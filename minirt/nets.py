@@ -215,6 +215,10 @@ class _PipelinedNet(nn.Module):
         return {k: v * keep.to(v.dtype).view(-1, *([1] * (v.dim() - 1))) for k, v in state.items()}
 
     # ------------------------------------------------------------------ computation
+    def _check_obs(self, obs: torch.Tensor, batch_dims: int) -> None:
+        """Raise ``ValueError`` unless ``obs`` has ``batch_dims`` leading axes and the net's observation shape."""
+        raise NotImplementedError
+
     def _prepare(self, obs: torch.Tensor, batch_dims: int) -> torch.Tensor:
         """Check the observation's shape and convert it for the first layer."""
         raise NotImplementedError
@@ -262,6 +266,7 @@ class _PipelinedNet(nn.Module):
         Returns:
             ``(out, state)`` with ``out`` of shape ``(B, out_dim)``.
         """
+        self._check_obs(obs, 1)  # before the time axis is added, so that an error names the shape given
         outs, state = self.unroll(obs.unsqueeze(0), state,
                                   resets=None if reset is None else reset.unsqueeze(0),
                                   last_actions=None if last_action is None else last_action.unsqueeze(0))
@@ -428,10 +433,13 @@ class PipelinedMLP(_PipelinedNet):
             kinds[num_layers - 2] = "lstm"
         self._build(shapes, kinds, lambda j, width: nn.Linear(width, shapes[j][0]))
 
-    def _prepare(self, obs, batch_dims):
+    def _check_obs(self, obs, batch_dims):
         if obs.dim() != batch_dims + 1 or obs.shape[-1] != self.obs_dim:
             lead = "(B, obs_dim)" if batch_dims == 1 else "(T, B, obs_dim)"
             raise ValueError(f"obs must have shape {lead} with obs_dim={self.obs_dim}; got {tuple(obs.shape)}")
+
+    def _prepare(self, obs, batch_dims):
+        self._check_obs(obs, batch_dims)
         return obs.to(self._compute_dtype(obs.device))
 
 
@@ -504,11 +512,14 @@ class PipelinedCNN(_PipelinedNet):
 
         self._build(shapes, kinds, make_op, pool_size=shapes[n_conv][1:])
 
-    def _prepare(self, obs, batch_dims):
+    def _check_obs(self, obs, batch_dims):
         if obs.dim() != batch_dims + 3 or tuple(obs.shape[-3:]) != self.obs_shape:
             lead = "(B, H, W, C)" if batch_dims == 1 else "(T, B, H, W, C)"
             raise ValueError(f"obs must have shape {lead} with (H, W, C)={self.obs_shape}; "
                              f"got {tuple(obs.shape)}")
+
+    def _prepare(self, obs, batch_dims):
+        self._check_obs(obs, batch_dims)
         scale = self.input_scale
         if scale is None:
             scale = 1 / 255 if obs.dtype == torch.uint8 else 1.0

@@ -9,8 +9,11 @@ from pathlib import Path
 
 
 def git_commit() -> str:
-    """The minirt checkout's commit, with ``-dirty`` if tracked files differ; ``unknown`` outside git."""
+    """The minirt checkout's commit, with ``-dirty`` if tracked files differ; ``unknown`` when minirt
+    does not run from a git checkout of itself (an installed wheel: its version is in the provenance)."""
     here = Path(__file__).resolve().parent
+    if not (here.parent / "pyproject.toml").exists():  # site-packages, even inside some other repository
+        return "unknown"
     try:
         commit = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, cwd=here,
                                 timeout=10).stdout.strip()

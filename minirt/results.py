@@ -10,13 +10,31 @@ from pathlib import Path
 
 from .paper import paper_result
 
-RESULTS_DIR = Path(__file__).resolve().parents[1] / "results"
-"""``results/`` of the repository checkout this package lives in."""
+def _checkout_results() -> Path | None:
+    root = Path(__file__).resolve().parents[1]
+    return root / "results" if (root / "pyproject.toml").exists() and (root / "results").is_dir() else None
+
+
+RESULTS_DIR = _checkout_results()
+"""``results/`` of the repository checkout minirt runs from (an editable install or the source
+tree); ``None`` for an installed wheel, which ships no results: pass ``results_dir=`` then.
+
+:meta hide-value:
+"""
 
 _FLOATS = ("final_return_mean", "final_return_se", "eval_return_mean", "eval_return_se", "eval_length_mean",
            "sampled_eval_return_mean", "sampled_eval_return_se", "wall_time_s",
            "return_mean", "return_se")
 _INTS = ("n_seeds", "steps", "env_steps")
+
+
+def _results_dir(results_dir) -> Path:
+    if results_dir is not None:
+        return Path(results_dir)
+    if RESULTS_DIR is None:
+        raise ValueError("this minirt is installed without the repository, whose results/ holds the stored "
+                         "results: pass results_dir= (a clone's results/ folder)")
+    return RESULTS_DIR
 
 
 def _read(path: Path) -> list[dict]:
@@ -38,12 +56,12 @@ def _read(path: Path) -> list[dict]:
 
 def load_results(name: str, results_dir=None) -> list[dict]:
     """One row per env, variant and delta (see :func:`minirt.sweep.aggregate`)."""
-    return _read(Path(results_dir or RESULTS_DIR) / f"{name}.csv")
+    return _read(_results_dir(results_dir) / f"{name}.csv")
 
 
 def load_curves(name: str, results_dir=None) -> list[dict]:
     """Learning curves: per env, variant, delta and env-step bin, mean and SE over seeds."""
-    return _read(Path(results_dir or RESULTS_DIR) / f"{name}_curves.csv")
+    return _read(_results_dir(results_dir) / f"{name}_curves.csv")
 
 
 def with_paper(rows: list[dict]) -> list[dict]:

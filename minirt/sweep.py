@@ -78,7 +78,12 @@ class Run:
 
 def load_sweep(path) -> dict:
     """Read and check a sweep file."""
-    spec = yaml.safe_load(Path(path).read_text())
+    if not Path(path).is_file():
+        raise ValueError(f"no sweep file at {path} (the sweep files are in configs/)")
+    try:
+        spec = yaml.safe_load(Path(path).read_text())
+    except yaml.YAMLError as err:
+        raise ValueError(f"{path} is not valid YAML: {' '.join(str(err).split())}") from None
     if not isinstance(spec, dict) or "name" not in spec or "grid" not in spec:
         raise ValueError(f"{path}: a sweep file needs 'name' and 'grid'")
     if not re.fullmatch(r"[A-Za-z0-9_.-]+", str(spec["name"])):
@@ -225,7 +230,7 @@ def _run_one(algo: str, config, out: str) -> str:
     if is_finished(out_path):
         return out
     resume = (out_path / "checkpoint.pt").exists()
-    train(config, out=out_path, resume=resume, progress=False)
+    train(config, out=out_path, resume=resume, progress=False, overwrite=True)  # the sweep's own run folder
     return out
 
 

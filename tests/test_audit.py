@@ -170,7 +170,7 @@ def test_audit_bad_horizon():
 
 def test_report_summary_reads_well():
     text = minirt.audit(PipelinedMLP(3, 2, hidden=4, skip="proj-to-action")).summary()
-    assert "s_(t-1): through 1 layers (allowed <= 1)" in text and text.endswith("audit passed")
+    assert "s_(t-1): through 1 layer (allowed <= 1)" in text and text.endswith("audit passed")
 
 
 # --------------------------------------------------------------------------- action inputs
@@ -187,7 +187,7 @@ def test_the_actor_input_sees_each_of_its_last_k_actions_through_one_layer(make)
     for lag in range(1, k + 1):  # a_(t-1) ... a_(t-K) reach a_t through the output layer alone
         assert report.action_paths[lag][0] == 1
     assert min(report.action_paths) == 1 and 0 not in report.action_paths  # never a_t itself
-    assert "a_(t-1): through 1 layers" in report.summary()
+    assert "a_(t-1): through 1 layer (" in report.summary()
 
 
 def test_nets_without_action_input_have_no_action_paths():
@@ -223,3 +223,43 @@ def test_audit_catches_an_action_read_through_too_many_layers():
     assert not report.ok and "disagree" in report.mismatch
     with pytest.raises(DelayConstraintError, match="a_\\(t-1\\): through 3 layers"):
         minirt.audit(ActionPeekMLP())
+
+
+@pytest.mark.parametrize("skip", minirt.SKIPS)
+@pytest.mark.parametrize("delta", [2, 3])
+def test_audit_at_an_integer_delta_counts_lags_in_env_steps(skip, delta):
+    net = PipelinedMLP(3, 2, hidden=6, num_layers=3, skip=skip, last_action_dim=4, num_last_actions=2)
+    at_one = minirt.audit(net)
+    report = minirt.audit(net, delta=delta)
+    assert report.ok and report.delta == delta
+    assert report.paths == {k * delta: d for k, d in at_one.paths.items()}
+    assert report.action_paths == {k * delta: d for k, d in at_one.action_paths.items()}
+    # the DAG's own delta is the default, and agrees
+    assert minirt.audit(net, dag=PipelineDAG.from_net(net, delta=delta)).paths == report.paths
+
+
+def test_audit_refuses_what_it_cannot_audit():
+    net = PipelinedMLP(3, 2, hidden=6, num_layers=4, layers_per_tick=2)
+    assert minirt.audit(net, delta="1/2").ok
+    with pytest.raises(ValueError, match="layers_per_tick=1"):
+        minirt.audit(net, delta=1)
+    with pytest.raises(ValueError, match="integer or 1/m"):
+        minirt.audit(net, delta="2/5")
+    with pytest.raises(ValueError, match="differs from the delta of dag"):
+        minirt.audit(PipelinedMLP(3, 2, num_layers=3), delta=2, dag=PipelineDAG(3, delta=3))
+    with pytest.raises(ValueError, match="minirt interface.*Linear lacks initial_state"):
+        minirt.audit(nn.Linear(4, 2))
+
+
+def test_a_wrong_observation_shape_is_named_as_given():
+    net = PipelinedMLP(4, 2, num_layers=3)
+    with pytest.raises(ValueError, match=r"\(B, obs_dim\).*got \(4,\)"):
+        net(torch.zeros(4), net.initial_state(1))
+    cnn = PipelinedCNN((5, 5, 3), 2, **SMALL_CNN)
+    with pytest.raises(ValueError, match=r"\(B, H, W, C\).*got \(5, 5, 3\)"):
+        cnn(torch.zeros(5, 5, 3), cnn.initial_state(1))
+
+
+def test_audit_summary_says_layer_for_one():
+    text = minirt.audit(PipelinedMLP(3, 2, num_layers=2, skip="proj-from-obs")).summary()
+    assert "through 1 layer (" in text and "1 layers" not in text

@@ -144,3 +144,24 @@ def test_action_inputs_in_the_dag():
         leaky.check()
     with pytest.raises(ValueError, match="go together"):
         PipelineDAG(3, action_layers=(3,))
+
+
+def test_one_parser_for_delta_reads_floats_as_the_fraction_they_round():
+    from minirt.dag import as_fraction
+    from minirt.envs import repeats_for_delta
+
+    with pytest.warns(UserWarning, match="read as 1/3"):
+        assert as_fraction(1 / 3) == Fraction(1, 3)
+    assert as_fraction(0.4) == Fraction(2, 5) and as_fraction(2.5) == Fraction(5, 2) and as_fraction("2/5") == Fraction(2, 5)
+    for bad in (0.123456789, 1e-7, float("nan"), float("inf"), True, "x", -1):
+        with pytest.raises(ValueError, match="delta"):
+            as_fraction(bad)
+    # the same delay everywhere: the DAG, the closed form, the env
+    with pytest.warns(UserWarning):
+        dag = PipelineDAG(5, delta=1 / 3)
+    assert dag.delta == Fraction(1, 3)
+    assert dag.observation_lags() == PipelineDAG(5, delta="1/3").observation_lags()
+    with pytest.warns(UserWarning):
+        assert minirt.regret.pipelined_delay(5, 1 / 3) == minirt.regret.pipelined_delay(5, "1/3")
+    with pytest.warns(UserWarning):
+        assert repeats_for_delta(1 / 3) == 1 and minirt.delta_layers_per_tick(1 / 3) == 3

@@ -1,4 +1,5 @@
 import csv
+from pathlib import Path
 
 import pytest
 
@@ -199,6 +200,42 @@ def test_cli_help_and_errors(capsys):
     with pytest.raises(SystemExit) as exit_info:
         main(["train", "--env", "MinAtar/Breakout-v0", "--skip", "bogus", "--no-progress"])
     assert exit_info.value.code == 2 and "skip must be one of" in capsys.readouterr().err
+
+
+TINY_FLAGS = ["--env", "MinAtar/Breakout-v0", "--steps", "64", "--num-envs", "4", "--num-steps", "8",
+              "--hidden", "16", "--channels", "4", "8", "8", "--no-progress"]
+
+
+def error_line(capsys, argv) -> str:
+    """The command line's answer to ``argv``: exit status 2 and one ``error:`` line."""
+    with pytest.raises(SystemExit) as exit_info:
+        main(argv)
+    err = capsys.readouterr().err.strip()
+    assert exit_info.value.code == 2 and err.startswith("error: ") and "\n" not in err, err
+    return err
+
+
+def test_cli_never_replaces_a_run_it_was_not_asked_to(tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    assert main(["train", *TINY_FLAGS]) == 0                      # no --out: a new folder under runs/
+    (first,) = (tmp_path / "runs").iterdir()
+    line = capsys.readouterr().out.strip()
+    assert line.startswith(f"run in {Path('runs') / first.name}: 64 agent steps") and "last evaluation" in line
+    assert main(["train", *TINY_FLAGS]) == 0
+    assert len(list((tmp_path / "runs").iterdir())) == 2          # ... and another one, never the same
+    capsys.readouterr()
+    before = (first / "metrics.csv").read_text()
+    assert "already holds a run" in error_line(capsys, ["train", *TINY_FLAGS, "--out", str(first), "--seed", "1"])
+    assert (first / "metrics.csv").read_text() == before
+    assert main(["train", *TINY_FLAGS, "--out", str(first), "--seed", "1", "--overwrite"]) == 0
+    assert '"seed": 1' in (first / "provenance.json").read_text()
+    (tmp_path / "file").write_text("x")
+    assert "is a file" in error_line(capsys, ["train", *TINY_FLAGS, "--out", str(tmp_path / "file")])
+    assert "needs its version" in error_line(capsys, ["train", *TINY_FLAGS, "--env", "MinAtar/Breakout"])
+    assert "no sweep file" in error_line(capsys, ["sweep", "configs/does_not_exist.yaml"])
+    assert "--resume needs --out" in error_line(capsys, ["train", *TINY_FLAGS, "--resume"])
+    with pytest.raises(ValueError, match="already holds a run"):
+        ppo.train(cfg(), out=first, progress=False)
 
 
 def test_tensorboard_logging(tmp_path):

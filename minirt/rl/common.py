@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from .. import __version__
 from ..envs import delta_layers_per_tick, repeats_for_delta
 from ..nets import SKIPS
 from ..provenance import command_line, git_commit, write_json
@@ -115,6 +116,13 @@ def push_action(history: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
     the oldest dropped (most recent first, as the nets read it)."""
     width = action.shape[1]
     return torch.cat([action.to(history.dtype), history[:, :history.shape[1] - width]], dim=1)
+
+
+def clear_ended(history: torch.Tensor, ended) -> torch.Tensor:
+    """``history (B, K * W)`` with the rows of the envs whose episode ended (``ended (B,)`` bool, a
+    tensor or an array) set to zero: a new episode starts with no last actions."""
+    ended = torch.as_tensor(ended, dtype=torch.bool)
+    return history * (~ended).to(history.dtype)[:, None]
 
 
 def train_env_seed(cfg: RunConfig, num_envs: int) -> int:
@@ -244,9 +252,11 @@ def append_csv(path: Path, fields, rows) -> None:
 class RunFiles:
     """The files of one run in ``out`` (or nothing at all when ``out`` is None)."""
 
-    def __init__(self, out, cfg, algo: str, metric_fields, tensorboard: bool = False):
+    def __init__(self, out, cfg, algo: str, metric_fields, tensorboard: bool = False, overwrite: bool = False):
         self.out = Path(out) if out is not None else None
-        self.cfg, self.algo, self.metric_fields = cfg, algo, metric_fields
+        if self.out is not None and self.out.exists() and not self.out.is_dir():
+            raise ValueError(f"out must be a folder; {self.out} is a file")
+        self.cfg, self.algo, self.metric_fields, self.overwrite = cfg, algo, metric_fields, overwrite
         self.config = dataclasses.asdict(cfg)
         self.writer = None
         if self.out is not None:
@@ -265,9 +275,14 @@ class RunFiles:
         return self.out / "checkpoint.pt" if self.out is not None else None
 
     def start(self) -> None:
-        """A fresh run: clear old metrics, write the provenance."""
+        """A fresh run: clear old metrics, write the provenance. Refuses a folder that holds a run
+        unless ``overwrite``: nothing is replaced that the user did not ask to replace."""
         if self.out is None:
             return
+        held = [n for n in ("provenance.json", "metrics.csv", "checkpoint.pt") if (self.out / n).exists()]
+        if held and not self.overwrite:
+            raise ValueError(f"out {self.out} already holds a run ({', '.join(held)}): resume it (resume=True, "
+                             "--resume), replace it (overwrite=True, --overwrite), or choose another folder")
         for name in ("metrics.csv", "episodes.csv", "eval.csv"):
             (self.out / name).unlink(missing_ok=True)
         import gymnasium
@@ -275,7 +290,7 @@ class RunFiles:
         write_json(self.out / "provenance.json", {
             "command": command_line(), "algo": self.algo, "config": self.config, "seed": self.cfg.seed,
             "minirt_commit": git_commit(), "machine": platform.platform(), "out": str(self.out),
-            "versions": {"python": platform.python_version(), "torch": torch.__version__,
+            "versions": {"minirt": __version__, "python": platform.python_version(), "torch": torch.__version__,
                          "numpy": np.__version__, "gymnasium": gymnasium.__version__}})
 
     def load(self) -> dict:

@@ -36,7 +36,7 @@ from torch import nn
 
 from ..envs import delta_layers_per_tick, make_env, make_vec_env, repeats_for_delta
 from ..nets import PipelinedCNN, PipelinedMLP
-from .common import (RunConfig, RunFiles, actor_last_actions, autocast, check_run_config, due_for_eval,
+from .common import (RunConfig, RunFiles, actor_last_actions, autocast, check_run_config, clear_ended, due_for_eval,
                      env_last_actions, make_rngs, push_action, record_evaluation, restore_rng, rng_state,
                      train_env_seed)
 
@@ -119,7 +119,7 @@ METRIC_FIELDS = ["iteration", "agent_steps", "env_steps", "episodes", "recent_re
 
 
 def train(cfg: PPOConfig, out: str | os.PathLike | None = None, resume: bool = False, progress: bool = True,
-          stop_after: int | None = None, callback=None, tensorboard: bool = False):
+          stop_after: int | None = None, callback=None, tensorboard: bool = False, overwrite: bool = False):
     """Train; write ``metrics.csv``, ``episodes.csv``, ``provenance.json`` and checkpoints to ``out``.
 
     With ``resume=True`` the run continues from ``out/checkpoint.pt``; on CPU with the same
@@ -127,10 +127,11 @@ def train(cfg: PPOConfig, out: str | os.PathLike | None = None, resume: bool = F
     ``stop_after`` stops after that many iterations without a final checkpoint, as an
     interruption would. ``callback(row)``, if given, is called with every metrics row as it is
     written (e.g. to draw a live learning curve); ``tensorboard=True`` also logs to
-    ``out/tensorboard/``. Returns the list of metric rows (dicts).
+    ``out/tensorboard/``. A folder that already holds a run is refused unless ``resume`` or
+    ``overwrite``. Returns the list of metric rows (dicts).
     """
     check_config(cfg)
-    files = RunFiles(out, cfg, "ppo", METRIC_FIELDS, tensorboard=tensorboard)
+    files = RunFiles(out, cfg, "ppo", METRIC_FIELDS, tensorboard=tensorboard, overwrite=overwrite)
     gen, rng = make_rngs(cfg.seed)  # gen: action sampling; rng: minibatches / replay
 
     # ----- environments and networks
@@ -207,7 +208,7 @@ def train(cfg: PPOConfig, out: str | os.PathLike | None = None, resume: bool = F
         if not actor.last_action_dim:
             return history
         history = push_action(history, nn.functional.one_hot(action, n_actions).float())
-        return history * torch.as_tensor(~done, dtype=history.dtype)[:, None]
+        return clear_ended(history, done)
 
     def value(obs):
         """The undelayed critic's value (float32) of a batch of observations."""
@@ -219,7 +220,7 @@ def train(cfg: PPOConfig, out: str | os.PathLike | None = None, resume: bool = F
         ``generator`` an action drawn from the actor's distribution (the policy it trains)."""
         def policy(obs, policy_state, reset):
             actor_state, history = policy_state
-            history = history * (~reset).to(history.dtype)[:, None]
+            history = clear_ended(history, reset)
             logits, actor_state = act_logits(obs[None], actor_state, reset[None], history[None])
             if generator is None:
                 action = logits[0].argmax(-1)

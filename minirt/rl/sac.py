@@ -35,7 +35,7 @@ from torch import nn
 
 from ..envs import delta_layers_per_tick, make_env, make_vec_env, repeats_for_delta
 from ..nets import PipelinedMLP
-from .common import (RunConfig, RunFiles, actor_last_actions, autocast, check_run_config, due_for_eval,
+from .common import (RunConfig, RunFiles, actor_last_actions, autocast, check_run_config, clear_ended, due_for_eval,
                      env_last_actions, make_rngs, push_action, record_evaluation, restore_rng, rng_state)
 
 LOG_STD_MIN, LOG_STD_MAX = -5.0, 2.0
@@ -214,17 +214,18 @@ METRIC_FIELDS = ["agent_steps", "env_steps", "episodes", "recent_return", "q_los
 
 
 def train(cfg: SACConfig, out: str | os.PathLike | None = None, resume: bool = False, progress: bool = True,
-          stop_after: int | None = None, callback=None, tensorboard: bool = False):
+          stop_after: int | None = None, callback=None, tensorboard: bool = False, overwrite: bool = False):
     """Train; write ``metrics.csv``, ``episodes.csv``, ``provenance.json`` and checkpoints to ``out``.
 
     ``resume=True`` continues from ``out/checkpoint.pt`` and ends with the same metrics as an
     uninterrupted run on CPU (steps/s aside). ``stop_after`` stops after that many agent steps
     without a final checkpoint, as an interruption would. ``callback(row)``, if given, is called
     with every metrics row as it is written; ``tensorboard=True`` also logs to ``out/tensorboard/``.
-    Returns the metric rows.
+    A folder that already holds a run is refused unless ``resume`` or ``overwrite``. Returns the
+    metric rows.
     """
     check_config(cfg)
-    files = RunFiles(out, cfg, "sac", METRIC_FIELDS, tensorboard=tensorboard)
+    files = RunFiles(out, cfg, "sac", METRIC_FIELDS, tensorboard=tensorboard, overwrite=overwrite)
     gen, rng = make_rngs(cfg.seed)  # gen: action sampling; rng: minibatches / replay
 
     # ----- environment and networks
@@ -303,7 +304,7 @@ def train(cfg: SACConfig, out: str | os.PathLike | None = None, resume: bool = F
             if cfg.agent == "instantaneous":
                 out = actor.instantaneous(obs)
             else:
-                recent = recent * (~reset).to(recent.dtype)[:, None]
+                recent = clear_ended(recent, reset)
                 out, act_state = actor(obs, act_state, reset=reset, last_action=recent if k else None)
             action = squash(out, scale, bias, generator=generator, deterministic=generator is None)[0]
             return action.numpy(), (act_state, push_action(recent, action) if k else recent)
