@@ -3,13 +3,14 @@
 #   make test   set up .venv, run the unit tests, nbval over every notebook, and the browser
 #               check of the built book (headless Chromium)
 # Also: make book-student (the edition without solutions, in _build/student/_build/html),
-#       make notebooks (re-execute every chapter in quick mode), make assets (the book's JS).
+#       make notebooks (re-execute every chapter in quick mode), make assets (the book's JS),
+#       make lab (JupyterLab on notebooks/, with the project's kernel: move the sliders).
 PYTHON ?= python3
 VENV   ?= .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.minirt-installed
 
-.PHONY: book book-student check-book assets test unit nbval notebooks venv clean
+.PHONY: book book-student check-book assets test unit nbval notebooks venv lab clean
 
 venv: $(STAMP)
 
@@ -51,6 +52,12 @@ nbval: $(STAMP)
 # Re-execute every notebook in quick mode and store its outputs (and widget state).
 notebooks: $(STAMP)
 	$(BIN)/python scripts/run_notebooks.py notebooks/*.ipynb
+
+# JupyterLab on the chapters; its python3 kernel is .venv's Python, with minirt installed.
+# (--allow-root only where make runs as root, as in containers.)
+# LAB_ARGS passes options, e.g. make lab LAB_ARGS="--no-browser --port 8890".
+lab: $(STAMP)
+	$(BIN)/jupyter-lab --notebook-dir=notebooks $(if $(filter 0,$(shell id -u)),--allow-root) $(LAB_ARGS)
 
 clean:
 	rm -rf _build

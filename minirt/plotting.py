@@ -222,13 +222,17 @@ class LiveCurves:
             self._handle.update(self.fig)
 
 
-def slider_gallery(draw, params: dict, defaults: dict | None = None, dpi: int = 72, label: str = ""):
+def slider_gallery(draw, params: dict, defaults: dict | None = None, dpi: int = 100, label: str = "",
+                   names: dict | None = None):
     """A kernel-free slider: ``draw(**values)`` precomputed for every combination of ``params``.
 
     ``params`` maps a keyword of ``draw`` to the list of its values; ``draw`` returns a matplotlib
-    figure (closed here once saved). The result is an ``IPython.display.HTML`` object: one range
-    slider per parameter and an image switched in the browser, so a reader of the static book can
-    move the sliders without a kernel. Keep the grid small: every combination is one embedded PNG.
+    figure (closed here once saved). ``names`` gives the name a reader sees for a keyword (e.g.
+    ``{"num_layers": "N", "delta": "δ"}``; default: the keyword). The result is an
+    ``IPython.display.HTML`` object: one range slider per parameter and an image switched in the
+    browser, so a reader of the static book can move the sliders without a kernel. ``dpi`` 100
+    keeps a figure of the style's size legible at the book's column width. Keep the grid small:
+    every combination is one embedded PNG.
     """
     import base64
     import hashlib
@@ -236,33 +240,40 @@ def slider_gallery(draw, params: dict, defaults: dict | None = None, dpi: int = 
     import itertools
     import json
 
+    from html import escape as html_escape
+
     from IPython.display import HTML
 
-    names = list(params)
+    shown = {k: k for k in params}
+    for k, name in (names or {}).items():
+        if k not in params:
+            raise ValueError(f"names[{k!r}] names no parameter; the parameters are {list(params)}")
+        shown[k] = str(name)
+    keys = list(params)
     values = {k: list(v) for k, v in params.items()}
     for k, v in values.items():
         if not v:
             raise ValueError(f"params[{k!r}] must list at least one value")
     defaults = dict(defaults or {})
-    for k in names:
+    for k in keys:
         defaults.setdefault(k, values[k][0])
         if defaults[k] not in values[k]:
             raise ValueError(f"defaults[{k!r}]={defaults[k]!r} is not one of params[{k!r}]={values[k]}")
     images = {}
-    for combo in itertools.product(*(range(len(values[k])) for k in names)):
-        fig = draw(**{k: values[k][i] for k, i in zip(names, combo)})
+    for combo in itertools.product(*(range(len(values[k])) for k in keys)):
+        fig = draw(**{k: values[k][i] for k, i in zip(keys, combo)})
         buf = io.BytesIO()
         fig.savefig(buf, format="png", dpi=dpi, bbox_inches="tight", metadata={"Software": None})
         plt.close(fig)
         images["-".join(map(str, combo))] = "data:image/png;base64," + base64.b64encode(buf.getvalue()).decode()
-    uid = "mg" + hashlib.sha1(json.dumps([getattr(draw, "__name__", ""), names, [list(map(str, values[k]))
-                                                                              for k in names]]).encode()).hexdigest()[:10]
-    start = [values[k].index(defaults[k]) for k in names]
+    uid = "mg" + hashlib.sha1(json.dumps([getattr(draw, "__name__", ""), keys, [list(map(str, values[k]))
+                                                                              for k in keys]]).encode()).hexdigest()[:10]
+    start = [values[k].index(defaults[k]) for k in keys]
     controls = "".join(
-        f'<label style="margin-right:1.5em">{k} = <b id="{uid}-{k}-v">{values[k][s]}</b> '
+        f'<label style="margin-right:1.5em">{html_escape(shown[k])} = <b id="{uid}-{k}-v">{values[k][s]}</b> '
         f'<input type="range" id="{uid}-{k}" min="0" max="{len(values[k]) - 1}" step="1" value="{s}" '
         f'style="vertical-align:middle"></label>'
-        for k, s in zip(names, start))
+        for k, s in zip(keys, start))
     html = f"""<div id="{uid}" class="minirt-slider-gallery">
 <div style="font-size:0.9em">{label or "Move the sliders (works without a kernel):"}</div>
 <div>{controls}</div>
@@ -270,16 +281,91 @@ def slider_gallery(draw, params: dict, defaults: dict | None = None, dpi: int = 
 <script>
 (function() {{
   const images = {json.dumps(images)};
-  const names = {json.dumps(names)};
-  const labels = {json.dumps({k: [str(v) for v in values[k]] for k in names})};
+  const keys = {json.dumps(keys)};
+  const labels = {json.dumps({k: [str(v) for v in values[k]] for k in keys})};
   function update() {{
-    const key = names.map(n => document.getElementById("{uid}-" + n).value).join("-");
-    names.forEach(n => {{ document.getElementById("{uid}-" + n + "-v").textContent =
+    const key = keys.map(n => document.getElementById("{uid}-" + n).value).join("-");
+    keys.forEach(n => {{ document.getElementById("{uid}-" + n + "-v").textContent =
       labels[n][document.getElementById("{uid}-" + n).value]; }});
     document.getElementById("{uid}-img").src = images[key];
   }}
-  names.forEach(n => document.getElementById("{uid}-" + n).addEventListener("input", update));
+  keys.forEach(n => document.getElementById("{uid}-" + n).addEventListener("input", update));
 }})();
 </script>
 </div>"""
     return HTML(html)
+
+
+def _widget_values(widget) -> tuple[dict, dict]:
+    """Every value each control of an ``ipywidgets.interactive`` offers, and its current value."""
+    values, defaults = {}, {}
+    for w in widget.kwargs_widgets:
+        if hasattr(w, "_options_values"):            # selection slider, dropdown, toggle buttons
+            vals = list(w._options_values)
+        elif all(hasattr(w, a) for a in ("min", "max", "step")):  # int and float sliders
+            if all(isinstance(getattr(w, a), int) for a in ("min", "max", "step")):
+                vals = list(range(w.min, w.max + 1, w.step))
+            else:
+                count = int(round((w.max - w.min) / w.step)) + 1
+                vals = [round(w.min + i * w.step, 10) for i in range(count)]
+        else:                                          # fixed arguments
+            vals = [w.get_interact_value()]
+        values[w._kwarg], defaults[w._kwarg] = vals, w.get_interact_value()
+    return values, defaults
+
+
+def widget_positions(widget, max_positions: int = 200, seed: int = 0) -> list[dict]:
+    """The positions of an ``ipywidgets.interactive`` to try: every combination of its controls'
+    values, or, when there are more than ``max_positions``, a documented sample: each value of each
+    control with the others at their defaults, every corner (each control at its first or last
+    value), then combinations drawn at random (seeded) up to ``max_positions``.
+
+    Controls: integer and float sliders (every step), selection sliders, dropdowns and toggle
+    buttons (every option); fixed arguments keep their value.
+    """
+    import itertools
+
+    import numpy as np
+
+    values, defaults = _widget_values(widget)
+    keys = list(values)
+    if math.prod(len(v) for v in values.values()) <= max_positions:
+        return [dict(zip(keys, combo)) for combo in itertools.product(*(values[k] for k in keys))]
+    chosen = []
+
+    def add(position):
+        if position not in chosen:
+            chosen.append(position)
+
+    for k in keys:
+        for v in values[k]:
+            add({**defaults, k: v})
+    for corner in itertools.product(*((values[k][0], values[k][-1]) for k in keys)):
+        add(dict(zip(keys, corner)))
+    rng = np.random.default_rng(seed)
+    while len(chosen) < max_positions:
+        add({k: values[k][rng.integers(len(values[k]))] for k in keys})
+    return chosen
+
+
+def check_widget(widget, max_positions: int = 200, seed: int = 0) -> str:
+    """Call the function of an ``ipywidgets.interactive`` at every position of
+    :func:`widget_positions` (output captured, figures closed); raise ``RuntimeError`` naming the
+    positions where it fails. Returns one line saying how many positions were drawn, of how many."""
+    from IPython.utils.capture import capture_output
+
+    positions = widget_positions(widget, max_positions, seed)
+    total = math.prod(len(v) for v in _widget_values(widget)[0].values())
+    failed = []
+    for position in positions:
+        try:
+            with capture_output():
+                widget.f(**position)
+        except Exception as err:  # noqa: BLE001 - every failure is reported below
+            failed.append(f"{position}: {type(err).__name__}: {err}"[:300])
+        finally:
+            plt.close("all")
+    if failed:
+        raise RuntimeError(f"{len(failed)} of {len(positions)} widget positions fail, e.g. " + "; ".join(failed[:3]))
+    which = f"all {total}" if len(positions) == total else f"{len(positions)} (a sample, see widget_positions) of {total}"
+    return f"widget positions drawn without error: {which}"

@@ -31,7 +31,7 @@ import numpy as np
 from .dag import PipelineDAG, as_fraction
 from .skips import check_positive_int
 
-__all__ = ["TabularMDP", "DelayedMDP", "AverageSolution", "p_minimax", "solve_average", "solve_finite",
+__all__ = ["TabularMDP", "DelayedMDP", "delayed_num_states", "AverageSolution", "p_minimax", "solve_average", "solve_finite",
            "evaluate_average", "optimal_gain", "delayed_gain", "memoryless_best", "deterministic_memoryless_best",
            "stochastic_memoryless_best", "MemorylessBounds", "memoryless_gain", "delay_regret",
            "delay_regret_curve", "actor_gain", "actor_regret", "pipelined_delay", "action_pattern", "schedule_mdp", "inaction_regret",
@@ -99,6 +99,12 @@ def p_minimax(mdp: TabularMDP) -> float:
     return float(mdp.P.max(axis=2).min())
 
 
+def delayed_num_states(mdp: TabularMDP, delay: int) -> int:
+    """``|S| * |A|**delay``: the states of :class:`DelayedMDP` for ``delay`` (what its solvers cost)."""
+    d = check_positive_int("delay", delay, minimum=0)
+    return mdp.num_states * mdp.num_actions ** d
+
+
 class DelayedMDP:
     """The delayed decision process with action augmentation, for delay ``d``.
 
@@ -118,11 +124,12 @@ class DelayedMDP:
         self.mdp = mdp
         self.delay = d = check_positive_int("delay", delay, minimum=0)
         S, A = mdp.num_states, mdp.num_actions
-        size = S * A ** d
-        if size > max_states or size * S > 50_000_000:
-            raise ValueError(f"the delayed MDP for delay={d} has |S|*|A|^d = {S}*{A}^{d} = {size:,} states "
-                             f"(beliefs: {size * S:,} numbers), more than max_states={max_states:,}; "
-                             f"use a smaller delay or pass a larger max_states")
+        huge = A > 1 and d > 64  # |A|^d is then far beyond any limit: not worth writing out
+        if huge or S * A ** d > max_states or S * A ** d * S > 50_000_000:
+            size = "" if huge else f" = {S * A ** d:,}"
+            raise ValueError(f"the delayed MDP for delay={d} has |S|*|A|^d = {S}*{A}^{d}{size} states, more "
+                             f"than max_states={max_states:,} (or beliefs of more than 50,000,000 numbers); use "
+                             f"a smaller delay or pass a larger max_states")
         if not (0 <= prehistory_action < A):
             raise ValueError(f"prehistory_action must be in 0..{A - 1}; got {prehistory_action}")
         self.prehistory_action = prehistory_action

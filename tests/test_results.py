@@ -108,6 +108,10 @@ def test_slider_gallery_is_deterministic_and_checks_its_arguments():
         plotting.slider_gallery(draw, {"a": [0, 1]}, defaults={"a": 5})
     with pytest.raises(ValueError, match="at least one"):
         plotting.slider_gallery(draw, {"a": []})
+    named = plotting.slider_gallery(draw, {"a": [0, 1], "b": [1]}, names={"a": "δ"}, dpi=30).data
+    assert "δ = <b" in named and "a = <b" not in named
+    with pytest.raises(ValueError, match="names no parameter"):
+        plotting.slider_gallery(draw, {"a": [0, 1]}, names={"b": "N"})
 
 
 def test_plot_curves_and_live_curves():
@@ -170,3 +174,29 @@ def test_stored_benchmarks_say_where_they_came_from(name):
     assert len(data["minirt_commit"]) == 40 and not data["minirt_commit"].endswith("-dirty")
     assert data["wall_time_s"] > 0 and data["machine"]["cores"] >= 1 and "seed" in data
     assert data["results"]
+
+
+def test_check_widget_moves_every_control_and_names_the_failures():
+    import ipywidgets as widgets
+
+    seen = []
+
+    def draw(a=1, b=0.5, c="x", d=3):
+        seen.append((a, b, c, d))
+        if a == 3 and c == "y":
+            raise ValueError("boom")
+
+    w = widgets.interactive(draw, a=widgets.IntSlider(value=1, min=1, max=4),
+                            b=widgets.FloatSlider(value=0.5, min=0, max=1, step=0.25),
+                            c=widgets.Dropdown(options=[("first", "x"), ("second", "y")]), d=widgets.fixed(3))
+    assert len(plotting.widget_positions(w)) == 4 * 5 * 2             # every position: 40 <= 200
+    seen.clear()
+    with pytest.raises(RuntimeError, match=r"5 of 40 widget positions fail.*'a': 3.*'c': 'y'.*boom"):
+        plotting.check_widget(w)
+    assert len(set(seen)) == 40 and {d for *_, d in seen} == {3}
+    sample = plotting.widget_positions(w, max_positions=12)
+    # a sample: every value of every control at least once, and every corner
+    assert {p["a"] for p in sample} == {1, 2, 3, 4} and {p["b"] for p in sample} == {0, 0.25, 0.5, 0.75, 1.0}
+    assert {"a": 4, "b": 1.0, "c": "y", "d": 3} in sample and len(sample) == len({tuple(p.values()) for p in sample})
+    ok = widgets.interactive(lambda a=1: None, a=widgets.IntSlider(value=1, min=1, max=4))
+    assert plotting.check_widget(ok) == "widget positions drawn without error: all 4"
