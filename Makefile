@@ -36,9 +36,12 @@ book-student: assets
 
 # Open every page of the built book in headless Chromium; screenshots in _build/screenshots.
 # Also checks that the student edition keeps the exercises and drops the solutions.
+# Until every code cell and printout of the chapters fits the column, blocks wider than it are
+# reported as notes (--allow-wide); make check-book CHECK_BOOK_ARGS= fails on them.
+CHECK_BOOK_ARGS ?= --allow-wide
 check-book: book book-student
 	$(BIN)/python scripts/check_book.py _build/html --screenshots _build/screenshots \
-		--student _build/student/_build/html
+		--student _build/student/_build/html $(CHECK_BOOK_ARGS)
 
 test: unit nbval check-book
 

@@ -39,12 +39,14 @@ sphinx:
     - sphinx_exercise
   config:
     nb_output_stderr: remove          # library warnings never reach the page
+    nb_merge_streams: true            # one box per cell for its printout, not one per write
     html_show_copyright: false
     myst_heading_anchors: 3
     suppress_warnings: ["mystnb.unknown_mime_type"]
     # JavaScript from the book's own _static (scripts/fetch_assets.py), never from a CDN,
     # so the book works offline.
     html_static_path: ["_assets"]   # not _static: Jupyter Book would add every .js in it to every page
+    html_css_files: ["minirt.css"]  # results tables that fit the column
     mathjax_path: vendor/mathjax/es5/tex-chtml.js
     nb_ipywidgets_js:
       minirt-mathjax-hub-shim.js: {}

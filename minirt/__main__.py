@@ -34,6 +34,27 @@ def _add_config_flags(parser: argparse.ArgumentParser, config_cls) -> None:
             parser.add_argument(flag, dest=f.name, type=kind, default=f.default, help=help_text)
 
 
+def train_command(cfg, out: str | None = None) -> str:
+    """The ``python -m minirt train`` command that runs ``cfg`` (a ``PPOConfig`` or ``SACConfig``): every
+    setting that differs from the default, as its flag, so a shell and a notebook run the same thing."""
+    algo = "sac" if isinstance(cfg, sac.SACConfig) else "ppo"
+    parts = ["python -m minirt train", "--algo", algo]
+    for f in dataclasses.fields(cfg):
+        value = getattr(cfg, f.name)
+        if value == f.default:
+            continue
+        flag = "--" + ALIASES.get(f.name, f.name.replace("_", "-"))
+        if isinstance(value, bool):
+            parts.append(flag if value else "--no-" + flag[2:])
+        elif isinstance(value, tuple):
+            parts += [flag, *map(str, value)]
+        else:
+            parts += [flag, str(value)]
+    if out is not None:
+        parts += ["--out", str(out)]
+    return " ".join(parts)
+
+
 def _cuda() -> bool:
     import torch
 

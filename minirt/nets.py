@@ -406,7 +406,7 @@ class PipelinedMLP(_PipelinedNet):
         out_dim: size of the output (e.g. mean and log-std of a Gaussian: 2 x action size).
         hidden: width of every hidden layer.
         num_layers: N, the number of weight layers (= pipeline stages at ``layers_per_tick=1``).
-        skip: one of :data:`SKIPS`.
+        skip: one of :data:`minirt.skips.SKIPS`.
         lstm: replace layer N-1 (the second-last) by an LSTM stage.
         last_action_dim: if > 0, every layer also reads the last actions, undelayed (see
             ``forward``): ``num_last_actions`` actions of ``last_action_dim // num_last_actions``.
@@ -456,7 +456,7 @@ class PipelinedCNN(_PipelinedNet):
     Args:
         obs_shape: ``(H, W, C)``, channels last, as the environments give it.
         out_dim: number of outputs (e.g. action logits).
-        skip: one of :data:`SKIPS`. Residuals (``proj-to-action-res``) are identity and sit
+        skip: one of :data:`minirt.skips.SKIPS`. Residuals (``proj-to-action-res``) are identity and sit
             on the layers whose input and output shapes agree (conv 3 by default).
         channels, strides, kernel_size: the conv layers.
         hidden: width of the fully connected layer.

@@ -119,8 +119,9 @@ def plot_curves(curves, env_id: str, delta: str = "1", variants=None, ax=None, p
     """Learning curves of one env and delta: mean return over seeds with a +-1 SE band.
 
     ``curves`` come from :func:`minirt.results.load_curves`. With ``paper=True`` the paper's
-    final result of each variant (at its own, larger scale) is marked on the right edge, and
-    the legend says so. Env steps are labelled ``500k``, ``2.5M``.
+    final result of each variant (at its own, larger scale) is marked on the right edge, on a
+    second y-axis of its own (labelled so), so that the paper's far larger returns never flatten
+    the curves. Env steps are labelled ``500k``, ``2.5M``.
     """
     import numpy as np
     from matplotlib.lines import Line2D
@@ -135,7 +136,7 @@ def plot_curves(curves, env_id: str, delta: str = "1", variants=None, ax=None, p
     if ax is None:
         _, ax = plt.subplots()
     palette = plt.rcParams["axes.prop_cycle"].by_key()["color"]
-    marked = False
+    marks = []  # (paper's mean, colour)
     for k, name in enumerate(names):
         pts = [r for r in rows if r["variant"] == name]
         if not pts:
@@ -150,17 +151,24 @@ def plot_curves(curves, env_id: str, delta: str = "1", variants=None, ax=None, p
         ax.fill_between(x, y - se, y + se, color=colour, alpha=0.2, linewidth=0)
         ref = paper_result(env_id, name, delta) if paper else None
         if ref is not None:
-            ax.plot([1.0], [ref["mean"]], marker="<", color=colour, transform=ax.get_yaxis_transform(),
-                    clip_on=False, markersize=7)
-            marked = True
+            marks.append((ref["mean"], colour))
     ax.xaxis.set_major_formatter(FuncFormatter(lambda x, _: _short_count(x)))
     ax.set_xlabel("environment steps")
     ax.set_ylabel("episode return")
     ax.set_title(f"{env_id}, δ = {delta}")
     handles, _ = ax.get_legend_handles_labels()
-    if marked:
+    if marks:
+        paper_ax = ax.twinx()
+        paper_ax.spines["right"].set_visible(True)
+        for mean, colour in marks:
+            paper_ax.plot([1.0], [mean], marker="<", color=colour, transform=paper_ax.get_yaxis_transform(),
+                          clip_on=False, markersize=7, linestyle="none")
+        low, high = min(m for m, _ in marks), max(m for m, _ in marks)
+        pad = 0.1 * (high - low) or 0.1 * abs(high) or 1.0
+        paper_ax.set_ylim(min(0.0, low - pad), high + pad)
+        paper_ax.set_ylabel("paper's final result (its scale)")
         handles.append(Line2D([], [], color=COLORS["main"], marker="<", linestyle="none", markersize=7,
-                              label="paper's final result (its scale)"))
+                              label="paper's final result (right axis)"))
     ax.legend(handles=handles, fontsize=8)
     return ax
 

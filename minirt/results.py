@@ -165,21 +165,75 @@ def difference(a: dict, b: dict, key: str = "final_return") -> tuple[float, floa
     return b[f"{key}_mean"] - a[f"{key}_mean"], math.hypot(a[f"{key}_se"], b[f"{key}_se"])
 
 
-def _pm(mean, se, digits: int) -> str:
+def pm(mean, se, digits: int = 3) -> str:
+    """``"mean ± se"`` with ``digits`` decimals (``"-"`` for a missing mean, no ``±`` for a missing SE)."""
     if mean is None or mean != mean:
         return "-"
     return f"{mean:.{digits}f}" + (f" ± {se:.{digits}f}" if se is not None and se == se else "")
 
 
-def comparison_table(rows: list[dict], digits: int = 3) -> str:
-    """A plain-text table of :func:`with_paper` rows: minirt's numbers beside the paper's."""
-    header = ("env", "variant", "δ", "seeds", "agent steps", "minirt final-10% return", "minirt eval return",
-              "paper", "paper scale")
-    body = [(r["env_id"], r["variant"], str(r["delta"]), str(r["n_seeds"]), f"{r['steps']:,}",
-             _pm(r["final_return_mean"], r["final_return_se"], digits),
-             _pm(r["eval_return_mean"], r["eval_return_se"], digits),
-             _pm(r["paper_mean"], r["paper_se"], digits), r["paper_scale"] or "-") for r in rows]
-    return _format_table(header, body)
+class Table:
+    """A results table: aligned text when printed, an HTML table in a notebook and in the book.
+
+    ``header`` names the columns, ``body`` holds rows of strings; columns listed in ``numeric`` are
+    right-aligned. The HTML (``pandas.DataFrame.to_html``, class ``minirt-table``, styled by the
+    book's ``_assets/minirt.css``) wraps long cells, so that the table fits the text column;
+    ``caption`` says what every row shares (units, seeds, steps)."""
+
+    def __init__(self, header, body, caption: str = "", numeric=()):
+        self.header, self.body, self.caption = tuple(header), [tuple(r) for r in body], caption
+        self.numeric = set(numeric)
+
+    def __str__(self) -> str:
+        text = _format_table(self.header, self.body)
+        return f"{self.caption}\n{text}" if self.caption else text
+
+    __repr__ = __str__
+
+    def _repr_html_(self) -> str:
+        import hashlib
+
+        import pandas as pd
+        from pandas.io.formats.style import Styler
+
+        frame = pd.DataFrame(self.body, columns=list(self.header))
+        uid = hashlib.sha1(repr((self.header, self.body, self.caption)).encode()).hexdigest()[:10]
+        styler = Styler(frame, uuid=uid, cell_ids=False).hide(axis="index")
+        styler = styler.set_table_attributes('class="minirt-table"')
+        numeric = [name for name in self.header if name in self.numeric]
+        if numeric:
+            styler = styler.set_properties(subset=numeric, **{"text-align": "right", "white-space": "nowrap"})
+        if self.caption:
+            styler = styler.set_caption(self.caption)
+        return styler.to_html()
+
+
+def _shared(rows, key, fmt=str) -> str | None:
+    values = {r[key] for r in rows}
+    return fmt(values.pop()) if len(values) == 1 else None
+
+
+def comparison_table(rows: list[dict], digits: int = 3) -> Table:
+    """:func:`with_paper` rows as a :class:`Table`: minirt's numbers beside the paper's.
+
+    Seeds and agent steps go in the caption when every row shares them, in columns otherwise."""
+    seeds, steps = _shared(rows, "n_seeds"), _shared(rows, "steps", lambda v: f"{v:,}")
+    header = ["env", "variant", "δ"] + (["seeds"] if seeds is None else []) + (
+        ["agent steps"] if steps is None else []) + ["minirt final-10% return", "minirt eval return",
+                                                     "paper", "paper scale"]
+    body = []
+    for r in rows:
+        body.append([r["env_id"], r["variant"], str(r["delta"])] + ([str(r["n_seeds"])] if seeds is None else [])
+                    + ([f"{r['steps']:,}"] if steps is None else [])
+                    + [pm(r["final_return_mean"], r["final_return_se"], digits),
+                       pm(r["eval_return_mean"], r["eval_return_se"], digits),
+                       pm(r["paper_mean"], r["paper_se"], digits), r["paper_scale"] or "-"])
+    parts = ([f"{seeds} seeds per row"] if seeds is not None else []) + (
+        [f"{steps} agent steps per run"] if steps is not None else [])
+    caption = "minirt: mean ± SE over seeds" + (f" ({', '.join(parts)})" if parts else "") + \
+        "; the paper: its table's mean ± SE, at its own scale"
+    return Table(header, body, caption, numeric=("seeds", "agent steps", "minirt final-10% return",
+                                                 "minirt eval return", "paper"))
 
 
 def _format_table(header: tuple[str, ...], body: list[tuple[str, ...]]) -> str:
@@ -188,8 +242,8 @@ def _format_table(header: tuple[str, ...], body: list[tuple[str, ...]]) -> str:
     return "\n".join([fmt(header), fmt(tuple("-" * w for w in widths)), *map(fmt, body)])
 
 
-def seed_table(rows: list[dict], digits: int = 1) -> str:
-    """A plain-text table of each seed's final-10% training return, one line per env, variant and delta.
+def seed_table(rows: list[dict], digits: int = 1) -> Table:
+    """A :class:`Table` of each seed's final-10% training return, one line per env, variant and delta.
 
     A mean over a few seeds can hide a seed that never learned; this shows them one by one.
     Rows without per-seed returns (summaries made before ``final_returns`` existed) are left out.
@@ -202,7 +256,7 @@ def seed_table(rows: list[dict], digits: int = 1) -> str:
         value = dict(zip(r["seeds"].split(), r["final_returns"]))
         body.append((r["env_id"], r["variant"], str(r["delta"]),
                      *(f"{value[s]:.{digits}f}" if s in value else "-" for s in seeds)))
-    return _format_table(header, body)
+    return Table(header, body, "final-10% training return of each seed", numeric=header[3:])
 
 
 def read_eval(run_dir) -> list[dict]:

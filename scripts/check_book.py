@@ -6,8 +6,11 @@ The book is served from localhost; every other host is unreachable for the brows
 that needs a CDN fails here, as it would offline). For each page the check fails on: a page that
 does not load (HTTP error), a resource that fails to load (image, script, font...), a broken
 image, a JavaScript exception, an error output of a notebook cell, maths that MathJax did not
-typeset, a chapter (``notebooks/*``) without figures, and a kernel-free slider that does not
-switch its figure. A screenshot of every page is saved for review.
+typeset, a chapter (``notebooks/*``) without figures, a kernel-free slider that does not
+switch its figure, a code block, output or table wider than its column at a 1280 px window
+(notes only with ``--allow-wide``), a figure whose smallest text is shown below 8.5 px (from the
+PNG's dpi and the width it is shown at), one cell's printout split over several boxes, and the
+same figure twice on a page. A screenshot of every whole page is saved for review.
 
 Chromium comes from the Debian package (``apt-get install -y chromium``); the DevTools protocol
 is spoken over a websocket (the ``websockets`` package).
@@ -66,6 +69,67 @@ GALLERY_CHECK = r"""
   return JSON.stringify(results);
 })()
 """
+
+
+# What a reader notices at a 1280 px window: blocks that scroll sideways, figures whose text is shrunk
+# below a readable size, one cell's printout split into several boxes, the same figure twice on a page.
+LAYOUT_CHECKS = r"""
+(async () => {
+  const text = el => (el.innerText || el.getAttribute('alt') || '').trim().split('\n')[0].slice(0, 70);
+  const wide = [];
+  for (const el of document.querySelectorAll('article pre, article table, article .cell_output .output')) {
+    if (el.closest('.minirt-slider-gallery') || el.offsetParent === null) continue;  // hidden: a folded solution
+    if (el.scrollWidth > el.clientWidth + 2) wide.push(`${el.tagName.toLowerCase()} ${el.scrollWidth} > ${el.clientWidth} px: "${text(el)}"`);
+  }
+  const split = [...document.querySelectorAll('article .cell_output')]
+      .filter(o => o.querySelectorAll(':scope > .output.stream').length > 1).map(o => text(o));
+  async function dpi(src) {  // the PNG's pHYs chunk: pixels per metre, as matplotlib writes it
+    try {
+      const b = new Uint8Array(await (await fetch(src)).arrayBuffer());
+      const u32 = p => ((b[p] << 24) | (b[p + 1] << 16) | (b[p + 2] << 8) | b[p + 3]) >>> 0;
+      for (let p = 8; p + 8 < b.length;) {
+        const len = u32(p), type = String.fromCharCode(b[p + 4], b[p + 5], b[p + 6], b[p + 7]);
+        if (type === 'pHYs') return b[p + 16] === 1 ? u32(p + 8) * 0.0254 : null;
+        if (type === 'IDAT') return null;
+        p += 12 + len;
+      }
+    } catch (e) {}
+    return null;
+  }
+  const images = [];
+  for (const img of document.querySelectorAll('article img')) {
+    if (!(img.naturalWidth > 0) || img.offsetParent === null) continue;
+    const src = img.currentSrc || img.src;
+    images.push({key: src.length + ':' + src.slice(-200), name: text(img) || src.slice(-40), natural: img.naturalWidth,
+                 shown: img.clientWidth, dpi: src.includes('image/png') || src.endsWith('.png') ? await dpi(src) : null});
+  }
+  return JSON.stringify({wide, split, images});
+})()
+"""
+MIN_TEXT_PX = 8.5   # the smallest text of a figure, as shown, in CSS pixels
+SMALLEST_FONT_PT = 8  # the smallest font of the book's figure style (legends; minirt.plotting.STYLE)
+
+
+def layout_problems(rel: str, info: dict, allow_wide: bool = False) -> list[str]:
+    """The problems :data:`LAYOUT_CHECKS` found on one page (with ``allow_wide``, blocks wider than
+    their column are printed as notes, not counted)."""
+    wide = [f"{rel}: wider than its column (scrolls sideways): {w}" for w in info["wide"]]
+    if allow_wide:
+        for line in wide:
+            print(f"  note: {line}", file=sys.stderr)
+        wide = []
+    problems = wide + [f"{rel}: one cell's output split over several boxes: \"{s}\"" for s in info["split"]]
+    seen = {}
+    for img in info["images"]:
+        if img["dpi"]:
+            shown_px = SMALLEST_FONT_PT / 72 * img["dpi"] * img["shown"] / img["natural"]
+            if shown_px < MIN_TEXT_PX:
+                problems.append(f"{rel}: figure text shown at {shown_px:.1f} px < {MIN_TEXT_PX} px "
+                                f"({img['natural']} px wide at {img['dpi']:.0f} dpi, shown {img['shown']} px): {img['name']}")
+        if img["key"] in seen:
+            problems.append(f"{rel}: the same figure twice on the page: {img['name']}")
+        seen[img["key"]] = True
+    return problems
 
 
 def free_port() -> int:
@@ -132,11 +196,31 @@ class Page:
                 return
 
     def evaluate(self, expression: str):
-        result = self.call("Runtime.evaluate", expression=expression, returnByValue=True)
+        result = self.call("Runtime.evaluate", expression=expression, returnByValue=True, awaitPromise=True)
         return json.loads(result["result"]["value"])
 
 
-def check_page(page: Page, url: str, rel: str, shot: Path | None, settle: float) -> list[str]:
+def save_screenshot(page: Page, shot: Path, tile: int = 8000) -> None:
+    """The whole page as one PNG, however long: captured in tiles (Chromium draws at most about 16,000 px
+    at once) and stitched."""
+    import io
+
+    from PIL import Image
+
+    metrics = page.call("Page.getLayoutMetrics")
+    width = int(metrics["cssLayoutViewport"]["clientWidth"])
+    height = int(metrics["cssContentSize"]["height"])
+    sheet = Image.new("RGB", (width, height), "white")
+    for top in range(0, height, tile):
+        h = min(tile, height - top)
+        data = page.call("Page.captureScreenshot", format="png", captureBeyondViewport=True,
+                         clip={"x": 0, "y": top, "width": width, "height": h, "scale": 1})["data"]
+        sheet.paste(Image.open(io.BytesIO(base64.b64decode(data))).convert("RGB"), (0, top))
+    shot.parent.mkdir(parents=True, exist_ok=True)
+    sheet.save(shot, optimize=True)
+
+
+def check_page(page: Page, url: str, rel: str, shot: Path | None, settle: float, allow_wide: bool = False) -> list[str]:
     page.events.clear()
     page.call("Page.navigate", url=url)
     problems = []
@@ -163,19 +247,13 @@ def check_page(page: Page, url: str, rel: str, shot: Path | None, settle: float)
         problems.append(f"{rel}: maths not typeset ({info['rawMath']} of {info['math']} left raw)")
     if rel.startswith("notebooks/") and info["figures"] == 0:
         problems.append(f"{rel}: a chapter without figures")
+    problems += layout_problems(rel, page.evaluate(LAYOUT_CHECKS), allow_wide)
     if info["galleries"]:
         switched = page.evaluate(GALLERY_CHECK)
         if not all(switched):
             problems.append(f"{rel}: a kernel-free slider did not switch its figure ({switched})")
     if shot is not None:
-        metrics = page.call("Page.getLayoutMetrics")
-        width = int(metrics["cssLayoutViewport"]["clientWidth"])
-        height = min(int(metrics["cssContentSize"]["height"]), 16000)
-        page.call("Emulation.setDeviceMetricsOverride", width=width, height=height, deviceScaleFactor=1, mobile=False)
-        data = page.call("Page.captureScreenshot", format="png")["data"]
-        page.call("Emulation.clearDeviceMetricsOverride")
-        shot.parent.mkdir(parents=True, exist_ok=True)
-        shot.write_bytes(base64.b64decode(data))
+        save_screenshot(page, shot)
     status = "ok" if not problems else "FAIL"
     print(f"{status:4} {rel}: {info['figures']} figures, {info['typeset']} maths, {info['widgets']} widgets, "
           f"{info['galleries']} kernel-free sliders" + (f" -> {shot}" if shot else ""), flush=True)
@@ -210,6 +288,8 @@ def main(argv=None) -> int:
     parser.add_argument("--screenshots", type=Path, default=None, help="folder for one PNG per page")
     parser.add_argument("--settle", type=float, default=2.0, help="seconds to wait after each load")
     parser.add_argument("--chromium", default=shutil.which("chromium") or shutil.which("chromium-browser"))
+    parser.add_argument("--allow-wide", action="store_true",
+                        help="report blocks wider than their column as notes instead of failing on them")
     parser.add_argument("--student", type=Path, default=None,
                         help="also check that this build (make book-student) has the exercises but no solutions")
     args = parser.parse_args(argv)
@@ -239,7 +319,7 @@ def main(argv=None) -> int:
         page = Page(target["webSocketDebuggerUrl"])
         for rel in pages:
             shot = args.screenshots / (rel.replace("/", "__").removesuffix(".html") + ".png") if args.screenshots else None
-            problems += check_page(page, f"http://127.0.0.1:{port}/{rel}", rel, shot, args.settle)
+            problems += check_page(page, f"http://127.0.0.1:{port}/{rel}", rel, shot, args.settle, args.allow_wide)
     finally:
         proc.terminate()
         try:

@@ -334,3 +334,15 @@ def test_runs_of_different_seeds_share_no_env_seed(monkeypatch):
     all_train = [s for tr, _ in seeds.values() for s in tr]
     assert len(all_train) == len(set(all_train))                      # no training env seed repeats
     assert not set(all_train) & set(all_eval)
+
+
+def test_train_command_runs_the_same_config(monkeypatch):
+    from minirt.__main__ import train_command
+
+    config = cfg(skip="proj-to-action-res", learning_rate=1e-3, norm_adv=False, channels=(4, 8, 8), eval_episodes=3)
+    command = train_command(config, out="runs/x")
+    assert command.startswith("python -m minirt train --algo ppo") and "--no-norm-adv" in command
+    seen = {}
+    monkeypatch.setattr(ppo, "train", lambda c, **kw: seen.update(cfg=c, **kw) or [])
+    assert main(command.split()[3:]) == 0
+    assert seen["cfg"] == config and str(seen["out"]) == "runs/x"

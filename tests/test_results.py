@@ -49,7 +49,12 @@ def test_with_paper_and_the_ordering_test():
     swapped = results.with_paper([row("PPO", 0.5), row("CNN", 0.7), row("CNN", 0.1, env="Nowhere-v0")])
     assert results.leaders(swapped) == {("MiniGrid-Empty-Random-5x5-v0", "1"): ("CNN", "PPO")}
     table = results.comparison_table(rows)
-    assert "0.963 ± 0.001" in table and "mine" in table and table.count("\n") == len(rows) + 1
+    text, html = str(table), table._repr_html_()
+    assert "0.963 ± 0.001" in text and "mine" in text and text.count("\n") == len(rows) + 2  # caption, header, rule
+    assert "3 seeds per row, 1,000 agent steps per run" in text and "agent steps" not in table.header
+    assert 'class="minirt-table"' in html and "0.963 ± 0.001" in html and html == table._repr_html_()
+    mixed = results.comparison_table(results.with_paper([row("PPO", 0.9), dict(row("CNN", 0.7), steps=2000)]))
+    assert "agent steps" in mixed.header and "2,000" in str(mixed)
     # MuJoCo tables are ranked by the evaluation of the mean action, as the paper's table 8
     assert results.metric("Hopper-v4") == "eval_return" and results.metric("MinAtar/Breakout-v0") == "final_return"
     with pytest.raises(ValueError, match="2 seeds"):
@@ -66,7 +71,7 @@ def test_seed_table_shows_every_seed_and_reads_back(tmp_path):
     a = dict(row("PPO", 0.5), seeds="0 1 2", final_returns=[0.0, 0.75, 0.75])
     b = dict(row("CNN", 0.25), seeds="0 2", final_returns=[0.5, 0.0])
     old = row("CNN w/ skip", 0.9)  # a summary from before per-seed returns: left out
-    lines = results.seed_table([a, b, old], digits=2).splitlines()
+    lines = str(results.seed_table([a, b, old], digits=2)).splitlines()[1:]  # after the caption
     assert lines[0].split("  ")[-3:] == ["seed 0", "seed 1", "seed 2"] and len(lines) == 4
     assert lines[2].split()[-3:] == ["0.00", "0.75", "0.75"]
     assert lines[3].split()[-3:] == ["0.50", "-", "0.00"]  # seed 1 was not run
@@ -74,7 +79,7 @@ def test_seed_table_shows_every_seed_and_reads_back(tmp_path):
                                     "E,PPO,1,0 1,0 27.5,13.75\nE,CNN,1,,,nan\n")
     rows = results.load_results("x", results_dir=tmp_path)
     assert rows[0]["final_returns"] == [0.0, 27.5] and rows[1]["final_returns"] == ""
-    assert "27.5" in results.seed_table(rows)
+    assert "27.5" in str(results.seed_table(rows))
 
 
 def test_read_eval_and_missing_results(tmp_path):

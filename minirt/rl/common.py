@@ -31,8 +31,9 @@ PRECISIONS = ("fp32", "bf16")
 #: with K = 1).
 LAST_ACTION_INPUTS = ("observation", "actor")
 EPISODE_FIELDS = ["env_steps", "return", "length"]
-#: The policies an evaluation plays: the deterministic one (PPO's most likely action, SAC's mean action),
-#: and, with ``eval_sampled``, the stochastic policy the agent trains (actions drawn from its distribution).
+#: The policies an evaluation plays. The deterministic one is PPO's most likely action and SAC's mean
+#: action; with ``eval_sampled`` also the stochastic policy the agent trains (actions drawn from its
+#: distribution).
 EVAL_POLICIES = ("deterministic", "sampled")
 #: The columns of ``eval.csv``: one row per evaluation and policy.
 EVAL_FIELDS = ["agent_steps", "policy", "episodes", "return_mean", "return_se", "length_mean", "unfinished"]
@@ -206,14 +207,20 @@ def evaluate(envs, policy, state, seed: int, max_steps: int = 27_000) -> dict:
                 length_mean=float(lengths.mean()), unfinished=int(running.sum()))
 
 
+def evaluation_seed(run_seed: int, evaluation: int, episodes: int) -> int:
+    """The env seed of the first episode of evaluation number ``evaluation`` (0, 1, ...) of the run of
+    seed ``run_seed``; its episodes use this seed and the next ``episodes - 1``."""
+    return EVAL_SEED_OFFSET + run_seed * EVAL_SEEDS_PER_RUN + evaluation * episodes
+
+
 def record_evaluation(cfg: RunConfig, files: "RunFiles", evals: list, agent_steps: int, make_envs, policy,
                       state, sampled=None) -> dict:
     """Run the next evaluation of a run and keep it: ``make_envs(num_envs, seed)`` builds the
     evaluation envs; each row (with ``agent_steps`` and ``policy``) is appended to ``evals`` and to
     ``eval.csv``. Returns the deterministic policy's row.
 
-    Evaluation ``k`` of a run of seed s resets its envs with seeds from ``EVAL_SEED_OFFSET +
-    s * EVAL_SEEDS_PER_RUN + k * eval_episodes`` on: no two evaluations, of one run or of two runs
+    Evaluation ``k`` of a run of seed s resets its envs with seeds from ``evaluation_seed(s, k,
+    eval_episodes)`` = ``EVAL_SEED_OFFSET + s * EVAL_SEEDS_PER_RUN + k * eval_episodes`` on: no two evaluations, of one run or of two runs
     of different seeds, share an episode seed, and none shares a training seed. With
     ``cfg.eval_sampled``, ``sampled(generator)`` gives the stochastic policy, which plays the same
     episodes (a paired comparison) drawing its actions from ``generator``, seeded with that seed.
@@ -221,7 +228,7 @@ def record_evaluation(cfg: RunConfig, files: "RunFiles", evals: list, agent_step
     if cfg.eval_sampled and sampled is None:
         raise ValueError("eval_sampled=True needs the agent's sampled policy (sampled=)")
     done = sum(r.get("policy", "deterministic") == "deterministic" for r in evals)
-    seed = EVAL_SEED_OFFSET + cfg.seed * EVAL_SEEDS_PER_RUN + done * cfg.eval_episodes
+    seed = evaluation_seed(cfg.seed, done, cfg.eval_episodes)
     row = {"agent_steps": agent_steps, "policy": "deterministic",
            **evaluate(make_envs(cfg.eval_episodes, seed), policy, state, seed)}
     evals.append(row)
