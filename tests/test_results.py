@@ -127,8 +127,10 @@ def test_plot_curves_and_live_curves():
     assert [t.get_text() for t in ax.get_legend().get_texts()] == ["PPO (3 seeds)", "CNN (3 seeds)"]  # no paper row
     assert [plotting._short_count(x) for x in (0, 950, 40_000, 2_500_000)] == ["0", "950", "40k", "2.5M"]
     marked = plotting.plot_curves([dict(r, env_id="MinAtar/Breakout-v0") for r in curves], "MinAtar/Breakout-v0")
-    assert len(marked.lines) == 4  # two curves, two of the paper's final results
-    assert marked.get_legend().get_texts()[-1].get_text() == "paper's final result (its scale)"
+    (paper_axis,) = [a for a in marked.figure.axes if a is not marked]
+    assert len(marked.lines) == 2 and len(paper_axis.lines) == 2  # two curves; the paper's two results, right axis
+    assert marked.get_legend().get_texts()[-1].get_text() == "paper's final result (right axis)"
+    assert marked.get_ylim()[1] < 1 < paper_axis.get_ylim()[1]  # the paper's returns (about 14-17) flatten nothing
     gappy = curves + [dict(curves[0], variant="LSTM", env_steps=s, return_mean=m) for s, m in
                       ((10, 0.2), (20, math.nan), (30, 0.4))]
     line = plotting.plot_curves(gappy, "E", "1", variants=["LSTM"]).lines[0]
