@@ -352,16 +352,21 @@ def benchmark(layers=(1, 2, 3, 5, 10, 20, 30, 50, 100), batches=(1, 64), threads
             "roofline": {str(k): v for k, v in roof.items()}, "results": rows}
 
 
-def summary_table(data: dict, layers=(3, 10, 30, 100), batch: int = 1, threads: int = 1) -> str:
-    """A text table of median time per action (us) and speed-up % for the chosen rows."""
-    lines = [f"{'N':>4} " + " ".join(f"{m + ' us':>16}" for m in METHODS) + "  stacked speed-up  ideal  roofline us"]
+def summary_table(data: dict, layers=(3, 10, 30, 100), batch: int = 1, threads: int = 1):
+    """A :class:`minirt.results.Table` of the median time per action (us) of each method, the
+    stacked tick's speed-up over the sequential pass, the ideal one and the roofline, for the chosen rows."""
+    from .results import Table
+
+    header = ["N", *(f"{m} (us)" for m in METHODS), "stacked speed-up", "ideal speed-up", "roofline (us)"]
+    body = []
     for r in data["results"]:
         if r["layers"] in layers and r["batch"] == batch and r["threads"] == threads:
-            cells = [f"{r[m]['median_s'] * 1e6:16.1f}" if r.get(m) else f"{'-':>16}" for m in METHODS]
+            cells = [f"{r[m]['median_s'] * 1e6:.1f}" if r.get(m) else "-" for m in METHODS]
             sp = r["stacked"].get("speedup_pct") if r.get("stacked") else None
-            lines.append(f"{r['layers']:>4} " + " ".join(cells) +
-                         f"  {sp:15.0f}% {r['ideal_speedup_pct']:5d}%  {r['roofline_tick_s'] * 1e6:11.1f}")
-    return "\n".join(lines)
+            body.append([str(r["layers"]), *cells, "-" if sp is None else f"{sp:.0f}%",
+                         f"{r['ideal_speedup_pct']}%", f"{r['roofline_tick_s'] * 1e6:.1f}"])
+    return Table(header, body, caption=f"median time per action, batch {batch}, {threads} thread(s)",
+                 numeric=header)
 
 
 def write_results(data: dict, path) -> None:

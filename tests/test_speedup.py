@@ -36,7 +36,7 @@ def test_benchmark_json_shape(tmp_path):
     sp.write_results(data, tmp_path / "x.json")
     assert json.loads((tmp_path / "x.json").read_text())["results"][0]["layers"] == 1
     assert not list(tmp_path.glob("*.tmp"))
-    assert "stacked" in sp.summary_table(data, layers=(3,))
+    assert "stacked" in str(sp.summary_table(data, layers=(3,)))
 
 
 def test_bad_arguments():
