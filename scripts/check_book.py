@@ -200,9 +200,9 @@ class Page:
         return json.loads(result["result"]["value"])
 
 
-def save_screenshot(page: Page, shot: Path, tile: int = 8000) -> None:
-    """The whole page as one PNG, however long: captured in tiles (Chromium draws at most about 16,000 px
-    at once) and stitched."""
+def save_screenshot(page: Page, shot: Path, tile: int = 4000) -> None:
+    """The whole page as one PNG, however long: the viewport is made ``tile`` px high and scrolled down
+    the page (Chromium draws at most about 16,000 px at once), and the pieces are stitched."""
     import io
 
     from PIL import Image
@@ -210,12 +210,18 @@ def save_screenshot(page: Page, shot: Path, tile: int = 8000) -> None:
     metrics = page.call("Page.getLayoutMetrics")
     width = int(metrics["cssLayoutViewport"]["clientWidth"])
     height = int(metrics["cssContentSize"]["height"])
+    view = min(tile, height)
+    page.call("Emulation.setDeviceMetricsOverride", width=width, height=view, deviceScaleFactor=1, mobile=False)
     sheet = Image.new("RGB", (width, height), "white")
-    for top in range(0, height, tile):
-        h = min(tile, height - top)
-        data = page.call("Page.captureScreenshot", format="png", captureBeyondViewport=True,
-                         clip={"x": 0, "y": top, "width": width, "height": h, "scale": 1})["data"]
-        sheet.paste(Image.open(io.BytesIO(base64.b64decode(data))).convert("RGB"), (0, top))
+    try:
+        for top in sorted({min(k * view, height - view) for k in range(-(-height // view))}):
+            page.evaluate(f"JSON.stringify(window.scrollTo(0, {top}) || 0)")
+            page.drain(0.15)
+            scrolled = page.evaluate("JSON.stringify(window.scrollY)")
+            data = page.call("Page.captureScreenshot", format="png")["data"]
+            sheet.paste(Image.open(io.BytesIO(base64.b64decode(data))).convert("RGB"), (0, int(scrolled)))
+    finally:
+        page.call("Emulation.clearDeviceMetricsOverride")
     shot.parent.mkdir(parents=True, exist_ok=True)
     sheet.save(shot, optimize=True)
 
