@@ -36,9 +36,9 @@ book-student: assets
 
 # Open every page of the built book in headless Chromium; screenshots in _build/screenshots.
 # Also checks that the student edition keeps the exercises and drops the solutions.
-# Until every code cell and printout of the chapters fits the column, blocks wider than it are
-# reported as notes (--allow-wide); make check-book CHECK_BOOK_ARGS= fails on them.
-CHECK_BOOK_ARGS ?= --allow-wide
+# It fails on any code block, printout or table wider than the text column at a 1280 px window;
+# CHECK_BOOK_ARGS=--allow-wide reports those as notes instead (e.g. while reworking a chapter).
+CHECK_BOOK_ARGS ?=
 check-book: book book-student
 	$(BIN)/python scripts/check_book.py _build/html --screenshots _build/screenshots \
 		--student _build/student/_build/html $(CHECK_BOOK_ARGS)
