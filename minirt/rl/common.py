@@ -220,8 +220,9 @@ def record_evaluation(cfg: RunConfig, files: "RunFiles", evals: list, agent_step
     ``eval.csv``. Returns the deterministic policy's row.
 
     Evaluation ``k`` of a run of seed s resets its envs with seeds from ``evaluation_seed(s, k,
-    eval_episodes)`` = ``EVAL_SEED_OFFSET + s * EVAL_SEEDS_PER_RUN + k * eval_episodes`` on: no two evaluations, of one run or of two runs
-    of different seeds, share an episode seed, and none shares a training seed. With
+    eval_episodes)`` = ``EVAL_SEED_OFFSET + s * EVAL_SEEDS_PER_RUN + k * eval_episodes`` on: no
+    two evaluations, of one run or of two runs of different seeds, share an episode seed, and none
+    shares a training seed. With
     ``cfg.eval_sampled``, ``sampled(generator)`` gives the stochastic policy, which plays the same
     episodes (a paired comparison) drawing its actions from ``generator``, seeded with that seed.
     """
