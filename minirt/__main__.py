@@ -166,10 +166,11 @@ def default_out(algo: str, cfg) -> Path:
 
 
 def finished_line(out: Path, rows) -> str:
-    """The one line a finished run prints: where its files are, its steps and its recent return."""
+    """The one line a finished run prints: where its files are, its steps, its recent training return
+    (``recent_return``: the mean over its last episodes) and its last evaluation."""
     last = rows[-1] if rows else {}
     recent = last.get("recent_return", float("nan"))
-    ret = f"return of the last 10 episodes {recent:.4g}" if recent == recent else "no episode finished"
+    ret = f"recent training return {recent:.4g}" if recent == recent else "no episode finished yet"
     line = f"run in {out}: {last.get('agent_steps', 0):,} agent steps, {ret}"
     evals = out / "eval.csv"
     if evals.exists():
