@@ -331,11 +331,14 @@ def widget_positions(widget, max_positions: int = 200, seed: int = 0) -> list[di
     Controls: integer and float sliders (every step), selection sliders, dropdowns and toggle
     buttons (every option); fixed arguments keep their value.
     """
+    return _positions(*_widget_values(widget), max_positions, seed)
+
+
+def _positions(values: dict, defaults: dict, max_positions: int, seed: int) -> list[dict]:
     import itertools
 
     import numpy as np
 
-    values, defaults = _widget_values(widget)
     keys = list(values)
     if math.prod(len(v) for v in values.values()) <= max_positions:
         return [dict(zip(keys, combo)) for combo in itertools.product(*(values[k] for k in keys))]
@@ -362,8 +365,9 @@ def check_widget(widget, max_positions: int = 200, seed: int = 0) -> str:
     positions where it fails. Returns one line saying how many positions were drawn, of how many."""
     from IPython.utils.capture import capture_output
 
-    positions = widget_positions(widget, max_positions, seed)
-    total = math.prod(len(v) for v in _widget_values(widget)[0].values())
+    values, defaults = _widget_values(widget)
+    positions = _positions(values, defaults, max_positions, seed)
+    total = math.prod(len(v) for v in values.values())
     failed = []
     for position in positions:
         try:

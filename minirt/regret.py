@@ -124,9 +124,10 @@ class DelayedMDP:
         self.mdp = mdp
         self.delay = d = check_positive_int("delay", delay, minimum=0)
         S, A = mdp.num_states, mdp.num_actions
-        huge = A > 1 and d > 64  # |A|^d is then far beyond any limit: not worth writing out
-        if huge or S * A ** d > max_states or S * A ** d * S > 50_000_000:
-            size = "" if huge else f" = {S * A ** d:,}"
+        # beyond d = 64 (with two actions or more) |A|^d is far past any limit: not worth computing
+        size = None if A > 1 and d > 64 else delayed_num_states(mdp, d)
+        if size is None or size > max_states or size * S > 50_000_000:
+            size = "" if size is None else f" = {size:,}"
             raise ValueError(f"the delayed MDP for delay={d} has |S|*|A|^d = {S}*{A}^{d}{size} states, more "
                              f"than max_states={max_states:,} (or beliefs of more than 50,000,000 numbers); use "
                              f"a smaller delay or pass a larger max_states")

@@ -176,8 +176,9 @@ class Table:
     """A results table: aligned text when printed, an HTML table in a notebook and in the book.
 
     ``header`` names the columns, ``body`` holds rows of strings; columns listed in ``numeric`` are
-    right-aligned. The HTML (``pandas.DataFrame.to_html``, class ``minirt-table``, styled by the
-    book's ``_assets/minirt.css``) wraps long cells, so that the table fits the text column;
+    right-aligned. The HTML (a pandas ``Styler`` with an id hashed from the content, so that the
+    output is the same on every run; class ``minirt-table``, styled by the book's
+    ``_assets/minirt.css``) wraps long cells, so that the table fits the text column;
     ``caption`` says what every row shares (units, seeds, steps)."""
 
     def __init__(self, header, body, caption: str = "", numeric=()):
