@@ -1,9 +1,12 @@
 # MinAtar at small scale (500k agent steps per run; the paper trains 10M), v0 as the paper,
 # sticky actions 0.1 (MinAtar's default). Run: python -m minirt sweep configs/minatar_small.yaml
 # bf16 autocast (precision: bf16) for speed: about 1.7x on a CPU with AMX, about 40 min per run on one
-# core of the 2-core CI machine. 45 runs do not fit one machine session: run a part at a time
+# core of the 2-core CI machine. The runs do not fit one machine session: run a part at a time
 # (--only env_id=MinAtar/Breakout-v0); finished runs are archived in results/runs/minatar_small/.
 # Evaluation every 100k steps: 16 episodes with the greedy action, in the delayed setting.
+# "& aug" appends the last action to the observation; "& exact aug" feeds the agent's own last action
+# into the actor's fully connected layers undelayed (last_actions_input: actor), as the paper's PPO code
+# does with add_last_action. Only Breakout has run it: --only variant="CNN w/ skip & exact aug".
 name: minatar_small
 algo: ppo
 base:
@@ -20,5 +23,6 @@ grid:
     CNN w/ skip: {skip: proj-to-action-res}
     CNN w/ skip & aug: {skip: proj-to-action-res, last_actions: 1}
     Sequential CNN w/ aug: {agent: sequential, last_actions: 1}
+    CNN w/ skip & exact aug: {skip: proj-to-action-res, last_actions: 1, last_actions_input: actor}
   delta: ["1"]
   seed: [0, 1, 2]
