@@ -9,7 +9,8 @@ import matplotlib as mpl
 import matplotlib.pyplot as plt
 from matplotlib.patches import FancyArrowPatch
 
-__all__ = ["STYLE", "COLORS", "SKIP_COLORS", "use_style", "style", "draw_dag", "plot_curves", "LiveCurves", "slider_gallery"]
+__all__ = ["STYLE", "SMALLEST_FONT_PT", "COLORS", "SKIP_COLORS", "use_style", "style", "draw_dag", "plot_curves",
+           "curve_grid", "LiveCurves", "slider_gallery"]
 
 STYLE = {
     "figure.dpi": 100,
@@ -18,6 +19,10 @@ STYLE = {
     "font.size": 10,
     "axes.titlesize": 10,
     "axes.labelsize": 10,
+    "xtick.labelsize": 9,
+    "ytick.labelsize": 9,
+    "legend.fontsize": 9,
+    "legend.title_fontsize": 9,
     "axes.spines.top": False,
     "axes.spines.right": False,
     "axes.grid": False,
@@ -26,6 +31,14 @@ STYLE = {
     "svg.hashsalt": "minirt",  # stable SVG ids, so stored outputs do not change between runs
 }
 """matplotlib rcParams used by every figure of the book."""
+
+SMALLEST_FONT_PT = 9
+"""The smallest font size (points) of any text in the book's figures (ticks, legends, labels in a
+drawing). At the style's 100 dpi a figure shown at its natural width draws it 12.5 px high, just above
+the book's smallest body text (code, 12 px); ``scripts/check_book.py`` fails on a figure shown so
+narrow that this size drops below the page's smallest text, and ``tests/test_plotting.py`` on any
+font smaller than this in minirt or the notebooks. So figures stay at most 6.8 in wide, the width of
+the book's output column at a 1280 px window (688 px)."""
 
 COLORS = {"main": "#4c4c4c", "skip": "#d1495b", "residual": "#2e86ab", "recurrent": "#8f5fb8",
           "cell": "#8f5fb8", "faint": "#d0d0d0", "obs": "#edae49", "action": "#00798c",
@@ -52,7 +65,7 @@ def style():
 def draw_dag(dag, ax=None, step=None, window=None, title=None):
     """Draw ``dag`` around the action at ``step``; see :meth:`minirt.PipelineDAG.draw`."""
     if ax is None:
-        _, ax = plt.subplots(figsize=(7, 0.6 * dag.num_layers + 1.8))
+        _, ax = plt.subplots(figsize=(6.8, 0.6 * dag.num_layers + 1.8))
     t_action, tau = dag._reference_step(step)
     strong = dag.ancestors(t_action)
     lags = dag.observation_lags(t_action)
@@ -72,7 +85,7 @@ def draw_dag(dag, ax=None, step=None, window=None, title=None):
             continue
         agent = row.actor == "agent"
         ax.axvline(row.step, color=COLORS["faint"], lw=0.8, zorder=0)
-        ax.text(row.step, n + 0.55, "a" if agent else "β", ha="center", va="bottom", fontsize=8,
+        ax.text(row.step, n + 0.55, "a" if agent else "β", ha="center", va="bottom", fontsize=SMALLEST_FONT_PT,
                 color=COLORS["action"] if agent else COLORS["default"])
     # edges
     for src, dst, w, kind in dag.edges():
@@ -115,17 +128,22 @@ def draw_dag(dag, ax=None, step=None, window=None, title=None):
     return ax
 
 
-def plot_curves(curves, env_id: str, delta: str = "1", variants=None, ax=None, paper: bool = True):
+PAPER_MARK = {"marker": "<", "markersize": 7, "linestyle": "none"}
+
+
+def plot_curves(curves, env_id: str, delta: str = "1", variants=None, ax=None, paper: bool = True,
+                legend: bool = True):
     """Learning curves of one env and delta: mean return over seeds with a +-1 SE band.
 
     ``curves`` come from :func:`minirt.results.load_curves`. With ``paper=True`` the paper's
     final result of each variant (at its own, larger scale) is marked on the right edge, on a
     second y-axis of its own (labelled so), so that the paper's far larger returns never flatten
-    the curves. Env steps are labelled ``500k``, ``2.5M``.
+    the curves. Env steps are labelled ``500k``, ``2.5M``. ``legend=False`` leaves the legend to
+    the caller (:func:`curve_grid` draws one for all its panels).
     """
     import numpy as np
     from matplotlib.lines import Line2D
-    from matplotlib.ticker import FuncFormatter
+    from matplotlib.ticker import FuncFormatter, MaxNLocator
 
     from .paper import paper_result
 
@@ -152,6 +170,7 @@ def plot_curves(curves, env_id: str, delta: str = "1", variants=None, ax=None, p
         ref = paper_result(env_id, name, delta) if paper else None
         if ref is not None:
             marks.append((ref["mean"], colour))
+    ax.xaxis.set_major_locator(MaxNLocator(nbins=4))
     ax.xaxis.set_major_formatter(FuncFormatter(lambda x, _: _short_count(x)))
     ax.set_xlabel("environment steps")
     ax.set_ylabel("episode return")
@@ -161,16 +180,48 @@ def plot_curves(curves, env_id: str, delta: str = "1", variants=None, ax=None, p
         paper_ax = ax.twinx()
         paper_ax.spines["right"].set_visible(True)
         for mean, colour in marks:
-            paper_ax.plot([1.0], [mean], marker="<", color=colour, transform=paper_ax.get_yaxis_transform(),
-                          clip_on=False, markersize=7, linestyle="none")
+            paper_ax.plot([1.0], [mean], color=colour, transform=paper_ax.get_yaxis_transform(), clip_on=False,
+                          **PAPER_MARK)
         low, high = min(m for m, _ in marks), max(m for m, _ in marks)
         pad = 0.1 * (high - low) or 0.1 * abs(high) or 1.0
         paper_ax.set_ylim(min(0.0, low - pad), high + pad)
         paper_ax.set_ylabel("paper's final result (its scale)")
-        handles.append(Line2D([], [], color=COLORS["main"], marker="<", linestyle="none", markersize=7,
-                              label="paper's final result (right axis)"))
-    ax.legend(handles=handles, fontsize=8)
+        handles.append(Line2D([], [], color=COLORS["main"], label="paper's final result (right axis)", **PAPER_MARK))
+    if legend:
+        ax.legend(handles=handles)
+    ax.minirt_legend = handles  # for curve_grid's shared legend
     return ax
+
+
+def curve_grid(curves, keys, cols: int = 2, panel_size=(3.4, 2.7)):
+    """:func:`plot_curves` for each ``(env_id, delta)`` of ``keys``, ``cols`` panels a row, with one
+    legend for all panels: in the grid's first empty slot, or under the grid when none is left.
+
+    Give it one family of runs at a time (the same variants in every panel), so that one legend
+    names every curve. Returns the figure; at the default size it is 6.8 in wide, the book's column.
+    """
+    keys = list(keys)
+    if not keys:
+        raise ValueError("keys must name at least one (env_id, delta)")
+    cols = min(cols, len(keys))
+    rows = -(-len(keys) // cols)
+    free = rows * cols - len(keys)
+    fig, axes = plt.subplots(rows, cols, figsize=(panel_size[0] * cols, panel_size[1] * rows + (0 if free else 1.0)),
+                             squeeze=False, layout="constrained")
+    handles = {}
+    for ax, (env_id, delta) in zip(axes.flat, keys):
+        for handle in plot_curves(curves, env_id, delta, ax=ax, legend=False).minirt_legend:
+            handles.setdefault(handle.get_label(), handle)
+    paper = handles.pop("paper's final result (right axis)", None)
+    shown = list(handles.values()) + ([paper] if paper is not None else [])
+    spare = list(axes.flat)[len(keys):]
+    for ax in spare:
+        ax.set_axis_off()
+    if spare:
+        spare[0].legend(handles=shown, loc="center")
+    else:
+        fig.legend(handles=shown, loc="outside lower center", ncol=2)
+    return fig
 
 
 def _short_count(x: float) -> str:
@@ -204,7 +255,7 @@ class LiveCurves:
     def callback(self, label: str):
         xs, ys = self.series.setdefault(label, ([], []))
         (line,) = self.ax.plot([], [], label=label)
-        self.ax.legend(fontsize=8)
+        self.ax.legend()
 
         def add(row):
             xs.append(row[self.x])

@@ -8,37 +8,34 @@ does not load (HTTP error), a resource that fails to load (image, script, font..
 image, a JavaScript exception, an error output of a notebook cell, maths that MathJax did not
 typeset, a chapter (``notebooks/*``) without figures, a kernel-free slider that does not
 switch its figure, a code block, output or table wider than its column at a 1280 px window
-(notes only with ``--allow-wide``), a figure whose smallest text is shown below 8.5 px (from the
-PNG's dpi and the width it is shown at), one cell's printout split over several boxes, and the
+(notes only with ``--allow-wide``), a figure whose smallest text is shown smaller than the
+page's smallest body text (from the PNG's dpi, the width it is shown at and
+``minirt.plotting.SMALLEST_FONT_PT``), one cell's printout split over several boxes, and the
 same figure twice on a page. A screenshot of every whole page is saved for review.
 
-Chromium comes from the Debian package (``apt-get install -y chromium``); the DevTools protocol
-is spoken over a websocket (the ``websockets`` package).
+Chromium comes from the Debian package (``apt-get install -y chromium``); Playwright drives it
+(``executable_path``; no browser download).
 """
 from __future__ import annotations
 
 import argparse
-import base64
 import functools
 import http.server
+import io
 import json
-import os
 import shutil
-import socket
-import subprocess
 import sys
-import tempfile
 import threading
-import time
-import urllib.request
 from pathlib import Path
 
-from websockets.sync.client import connect
+from playwright.sync_api import sync_playwright
 
-CHROMIUM_FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
-                  "--disable-component-update", "--disable-sync", "--no-first-run", "--hide-scrollbars",
-                  "--window-size=1280,900",
-                  "--host-resolver-rules=MAP * ~NOTFOUND, EXCLUDE 127.0.0.1"]
+from minirt.plotting import SMALLEST_FONT_PT
+
+CHROMIUM_ARGS = ["--no-sandbox", "--disable-gpu", "--disable-background-networking",
+                 "--disable-component-update", "--disable-sync", "--no-first-run", "--hide-scrollbars",
+                 "--host-resolver-rules=MAP * ~NOTFOUND, EXCLUDE 127.0.0.1"]
+VIEWPORT = {"width": 1280, "height": 900}
 
 PAGE_CHECKS = r"""
 (() => {
@@ -96,6 +93,13 @@ LAYOUT_CHECKS = r"""
     } catch (e) {}
     return null;
   }
+  let bodyPx = Infinity;  // the smallest text a reader is asked to read on the page (code: 12 px)
+  const walker = document.createTreeWalker(document.querySelector('article') || document.body, NodeFilter.SHOW_TEXT);
+  for (let n = walker.nextNode(); n; n = walker.nextNode()) {
+    const el = n.parentElement;
+    if (n.textContent.trim() && el && el.offsetParent !== null && !el.closest('.headerlink'))
+      bodyPx = Math.min(bodyPx, parseFloat(getComputedStyle(el).fontSize));
+  }
   const images = [];
   for (const img of document.querySelectorAll('article img')) {
     if (!(img.naturalWidth > 0) || img.offsetParent === null) continue;
@@ -103,11 +107,9 @@ LAYOUT_CHECKS = r"""
     images.push({key: src.length + ':' + src.slice(-200), name: text(img) || src.slice(-40), natural: img.naturalWidth,
                  shown: img.clientWidth, dpi: src.includes('image/png') || src.endsWith('.png') ? await dpi(src) : null});
   }
-  return JSON.stringify({wide, split, images});
+  return JSON.stringify({wide, split, images, bodyPx: Number.isFinite(bodyPx) ? bodyPx : null});
 })()
 """
-MIN_TEXT_PX = 8.5   # the smallest text of a figure, as shown, in CSS pixels
-SMALLEST_FONT_PT = 8  # the smallest font of the book's figure style (legends; minirt.plotting.STYLE)
 
 
 def layout_problems(rel: str, info: dict, allow_wide: bool = False) -> list[str]:
@@ -120,22 +122,19 @@ def layout_problems(rel: str, info: dict, allow_wide: bool = False) -> list[str]
         wide = []
     problems = wide + [f"{rel}: one cell's output split over several boxes: \"{s}\"" for s in info["split"]]
     seen = {}
+    min_px = info.get("bodyPx") or 12.0
     for img in info["images"]:
         if img["dpi"]:
+            # the figure's smallest font (SMALLEST_FONT_PT, enforced by tests/test_plotting.py) as shown
             shown_px = SMALLEST_FONT_PT / 72 * img["dpi"] * img["shown"] / img["natural"]
-            if shown_px < MIN_TEXT_PX:
-                problems.append(f"{rel}: figure text shown at {shown_px:.1f} px < {MIN_TEXT_PX} px "
-                                f"({img['natural']} px wide at {img['dpi']:.0f} dpi, shown {img['shown']} px): {img['name']}")
+            if shown_px < min_px - 0.05:
+                problems.append(f"{rel}: figure text shown at {shown_px:.1f} px, smaller than the page's {min_px:g} px "
+                                f"body text ({img['natural']} px wide at {img['dpi']:.0f} dpi, shown {img['shown']} px): "
+                                f"{img['name']}")
         if img["key"] in seen:
             problems.append(f"{rel}: the same figure twice on the page: {img['name']}")
         seen[img["key"]] = True
     return problems
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 class QuietHandler(http.server.SimpleHTTPRequestHandler):
@@ -144,122 +143,73 @@ class QuietHandler(http.server.SimpleHTTPRequestHandler):
 
 
 def serve(root: Path) -> tuple[http.server.ThreadingHTTPServer, int]:
-    port = free_port()
-    handler = functools.partial(QuietHandler, directory=str(root))
-    server = http.server.ThreadingHTTPServer(("127.0.0.1", port), handler)
+    server = http.server.ThreadingHTTPServer(("127.0.0.1", 0), functools.partial(QuietHandler, directory=str(root)))
     threading.Thread(target=server.serve_forever, daemon=True).start()
-    return server, port
+    return server, server.server_address[1]
 
 
-class Page:
-    """One browser tab, driven over the DevTools protocol."""
-
-    def __init__(self, ws_url: str):
-        self._connection = connect(ws_url, max_size=2 ** 28, open_timeout=30)
-        self.ws = self._connection.__enter__()
-        self.next_id = 0
-        self.events: list[dict] = []
-        for method in ("Page.enable", "Runtime.enable", "Network.enable", "Log.enable"):
-            self.call(method)
-
-    def call(self, method: str, timeout: float = 60, **params):
-        self.next_id += 1
-        my_id = self.next_id
-        self.ws.send(json.dumps({"id": my_id, "method": method, "params": params}))
-        deadline = time.time() + timeout
-        while time.time() < deadline:
-            msg = json.loads(self.ws.recv(timeout=max(0.1, deadline - time.time())))
-            if msg.get("id") == my_id:
-                if "error" in msg:
-                    raise RuntimeError(f"{method}: {msg['error']}")
-                return msg.get("result", {})
-            self.events.append(msg)
-        raise TimeoutError(method)
-
-    def wait_for(self, method: str, timeout: float = 60) -> bool:
-        deadline = time.time() + timeout
-        while time.time() < deadline:
-            if any(e.get("method") == method for e in self.events):
-                return True
-            try:
-                self.events.append(json.loads(self.ws.recv(timeout=max(0.1, deadline - time.time()))))
-            except TimeoutError:
-                return False
-        return False
-
-    def drain(self, seconds: float) -> None:
-        deadline = time.time() + seconds
-        while time.time() < deadline:
-            try:
-                self.events.append(json.loads(self.ws.recv(timeout=max(0.05, deadline - time.time()))))
-            except TimeoutError:
-                return
-
-    def evaluate(self, expression: str):
-        result = self.call("Runtime.evaluate", expression=expression, returnByValue=True, awaitPromise=True)
-        return json.loads(result["result"]["value"])
-
-
-def save_screenshot(page: Page, shot: Path, tile: int = 4000) -> None:
+def save_screenshot(page, shot: Path, tile: int = 4000) -> None:
     """The whole page as one PNG, however long: the viewport is made ``tile`` px high and scrolled down
     the page (Chromium draws at most about 16,000 px at once), and the pieces are stitched."""
-    import io
-
     from PIL import Image
 
-    metrics = page.call("Page.getLayoutMetrics")
-    width = int(metrics["cssLayoutViewport"]["clientWidth"])
-    height = int(metrics["cssContentSize"]["height"])
+    height = page.evaluate("() => document.documentElement.scrollHeight")
     view = min(tile, height)
-    page.call("Emulation.setDeviceMetricsOverride", width=width, height=view, deviceScaleFactor=1, mobile=False)
-    sheet = Image.new("RGB", (width, height), "white")
+    page.set_viewport_size({"width": VIEWPORT["width"], "height": view})
+    sheet = Image.new("RGB", (VIEWPORT["width"], height), "white")
     try:
         for top in sorted({min(k * view, height - view) for k in range(-(-height // view))}):
-            page.evaluate(f"JSON.stringify(window.scrollTo(0, {top}) || 0)")
-            page.drain(0.15)
-            scrolled = page.evaluate("JSON.stringify(window.scrollY)")
-            data = page.call("Page.captureScreenshot", format="png")["data"]
-            sheet.paste(Image.open(io.BytesIO(base64.b64decode(data))).convert("RGB"), (0, int(scrolled)))
+            scrolled = page.evaluate("top => { window.scrollTo(0, top); return window.scrollY; }", top)
+            page.wait_for_timeout(150)
+            sheet.paste(Image.open(io.BytesIO(page.screenshot())).convert("RGB"), (0, int(scrolled)))
     finally:
-        page.call("Emulation.clearDeviceMetricsOverride")
+        page.set_viewport_size(VIEWPORT)
     shot.parent.mkdir(parents=True, exist_ok=True)
     sheet.save(shot, optimize=True)
 
 
-def check_page(page: Page, url: str, rel: str, shot: Path | None, settle: float, allow_wide: bool = False) -> list[str]:
-    page.events.clear()
-    page.call("Page.navigate", url=url)
+def check_page(page, url: str, rel: str, shot: Path | None, settle: float, allow_wide: bool = False) -> list[str]:
     problems = []
-    if not page.wait_for("Page.loadEventFired", timeout=60):
-        return [f"{rel}: did not finish loading"]
-    page.drain(settle)  # MathJax and the widget manager run after the load event
-    for e in page.events:
-        m, p = e.get("method"), e.get("params", {})
-        if m == "Network.responseReceived" and p["response"]["status"] >= 400 \
-                and not p["response"]["url"].endswith("/favicon.ico"):  # asked for by the browser, not the page
-            problems.append(f"{rel}: HTTP {p['response']['status']} for {p['response']['url'][:120]}")
-        elif m == "Network.loadingFailed" and not p.get("canceled"):
-            problems.append(f"{rel}: failed to load a resource ({p.get('errorText')}, {p.get('type')})")
-        elif m == "Runtime.exceptionThrown":
-            d = p["exceptionDetails"]
-            text = d.get("exception", {}).get("description") or d.get("text")
-            problems.append(f"{rel}: JavaScript error: {str(text)[:200]} ({d.get('url', '')[-60:]})")
-    info = page.evaluate(PAGE_CHECKS)
-    if info["broken"]:
-        problems.append(f"{rel}: broken images {info['broken']}")
-    if info["errors"]:
-        problems.append(f"{rel}: {info['errors']} error output(s) of notebook cells")
-    if info["math"] and (not info["typeset"] or info["rawMath"]):
-        problems.append(f"{rel}: maths not typeset ({info['rawMath']} of {info['math']} left raw)")
-    if rel.startswith("notebooks/") and info["figures"] == 0:
-        problems.append(f"{rel}: a chapter without figures")
-    problems += layout_problems(rel, page.evaluate(LAYOUT_CHECKS), allow_wide)
-    if info["galleries"]:
-        switched = page.evaluate(GALLERY_CHECK)
-        if not all(switched):
-            problems.append(f"{rel}: a kernel-free slider did not switch its figure ({switched})")
-    if shot is not None:
-        save_screenshot(page, shot)
+
+    def on_response(response):
+        if response.status >= 400 and not response.url.endswith("/favicon.ico"):  # the browser's, not the page's
+            problems.append(f"{rel}: HTTP {response.status} for {response.url[:120]}")
+
+    def on_failed(request):
+        problems.append(f"{rel}: failed to load a resource ({request.failure}, {request.resource_type})")
+
+    def on_error(error):
+        problems.append(f"{rel}: JavaScript error: {str(error)[:200]}")
+
+    page.on("response", on_response)
+    page.on("requestfailed", on_failed)
+    page.on("pageerror", on_error)
+    try:
+        try:
+            page.goto(url, wait_until="load", timeout=60_000)
+        except Exception as error:  # a timeout or a refused connection
+            return [f"{rel}: did not finish loading ({str(error).splitlines()[0][:120]})"]
+        page.wait_for_timeout(settle * 1000)  # MathJax and the widget manager run after the load event
+        info = json.loads(page.evaluate(PAGE_CHECKS))
+        if info["broken"]:
+            problems.append(f"{rel}: broken images {info['broken']}")
+        if info["errors"]:
+            problems.append(f"{rel}: {info['errors']} error output(s) of notebook cells")
+        if info["math"] and (not info["typeset"] or info["rawMath"]):
+            problems.append(f"{rel}: maths not typeset ({info['rawMath']} of {info['math']} left raw)")
+        if rel.startswith("notebooks/") and info["figures"] == 0:
+            problems.append(f"{rel}: a chapter without figures")
+        problems += layout_problems(rel, json.loads(page.evaluate(LAYOUT_CHECKS)), allow_wide)
+        if info["galleries"]:
+            switched = json.loads(page.evaluate(GALLERY_CHECK))
+            if not all(switched):
+                problems.append(f"{rel}: a kernel-free slider did not switch its figure ({switched})")
+        if shot is not None:
+            save_screenshot(page, shot)
+    finally:
+        page.remove_listener("response", on_response)
+        page.remove_listener("requestfailed", on_failed)
+        page.remove_listener("pageerror", on_error)
     status = "ok" if not problems else "FAIL"
     print(f"{status:4} {rel}: {info['figures']} figures, {info['typeset']} maths, {info['widgets']} widgets, "
           f"{info['galleries']} kernel-free sliders" + (f" -> {shot}" if shot else ""), flush=True)
@@ -307,33 +257,18 @@ def main(argv=None) -> int:
                    if not p.relative_to(args.html).parts[0].startswith("_")
                    and p.name not in ("search.html", "genindex.html", "py-modindex.html", "index.html"))
     server, port = serve(args.html)
-    profile = tempfile.mkdtemp(prefix="minirt-chromium-")
-    proc = subprocess.Popen([args.chromium, *CHROMIUM_FLAGS, f"--user-data-dir={profile}", "--remote-debugging-port=0",
-                             "about:blank"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     problems = []
     try:
-        port_file = Path(profile) / "DevToolsActivePort"
-        for _ in range(300):
-            if port_file.exists() and port_file.read_text().strip():
-                break
-            time.sleep(0.1)
-        else:
-            raise SystemExit("chromium did not start")
-        debug_port = int(port_file.read_text().split()[0])
-        req = urllib.request.Request(f"http://127.0.0.1:{debug_port}/json/new?about:blank", method="PUT")
-        target = json.loads(urllib.request.urlopen(req, timeout=30).read())
-        page = Page(target["webSocketDebuggerUrl"])
-        for rel in pages:
-            shot = args.screenshots / (rel.replace("/", "__").removesuffix(".html") + ".png") if args.screenshots else None
-            problems += check_page(page, f"http://127.0.0.1:{port}/{rel}", rel, shot, args.settle, args.allow_wide)
+        with sync_playwright() as playwright:
+            browser = playwright.chromium.launch(executable_path=args.chromium, args=CHROMIUM_ARGS)
+            page = browser.new_page(viewport=VIEWPORT)
+            for rel in pages:
+                shot = (args.screenshots / (rel.replace("/", "__").removesuffix(".html") + ".png")
+                        if args.screenshots else None)
+                problems += check_page(page, f"http://127.0.0.1:{port}/{rel}", rel, shot, args.settle, args.allow_wide)
+            browser.close()
     finally:
-        proc.terminate()
-        try:
-            proc.wait(timeout=10)
-        except subprocess.TimeoutExpired:
-            proc.kill()
         server.shutdown()
-        shutil.rmtree(profile, ignore_errors=True)
     if args.student is not None:
         problems += check_student_edition(args.html, args.student)
     for p in problems:

@@ -1,0 +1,66 @@
+"""The figure style keeps every text of the book's figures at SMALLEST_FONT_PT or larger: the browser
+check (scripts/check_book.py) measures a figure's smallest text as that size, so no code may ask for
+less."""
+
+import json
+import re
+from pathlib import Path
+
+import matplotlib as mpl
+
+from minirt.plotting import SMALLEST_FONT_PT, STYLE, style
+
+ROOT = Path(__file__).resolve().parents[1]
+# a font size given in code: fontsize=8, "fontsize": 8, size=8 in a text call, prop={"size": 8}
+NUMERIC = re.compile(r"""(?:fontsize|labelsize|titlesize|"size"|'size')\s*[=:]\s*([0-9.]+)""")
+NAMED = re.compile(r"""(?:fontsize|labelsize|titlesize)\s*[=:]\s*["'](xx-small|x-small|small|smaller)["']""")
+
+
+def sources():
+    for path in sorted((ROOT / "minirt").rglob("*.py")):
+        yield path.relative_to(ROOT), path.read_text()
+    for path in sorted((ROOT / "notebooks").glob("*.ipynb")):
+        cells = json.loads(path.read_text())["cells"]
+        yield path.relative_to(ROOT), "\n".join("".join(c["source"]) for c in cells if c["cell_type"] == "code")
+
+
+def test_no_code_asks_for_a_font_below_the_smallest_size():
+    small = []
+    for path, text in sources():
+        small += [f"{path}: {m.group(0)}" for m in NUMERIC.finditer(text) if float(m.group(1)) < SMALLEST_FONT_PT]
+        small += [f"{path}: {m.group(0)}" for m in NAMED.finditer(text)]
+    assert not small, small
+
+
+def test_the_style_draws_every_text_at_the_smallest_size_or_larger():
+    with style():
+        for key in ("font.size", "axes.titlesize", "axes.labelsize", "xtick.labelsize", "ytick.labelsize",
+                    "legend.fontsize", "legend.title_fontsize", "figure.titlesize"):
+            size = mpl.font_manager.FontProperties(size=mpl.rcParams[key]).get_size_in_points()
+            assert size >= SMALLEST_FONT_PT, (key, size)
+    assert STYLE["figure.dpi"] * SMALLEST_FONT_PT / 72 >= 12  # the book's code is 12 px
+
+
+def curves_of(envs, variants=("a", "b")):
+    return [{"env_id": e, "delta": "1", "variant": v, "env_steps": x, "return_mean": float(x), "return_se": 0.1,
+             "n_seeds": 3} for e in envs for v in variants for x in (1000, 2000, 3000)]
+
+
+def test_curve_grid_draws_one_legend_in_the_free_slot_or_under_the_grid():
+    import matplotlib.pyplot as plt
+    import pytest
+
+    from minirt.plotting import curve_grid
+
+    with style():
+        fig = curve_grid(curves_of(["X-v0", "Y-v0", "Z-v0"]), [("X-v0", "1"), ("Y-v0", "1"), ("Z-v0", "1")])
+        assert fig.get_size_inches()[0] == pytest.approx(6.8)
+        legends = [ax.get_legend() for ax in fig.axes if ax.get_legend() is not None]
+        assert len(legends) == 1 and not fig.legends  # in the fourth, empty slot
+        assert [t.get_text() for t in legends[0].get_texts()] == ["a (3 seeds)", "b (3 seeds)"]
+        plt.close(fig)
+        fig = curve_grid(curves_of(["X-v0", "Y-v0"]), [("X-v0", "1"), ("Y-v0", "1")])
+        assert len(fig.legends) == 1 and not any(ax.get_legend() for ax in fig.axes)
+        plt.close(fig)
+        with pytest.raises(ValueError, match="keys"):
+            curve_grid(curves_of(["X-v0"]), [])
