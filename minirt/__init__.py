@@ -8,7 +8,8 @@ The public API, as a course assignment imports it::
     dag = minirt.PipelineDAG(3, skip="proj-from-obs", delta=2)
     env = minirt.make_env("Hopper-v4", delta=2, num_last_actions=2)
 
-Modules: :mod:`minirt.nets` (pipelined networks), :mod:`minirt.dag` (the delayed-layer
+Modules: :mod:`minirt.timing` (δ and what follows from it: env repeats, layers per tick,
+stages, the constraint floor(k/δ)), :mod:`minirt.nets` (pipelined networks), :mod:`minirt.dag` (the delayed-layer
 DAG and its timing model), :mod:`minirt.audit` (the dependence audit), :mod:`minirt.envs`
 (delayed environments), :mod:`minirt.regret` (exact regrets), :mod:`minirt.rl` (SAC, PPO),
 :mod:`minirt.sweep` (grids of runs), :mod:`minirt.results` and :mod:`minirt.paper` (stored
@@ -22,8 +23,8 @@ from .skips import SKIPS, layer_sources
 from .nets import PipelinedMLP, PipelinedCNN
 from .dag import PipelineDAG, StepTiming, DelayConstraintError
 from .audit import AuditReport, audit, measure_paths, observation_lags
-from .envs import LastActionObservation, delta_layers_per_tick, make_env, make_vec_env
-from . import regret
+from .envs import LastActionObservation, make_env, make_vec_env
+from . import regret, timing
 from . import plotting
 
 __all__ = [
@@ -31,6 +32,6 @@ __all__ = [
     "PipelinedMLP", "PipelinedCNN",
     "PipelineDAG", "StepTiming", "DelayConstraintError",
     "audit", "observation_lags", "measure_paths", "AuditReport",
-    "make_env", "make_vec_env", "LastActionObservation", "delta_layers_per_tick",
-    "regret", "plotting", "__version__",
+    "make_env", "make_vec_env", "LastActionObservation",
+    "regret", "plotting", "timing", "__version__",
 ]

@@ -138,14 +138,16 @@ def main(argv=None) -> int:
     for key in ("channels", "strides"):
         if key in values:
             values[key] = tuple(values[key])
-    cfg = config_cls(**values)
+    try:
+        cfg = config_cls(**values)
+    except ValueError as err:
+        parser.exit(2, f"error: {err}\n")
     if args.resume and args.overwrite:
         parser.exit(2, "error: --resume and --overwrite exclude each other\n")
     if args.resume and args.out is None:
         parser.exit(2, "error: --resume needs --out, the folder of the run to continue\n")
     out = Path(args.out) if args.out else default_out(algo, cfg)
     try:
-        module.check_config(cfg)
         rows = module.train(cfg, out=out, resume=args.resume, progress=args.progress, tensorboard=args.tensorboard,
                             overwrite=args.overwrite)
     except ValueError as err:

@@ -35,7 +35,8 @@ from fractions import Fraction
 import torch
 from torch import nn
 
-from .dag import DelayConstraintError, PipelineDAG, allowed_layers, as_fraction
+from .dag import DelayConstraintError, PipelineDAG
+from .timing import allowed_layers, as_fraction
 
 __all__ = ["observation_lags", "measure_paths", "audit", "AuditReport", "INPUTS"]
 

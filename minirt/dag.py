@@ -38,8 +38,9 @@ from fractions import Fraction
 from typing import Iterable
 
 from .skips import check_positive_int, check_skip, default_residual_layers, layer_sources
+from .timing import allowed_layers, as_fraction
 
-__all__ = ["PipelineDAG", "StepTiming", "DelayConstraintError", "as_fraction", "MODES", "READS"]
+__all__ = ["PipelineDAG", "StepTiming", "DelayConstraintError", "MODES", "READS"]
 
 MODES = ("parallel", "sequential")
 READS = ("previous-tick", "same-tick", "both")
@@ -47,50 +48,6 @@ READS = ("previous-tick", "same-tick", "both")
 
 class DelayConstraintError(AssertionError):
     """A path lets an action see an observation through more layers than time allows."""
-
-
-def allowed_layers(lag: int, delta) -> int:
-    """The delay constraint's bound: an input from ``lag`` steps back may reach the action through at
-    most ``floor(lag / delta)`` layers (``delta`` an int or a ``Fraction``)."""
-    return math.floor(Fraction(lag) / Fraction(delta))
-
-
-def as_fraction(delta, name: str = "delta") -> Fraction:
-    """Read a positive rational, the one parser of δ (and other timings) in minirt.
-
-    Accepted: an int, a ``Fraction``, a string ``"3"``, ``"0.4"`` or ``"2/5"``, or a float. A float
-    is read by its shortest decimal (``0.4`` is 2/5, ``2.5`` is 5/2) when that decimal is short;
-    one that only rounding keeps from a fraction of small denominator (``1/3`` is
-    0.3333333333333333) is read as that fraction, with a warning that says so; any other float is
-    refused: pass a ``Fraction`` or a string then.
-    """
-    if isinstance(delta, bool):
-        raise ValueError(f"{name} must be a positive number; got {delta!r}")
-    try:
-        value = Fraction(repr(delta)) if isinstance(delta, float) else Fraction(delta)
-    except (TypeError, ValueError, ZeroDivisionError, OverflowError):
-        raise ValueError(f"{name} must be a positive rational number: an int, a Fraction, a float such as 0.4 or "
-                         f"1/3, or a string such as '3/2'; got {delta!r}") from None
-    if isinstance(delta, float) and value.denominator > _MAX_DECIMAL_DENOMINATOR:
-        value = _snap_float(delta, name)
-    if value <= 0:
-        raise ValueError(f"{name} must be > 0; got {delta!r}")
-    return value
-
-
-_MAX_DECIMAL_DENOMINATOR = 10**6   # floats with at most 6 decimals are read as written
-_MAX_SNAP_DENOMINATOR = 1000       # others must be within rounding of p/q with q <= this
-
-
-def _snap_float(x: float, name: str) -> Fraction:
-    import warnings
-
-    near = Fraction(x).limit_denominator(_MAX_SNAP_DENOMINATOR)
-    if abs(float(near) - x) > 4 * math.ulp(x):
-        raise ValueError(f"{name}={x!r} is neither a short decimal nor within rounding of a fraction p/q with "
-                         f"q <= {_MAX_SNAP_DENOMINATOR}; pass a Fraction or a string such as '2/7'")
-    warnings.warn(f"{name}={x!r} read as {near} (the float is that fraction, rounded)", stacklevel=3)
-    return near
 
 
 @dataclass(frozen=True)

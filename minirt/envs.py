@@ -18,6 +18,7 @@ delta = 1/m (m layers per env step) needs no wrapper: build the network with
 
 from __future__ import annotations
 
+import copy
 import functools
 import re
 import warnings
@@ -28,11 +29,11 @@ from gymnasium import spaces
 from gymnasium.wrappers import (FrameStackObservation, RecordEpisodeStatistics, RepeatAction,
                                 TransformObservation)
 
-from .dag import as_fraction
 from .skips import check_positive_int
+from .timing import env_repeats
 
-__all__ = ["make_env", "make_vec_env", "LastActionObservation", "EnvStepCounter", "env_family", "repeats_for_delta",
-           "delta_layers_per_tick"]
+__all__ = ["make_env", "make_vec_env", "LastActionObservation", "EnvStepCounter", "env_family", "get_env_state",
+           "set_env_state"]
 
 
 def env_family(env_id: str) -> str:
@@ -64,17 +65,6 @@ def _register_families() -> None:
 
     minatar.gym.register_envs()
     _registered = True
-
-
-def repeats_for_delta(delta) -> int:
-    """Env steps per agent step for a runnable delta: delta if it is an integer, 1 if 1/m."""
-    d = as_fraction(delta)
-    if d.denominator == 1:
-        return d.numerator
-    if d.numerator == 1:
-        return 1
-    raise ValueError(f"delta must be a positive integer (the default policy repeats the action) "
-                     f"or 1/m for an integer m (run the net with layers_per_tick=m); got {delta!r}")
 
 
 class LastActionObservation(gym.ObservationWrapper):
@@ -199,7 +189,7 @@ def make_env(env_id: str, delta=1, num_last_actions: int = 0, num_frames: int = 
         versions = sorted(k for k in gym.registry if isinstance(env_id, str) and k.rsplit("-v", 1)[0] == env_id)
         raise ValueError(f"env_id needs its version, e.g. {', '.join(versions) or 'Hopper-v4'}; got {env_id!r} "
                          "(gymnasium would pick the newest version with a warning)")
-    repeats = repeats_for_delta(delta)
+    repeats = env_repeats(delta)
     num_last_actions = check_positive_int("num_last_actions", num_last_actions, minimum=0)
     num_frames = check_positive_int("num_frames", num_frames)
     if seed is not None:
@@ -238,7 +228,7 @@ def make_vec_env(env_id: str, num_envs: int, delta=1, num_last_actions: int = 0,
     num_envs = check_positive_int("num_envs", num_envs)
     seed = check_positive_int("seed", seed, minimum=0)
     env_family(env_id)
-    repeats_for_delta(delta)
+    env_repeats(delta)
     fns = [functools.partial(make_env, env_id, delta, num_last_actions, num_frames, None, **kwargs)
            for _ in range(num_envs)]  # partials, not lambdas: the vector env can be pickled
     venv = gym.vector.SyncVectorEnv(fns, autoreset_mode=gym.vector.AutoresetMode.SAME_STEP)
@@ -247,9 +237,50 @@ def make_vec_env(env_id: str, num_envs: int, delta=1, num_last_actions: int = 0,
     return venv
 
 
-def delta_layers_per_tick(delta) -> int:
-    """layers_per_tick a net needs for delta: m for delta = 1/m, 1 for integer delta."""
-    d = as_fraction(delta)
-    repeats_for_delta(d)
-    return d.denominator if d.numerator == 1 else 1
+# --------------------------------------------------------------------------- env state (exact resume)
+# links between layers, and what MuJoCo rebuilds from its model: not state to copy
+_NOT_STATE = ("env", "_env", "envs", "model", "data", "mujoco_renderer", "spec", "_cached_spec")
 
+
+def get_env_state(env) -> list:
+    """Everything that changes while ``env`` runs, wrapper by wrapper, for a checkpoint: the
+    attributes of every layer (random generators, counters, the game's own state), MuJoCo's physics
+    (positions, velocities, warm start) and, for a vector env, the same for each of its envs.
+    :func:`set_env_state` puts it back into an env built the same way, which then goes on exactly
+    as this one would."""
+    layers, layer = [], env
+    while True:
+        own = {k: copy.deepcopy(v) for k, v in vars(layer).items() if k not in _NOT_STATE}
+        if hasattr(layer, "data") and hasattr(layer.data, "qpos"):
+            d = layer.data
+            own["__mujoco__"] = dict(qpos=d.qpos.copy(), qvel=d.qvel.copy(), act=d.act.copy(), time=d.time,
+                                     qacc_warmstart=d.qacc_warmstart.copy())
+        if isinstance(vars(layer).get("envs"), list):  # a vector env
+            own["__envs__"] = [get_env_state(e) for e in layer.envs]
+        layers.append(own)
+        if not hasattr(layer, "env"):
+            return layers
+        layer = layer.env
+
+
+def set_env_state(env, layers: list) -> None:
+    """Restore what :func:`get_env_state` saved, in place."""
+    layer = env
+    for own in layers:
+        own = dict(own)
+        physics = own.pop("__mujoco__", None)
+        for sub, state in zip(getattr(layer, "envs", ()), own.pop("__envs__", ())):
+            set_env_state(sub, state)
+        for k, v in own.items():
+            setattr(layer, k, copy.deepcopy(v))
+        if physics is not None:
+            import mujoco
+
+            d = layer.data
+            d.qpos[:], d.qvel[:], d.act[:] = physics["qpos"], physics["qvel"], physics["act"]
+            d.qacc_warmstart[:] = physics["qacc_warmstart"]
+            d.time = physics["time"]
+            mujoco.mj_forward(layer.model, d)
+        if not hasattr(layer, "env"):
+            return
+        layer = layer.env

@@ -34,6 +34,7 @@ import torch
 from torch import nn
 
 from .skips import SKIPS, check_positive_int, check_skip, layer_sources
+from .timing import num_stages
 
 __all__ = ["PipelinedMLP", "PipelinedCNN", "PipelineLayer", "PipelineLSTMLayer", "SKIPS"]
 
@@ -149,6 +150,12 @@ class _PipelinedNet(nn.Module):
         self.residual_layers = tuple(residual)
         self._fc_layers = tuple(j for j in range(1, n + 1) if kinds[j - 1] != "conv")
         self.action_layers = self._fc_layers if self.last_action_dim else ()
+
+    @property
+    def num_stages(self) -> int:
+        """Pipeline stages, ceil(num_layers / layers_per_tick): the ticks an observation takes to reach
+        the output (:func:`minirt.timing.num_stages`)."""
+        return num_stages(self.num_layers, self.layers_per_tick)
 
     @property
     def architecture(self) -> dict:

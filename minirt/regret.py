@@ -28,7 +28,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .dag import PipelineDAG, as_fraction
+from .dag import PipelineDAG
+from .timing import as_fraction
 from .skips import check_positive_int
 
 __all__ = ["TabularMDP", "DelayedMDP", "delayed_num_states", "AverageSolution", "p_minimax", "solve_average", "solve_finite",

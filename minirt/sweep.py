@@ -53,7 +53,7 @@ import yaml
 from .results import read_eval
 from .rl import ppo, sac
 
-ALGOS = {"ppo": (ppo.PPOConfig, ppo.train, ppo.check_config), "sac": (sac.SACConfig, sac.train, sac.check_config)}
+ALGOS = {"ppo": (ppo.PPOConfig, ppo.train), "sac": (sac.SACConfig, sac.train)}
 RESULT_FIELDS = ["env_id", "variant", "delta", "n_seeds", "seeds", "steps", "env_steps", "final_return_mean",
                  "final_return_se", "final_returns", "eval_return_mean", "eval_return_se", "eval_episodes", "eval_length_mean",
                  "sampled_eval_return_mean", "sampled_eval_return_se", "wall_time_s", "minirt_commit", "command"]
@@ -100,7 +100,7 @@ def load_sweep(path) -> dict:
 
 def expand(spec: dict) -> list[Run]:
     """Every run of the grid, with its full config (checked before anything starts)."""
-    config_cls, _, check = ALGOS[spec.get("algo", "ppo")]
+    config_cls, _ = ALGOS[spec.get("algo", "ppo")]
     names = {f.name for f in dataclasses.fields(config_cls)}
     grid = spec["grid"]
     variants = grid.get("variant") or {"default": {}}
@@ -115,8 +115,7 @@ def expand(spec: dict) -> list[Run]:
         for key in ("channels", "strides"):
             if key in values:
                 values[key] = tuple(values[key])
-        config = config_cls(**values)
-        check(config)
+        config = config_cls(**values)  # checked as it is made
         slug = re.sub(r"[^A-Za-z0-9]+", "-", f"{env_id}_{variant}_d{delta}").strip("-").lower()
         runs.append(Run(f"{slug}_s{seed}", env_id, variant, delta, int(seed), config))
     return runs
@@ -225,7 +224,7 @@ def status(path, runs_dir="runs", results_dir="results", only=()) -> list[dict]:
 
 def _run_one(algo: str, config, out: str) -> str:
     """The job submitit runs: train, resuming from a checkpoint if one exists."""
-    _, train, _ = ALGOS[algo]
+    _, train = ALGOS[algo]
     out_path = Path(out)
     if is_finished(out_path):
         return out

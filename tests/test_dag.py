@@ -147,8 +147,7 @@ def test_action_inputs_in_the_dag():
 
 
 def test_one_parser_for_delta_reads_floats_as_the_fraction_they_round():
-    from minirt.dag import as_fraction
-    from minirt.envs import repeats_for_delta
+    from minirt.timing import as_fraction, env_repeats, layers_per_tick
 
     with pytest.warns(UserWarning, match="read as 1/3"):
         assert as_fraction(1 / 3) == Fraction(1, 3)
@@ -164,4 +163,6 @@ def test_one_parser_for_delta_reads_floats_as_the_fraction_they_round():
     with pytest.warns(UserWarning):
         assert minirt.regret.pipelined_delay(5, 1 / 3) == minirt.regret.pipelined_delay(5, "1/3")
     with pytest.warns(UserWarning):
-        assert repeats_for_delta(1 / 3) == 1 and minirt.delta_layers_per_tick(1 / 3) == 3
+        assert env_repeats(1 / 3) == 1
+    with pytest.warns(UserWarning):
+        assert layers_per_tick(1 / 3) == 3

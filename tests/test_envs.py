@@ -2,7 +2,8 @@ import numpy as np
 import pytest
 
 import minirt
-from minirt.envs import LastActionObservation, repeats_for_delta
+from minirt.envs import LastActionObservation
+from minirt.timing import env_repeats, layers_per_tick
 
 
 def run_episode(env, actions, limit=2000):
@@ -119,8 +120,8 @@ def test_minatar_v1_has_the_minimal_action_set():
 
 
 def test_delta_helpers():
-    assert repeats_for_delta(2) == 2 and repeats_for_delta(0.5) == 1 and repeats_for_delta("1/3") == 1
-    assert minirt.delta_layers_per_tick(0.25) == 4 and minirt.delta_layers_per_tick(3) == 1
+    assert env_repeats(2) == 2 and env_repeats(0.5) == 1 and env_repeats("1/3") == 1
+    assert layers_per_tick(0.25) == 4 and layers_per_tick(3) == 1
 
 
 @pytest.mark.parametrize("kwargs,word", [

@@ -5,6 +5,7 @@ import pytest
 
 from minirt.__main__ import main
 from minirt.rl import ppo
+from minirt.rl.agent import agent_kind
 
 TINY = dict(num_envs=4, num_steps=8, num_minibatches=2, update_epochs=2, channels=(4, 8, 8), hidden=16)
 
@@ -43,8 +44,10 @@ def test_short_runs(kwargs):
 
 def test_sequential_agent_acts_every_n_steps():
     config = cfg(agent="sequential", total_steps=32)
-    envs = ppo.make_envs(config, num_layers=5)
-    assert envs.envs[0].get_wrapper_attr("num_repeats") == 5  # 5 layers x delta 1
+    repeats, layers_per_tick = agent_kind("sequential").timing(config.delta, num_layers=5)
+    assert (repeats, layers_per_tick) == (5, 5)  # 5 layers x delta 1, all in one tick
+    envs = ppo.make_envs(config, repeats)
+    assert envs.envs[0].get_wrapper_attr("num_repeats") == 5
     rows = ppo.train(config, progress=False)
     # each agent step is five env steps, fewer when an episode ends inside the repeat
     assert 2 * 32 < rows[-1]["env_steps"] <= 5 * 32

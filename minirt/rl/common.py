@@ -12,18 +12,20 @@ import csv
 import dataclasses
 import json
 import platform
+import time
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import ClassVar
 
 import numpy as np
 import torch
 
 from .. import __version__
-from ..envs import delta_layers_per_tick, repeats_for_delta
-from ..nets import SKIPS
+from ..envs import make_env
+from ..skips import SKIPS, check_skip
 from ..provenance import command_line, git_commit, write_json
+from .agent import AGENTS, agent_kind
 
-AGENTS = ("pipelined", "instantaneous", "sequential")
 PRECISIONS = ("fp32", "bf16")
 #: Where ``last_actions`` go: appended to the observation (so a pipelined actor receives them as late
 #: as the observation, like the public code's SAC), or into the actor's fully connected layers undelayed
@@ -48,7 +50,7 @@ class RunConfig:
     env_id: str = field(default="", metadata={"help": "environment id (see minirt.make_env)"})
     total_steps: int = field(default=1_000_000, metadata={"help": "agent steps (summed over all envs)"})
     seed: int = field(default=0, metadata={"help": "seeds torch, numpy and the envs"})
-    agent: str = field(default="pipelined", metadata={"help": f"one of {AGENTS}"})
+    agent: str = field(default="pipelined", metadata={"help": f"one of {tuple(AGENTS)}"})
     skip: str = field(default="none", metadata={"help": f"skip connections of the actor, one of {SKIPS}"})
     delta: str = field(default="1", metadata={"help": "neural execution time: an integer, or 1/m"})
     last_actions: int = field(default=0, metadata={"help": "K: the agent's last K actions as an input"})
@@ -68,38 +70,40 @@ class RunConfig:
                                                               "on CPUs with AMX (scripts/bench_training.py); losses, "
                                                               "weights and optimiser state stay float32"})
 
+    #: fields that must be >= 1 (each algorithm adds its own)
+    POSITIVE: ClassVar[tuple] = ()
 
-def check_run_config(cfg: RunConfig, positive=()) -> None:
-    """Raise ``ValueError`` for settings no agent can run; ``positive`` names fields that must be >= 1."""
-    if cfg.agent not in AGENTS:
-        raise ValueError(f"agent must be one of {AGENTS}; got {cfg.agent!r}")
-    if cfg.precision not in PRECISIONS:
-        raise ValueError(f"precision must be one of {PRECISIONS}; got {cfg.precision!r}")
-    if cfg.skip not in SKIPS:
-        raise ValueError(f"skip must be one of {', '.join(SKIPS)}; got {cfg.skip!r}")
-    repeats_for_delta(cfg.delta)
-    for name in ("total_steps", *positive):
-        if int(getattr(cfg, name)) < 1:
-            raise ValueError(f"{name} must be >= 1; got {getattr(cfg, name)}")
-    if isinstance(cfg.seed, bool) or not isinstance(cfg.seed, int) or not 0 <= cfg.seed < MAX_SEED:
-        raise ValueError(f"seed must be an integer in 0 .. {MAX_SEED - 1}; got {cfg.seed!r}")
-    if cfg.last_actions < 0 or cfg.frames < 1:
-        raise ValueError("last_actions must be >= 0 and frames >= 1")
-    if cfg.last_actions_input not in LAST_ACTION_INPUTS:
-        raise ValueError(f"last_actions_input must be one of {LAST_ACTION_INPUTS}; got {cfg.last_actions_input!r}")
-    if cfg.last_actions_input == "actor" and cfg.last_actions < 1:
-        raise ValueError("last_actions_input='actor' needs last_actions >= 1 (how many actions the actor reads)")
-    if cfg.last_actions_input == "actor" and cfg.agent == "instantaneous":
-        raise ValueError("last_actions_input='actor' needs a delayed agent ('pipelined' or 'sequential'): the "
-                         "instantaneous agent sees the current observation and has no delay to make up for")
-    if cfg.eval_every < 0 or cfg.eval_episodes < 0:
-        raise ValueError(f"eval_every and eval_episodes must be >= 0; got {cfg.eval_every}, {cfg.eval_episodes}")
-    evaluations = (cfg.total_steps // cfg.eval_every + 1) if cfg.eval_every else 1
-    if evaluations * cfg.eval_episodes > EVAL_SEEDS_PER_RUN:
-        raise ValueError(f"eval_episodes x evaluations ({cfg.eval_episodes} x {evaluations}) must be <= "
-                         f"{EVAL_SEEDS_PER_RUN}, the evaluation seeds a run owns; raise eval_every or lower eval_episodes")
-    if cfg.agent == "sequential" and delta_layers_per_tick(cfg.delta) != 1:
-        raise ValueError("the sequential agent needs an integer delta")
+    def __post_init__(self):
+        self.check()
+
+    def check(self) -> None:
+        """Raise ``ValueError`` for settings no agent can run (called when the config is made, and
+        again when a run starts, in case a field was changed since)."""
+        agent_kind(self.agent).timing(self.delta, 1)  # a kind that exists, a delta it can run
+        if self.precision not in PRECISIONS:
+            raise ValueError(f"precision must be one of {PRECISIONS}; got {self.precision!r}")
+        check_skip(self.skip)
+        for name in ("total_steps", *self.POSITIVE):
+            if int(getattr(self, name)) < 1:
+                raise ValueError(f"{name} must be >= 1; got {getattr(self, name)}")
+        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or not 0 <= self.seed < MAX_SEED:
+            raise ValueError(f"seed must be an integer in 0 .. {MAX_SEED - 1}; got {self.seed!r}")
+        if self.last_actions < 0 or self.frames < 1:
+            raise ValueError("last_actions must be >= 0 and frames >= 1")
+        if self.last_actions_input not in LAST_ACTION_INPUTS:
+            raise ValueError(f"last_actions_input must be one of {LAST_ACTION_INPUTS}; got {self.last_actions_input!r}")
+        if self.last_actions_input == "actor" and self.last_actions < 1:
+            raise ValueError("last_actions_input='actor' needs last_actions >= 1 (how many actions the actor reads)")
+        if self.last_actions_input == "actor" and self.agent == "instantaneous":
+            raise ValueError("last_actions_input='actor' needs a delayed agent ('pipelined' or 'sequential'): the "
+                             "instantaneous agent sees the current observation and has no delay to make up for")
+        if self.eval_every < 0 or self.eval_episodes < 0:
+            raise ValueError(f"eval_every and eval_episodes must be >= 0; got {self.eval_every}, {self.eval_episodes}")
+        evaluations = (self.total_steps // self.eval_every + 1) if self.eval_every else 1
+        if evaluations * self.eval_episodes > EVAL_SEEDS_PER_RUN:
+            raise ValueError(f"eval_episodes x evaluations ({self.eval_episodes} x {evaluations}) must be <= "
+                             f"{EVAL_SEEDS_PER_RUN}, the evaluation seeds a run owns; raise eval_every or lower "
+                             "eval_episodes")
 
 
 def env_last_actions(cfg: RunConfig) -> int:
@@ -369,3 +373,118 @@ class RunFiles:
     def close(self) -> None:
         if self.writer is not None:
             self.writer.close()
+
+
+def probe_spaces(cfg: RunConfig):
+    """``(observation space, action space)`` of the run's env as the agent sees it (stacked frames and
+    appended last actions included)."""
+    probe = make_env(cfg.env_id, num_last_actions=env_last_actions(cfg), num_frames=cfg.frames)
+    obs_space, act_space = probe.observation_space, probe.action_space
+    probe.close()
+    return obs_space, act_space
+
+
+class RunLoop:
+    """What every training loop does besides its algorithm, in one place: the run's files, its
+    random streams, start or resume, the metrics rows (with the episodes they cover and the
+    callback), the evaluation schedule, checkpoints, the progress bar and the finish.
+
+    The run's books, kept in every checkpoint: ``rows`` (metrics), ``episodes`` (env steps, return and
+    length of every finished episode), ``evals`` (evaluation rows) and ``agent_steps``. The loop
+    itself (PPO's or SAC's) keeps its own state (the envs, the latches, the replay buffer) and hands
+    it to :meth:`save`; :meth:`begin` gives it back on resume.
+
+    Args:
+        total_steps: the agent steps of the whole run (evaluation at the end, the finish).
+        stop_after: stop the loop early, as an interruption would, once :meth:`stopped` is asked
+            with this count (the loop's unit: PPO iterations, SAC agent steps).
+        The others as :func:`minirt.rl.ppo.train` takes them.
+    """
+
+    def __init__(self, cfg: RunConfig, algo: str, metric_fields, total_steps: int, out=None, resume=False,
+                 progress=True, stop_after=None, callback=None, tensorboard=False, overwrite=False):
+        cfg.check()
+        self.cfg, self.total_steps, self.resume = cfg, total_steps, resume
+        self.stop_after, self.callback, self.progress = stop_after, callback, progress
+        self.files = RunFiles(out, cfg, algo, metric_fields, tensorboard=tensorboard, overwrite=overwrite)
+        self.gen, self.rng = make_rngs(cfg.seed)  # gen: action sampling; rng: minibatches, replay
+        self.rows, self.episodes, self.evals = [], [], []
+        self.agent_steps, self.episodes_written, self.wall_time_s = 0, 0, 0.0
+        self.bar, self._clock = None, time.perf_counter()
+
+    def begin(self, modules: dict) -> dict | None:
+        """Start the run (provenance written, old metrics cleared), or with ``resume`` load its
+        checkpoint into ``modules`` (networks and optimisers by name), the random streams and the
+        books. Returns the loop state saved with :meth:`save` (None for a fresh run); starts the
+        clock and the progress bar."""
+        saved = None
+        if self.resume:
+            ck = self.files.load()
+            for name, module in modules.items():
+                module.load_state_dict(ck[name])
+            restore_rng(ck, self.gen, self.rng)
+            self.rows, self.episodes, self.evals = ck["rows"], ck["episodes"], ck["evals"]
+            books = ck["books"]
+            self.agent_steps, self.episodes_written = books["agent_steps"], books["episodes_written"]
+            self.wall_time_s = books["wall_time_s"]
+            saved = ck["loop"]
+        else:
+            self.files.start()
+        if self.progress:
+            from tqdm.auto import tqdm
+
+            self.bar = tqdm(total=self.total_steps, initial=self.agent_steps, unit="step", dynamic_ncols=True)
+        self._clock = time.perf_counter()
+        return saved
+
+    def stopped(self, done: int) -> bool:
+        """Whether ``stop_after`` says to stop now, ``done`` units into the run."""
+        return self.stop_after is not None and done >= self.stop_after
+
+    def log(self, row: dict) -> None:
+        """Keep one metrics row: in the books, in ``metrics.csv`` (with the episodes ended since the
+        last row, in ``episodes.csv``), and through the callback."""
+        self.rows.append(row)
+        self.files.log(row, self.episodes[self.episodes_written:])
+        self.episodes_written = len(self.episodes)
+        if self.callback is not None:
+            self.callback(row)
+
+    def due_for_eval(self, before: int, after: int) -> bool:
+        """Whether an evaluation falls in the agent steps ``(before, after]`` (always at the end)."""
+        return due_for_eval(self.cfg, before, after, self.total_steps)
+
+    def evaluate(self, make_envs, policy, state, sampled=None, digits: int = 3) -> dict:
+        """The next evaluation (:func:`record_evaluation`), kept in the books and ``eval.csv``."""
+        row = record_evaluation(self.cfg, self.files, self.evals, self.agent_steps, make_envs, policy, state,
+                                sampled=sampled)
+        if self.bar is not None:
+            self.bar.write(f"eval at {row['agent_steps']} steps: return {row['return_mean']:.{digits}f} "
+                           f"+- {row['return_se']:.{digits}f}")
+        return row
+
+    def save(self, modules: dict, **loop) -> None:
+        """Write a checkpoint: ``modules``' states, the random streams, the books and the loop's state."""
+        if self.files.checkpoint is None:
+            return
+        books = dict(agent_steps=self.agent_steps, episodes_written=self.episodes_written,
+                     wall_time_s=self.wall_time_s + time.perf_counter() - self._clock)
+        self.files.save(self.rows, self.episodes, self.evals, **rng_state(self.gen, self.rng),
+                        **{name: module.state_dict() for name, module in modules.items()}, books=books, loop=loop)
+
+    def advance(self, steps: int, **postfix) -> None:
+        """Move the progress bar on by ``steps`` agent steps, showing ``postfix``."""
+        if self.bar is not None:
+            self.bar.update(steps)
+            if postfix:
+                self.bar.set_postfix(**postfix)
+
+    def finish(self, env_steps: int) -> list:
+        """Close the bar and the files; a run that reached ``total_steps`` is marked finished in its
+        provenance, with its steps and wall time. Returns the metrics rows."""
+        if self.bar is not None:
+            self.bar.close()
+        if self.agent_steps >= self.total_steps:
+            self.files.finish(self.wall_time_s + time.perf_counter() - self._clock, self.agent_steps, env_steps)
+        self.files.close()
+        return self.rows

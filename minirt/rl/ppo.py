@@ -23,22 +23,21 @@ Hyperparameter defaults are the paper's (its table 7, and CleanRL's PPO, which i
 
 from __future__ import annotations
 
-import math
 import os
-import pickle
 import time
 from dataclasses import dataclass, field
+from typing import ClassVar
 
 import numpy as np
 import torch
 from gymnasium import spaces
 from torch import nn
 
-from ..envs import delta_layers_per_tick, make_env, make_vec_env, repeats_for_delta
+from ..envs import get_env_state, make_vec_env, set_env_state
 from ..nets import PipelinedCNN, PipelinedMLP
-from .common import (RunConfig, RunFiles, actor_last_actions, autocast, check_run_config, clear_ended, due_for_eval,
-                     env_last_actions, make_rngs, push_action, record_evaluation, restore_rng, rng_state,
-                     train_env_seed)
+from .agent import agent_kind
+from .common import (RunConfig, RunLoop, actor_last_actions, autocast, clear_ended, env_last_actions, probe_spaces,
+                     push_action, train_env_seed)
 
 NETS = ("auto", "cnn", "mlp")
 
@@ -70,24 +69,20 @@ class PPOConfig(RunConfig):
     max_grad_norm: float = field(default=0.5, metadata={"help": "gradient clipping"})
     checkpoint_every: int = field(default=50, metadata={"help": "iterations between checkpoints (0: only at the end)"})
 
+    POSITIVE: ClassVar[tuple] = ("num_envs", "num_steps", "num_minibatches", "update_epochs", "hidden", "mlp_layers")
 
-def check_config(cfg: PPOConfig):
-    """Raise ``ValueError`` for a config that cannot run, before anything starts."""
-    check_run_config(cfg, positive=("num_envs", "num_steps", "num_minibatches", "update_epochs", "hidden",
-                                    "mlp_layers"))
-    if cfg.net not in NETS:
-        raise ValueError(f"net must be one of {NETS}; got {cfg.net!r}")
-    if cfg.num_envs % cfg.num_minibatches:
-        raise ValueError(f"num_envs ({cfg.num_envs}) must be divisible by num_minibatches ({cfg.num_minibatches})")
+    def check(self) -> None:
+        super().check()
+        if self.net not in NETS:
+            raise ValueError(f"net must be one of {NETS}; got {self.net!r}")
+        if self.num_envs % self.num_minibatches:
+            raise ValueError(f"num_envs ({self.num_envs}) must be divisible by num_minibatches ({self.num_minibatches})")
 
 
-def make_envs(cfg: PPOConfig, num_layers: int, num_envs: int | None = None, seed: int | None = None):
-    """The vector env the agent acts in (sequential agents act once per N * delta steps)."""
-    delta = repeats_for_delta(cfg.delta)
-    if cfg.agent == "sequential":
-        delta *= num_layers
+def make_envs(cfg: PPOConfig, repeats: int, num_envs: int | None = None, seed: int | None = None):
+    """The vector env the agent acts in, each action repeated ``repeats`` env steps (the agent's timing)."""
     num_envs = num_envs or cfg.num_envs
-    return make_vec_env(cfg.env_id, num_envs, delta=delta, num_last_actions=env_last_actions(cfg),
+    return make_vec_env(cfg.env_id, num_envs, delta=repeats, num_last_actions=env_last_actions(cfg),
                         num_frames=cfg.frames, seed=train_env_seed(cfg, num_envs) if seed is None else seed)
 
 
@@ -130,85 +125,59 @@ def train(cfg: PPOConfig, out: str | os.PathLike | None = None, resume: bool = F
     ``out/tensorboard/``. A folder that already holds a run is refused unless ``resume`` or
     ``overwrite``. Returns the list of metric rows (dicts).
     """
-    check_config(cfg)
-    files = RunFiles(out, cfg, "ppo", METRIC_FIELDS, tensorboard=tensorboard, overwrite=overwrite)
-    gen, rng = make_rngs(cfg.seed)  # gen: action sampling; rng: minibatches / replay
+    cfg.check()
+    T, B = cfg.num_steps, cfg.num_envs
+    iterations = max(1, cfg.total_steps // (T * B))
+    run = RunLoop(cfg, "ppo", METRIC_FIELDS, iterations * T * B, out=out, resume=resume, progress=progress,
+              stop_after=stop_after, callback=callback, tensorboard=tensorboard, overwrite=overwrite)
 
     # ----- environments and networks
-    probe = make_env(cfg.env_id, num_last_actions=env_last_actions(cfg), num_frames=cfg.frames)
-    obs_space, act_space = probe.observation_space, probe.action_space
-    probe.close()
+    obs_space, act_space = probe_spaces(cfg)
     if not isinstance(act_space, spaces.Discrete):
         raise ValueError(f"PPO here needs discrete actions; {cfg.env_id} has {act_space}")
     n_actions = int(act_space.n)
     image = (len(obs_space.shape) == 3) if cfg.net == "auto" else cfg.net == "cnn"
     num_layers = len(cfg.channels) + 2 if image else cfg.mlp_layers  # convs + fc + output, or the MLP's
-    layers_per_tick = num_layers if cfg.agent == "sequential" else delta_layers_per_tick(cfg.delta)
-    actor = make_net(cfg, obs_space, n_actions, layers_per_tick=layers_per_tick)
+    kind = agent_kind(cfg.agent)
+    repeats, layers_per_tick = kind.timing(cfg.delta, num_layers)
+    agent = kind(make_net(cfg, obs_space, n_actions, layers_per_tick=layers_per_tick))
+    actor, critic = agent.actor, make_net(cfg, obs_space, 1, actor=False)
     assert actor.num_layers == num_layers, (actor.num_layers, num_layers)
-    critic = make_net(cfg, obs_space, 1, actor=False)
-    envs = make_envs(cfg, num_layers)
-    num_stages = math.ceil(actor.num_layers / actor.layers_per_tick)
-    burn_in = num_stages - 1 if cfg.burn_in < 0 else cfg.burn_in
-    if cfg.agent == "instantaneous":
-        burn_in = 0
-    if burn_in >= cfg.num_steps:
-        raise ValueError(f"burn_in ({burn_in}) must be smaller than num_steps ({cfg.num_steps})")
-    optimizer = torch.optim.Adam(list(actor.parameters()) + list(critic.parameters()), lr=cfg.learning_rate,
-                                 eps=cfg.adam_eps, fused=True)
-    batch_steps = cfg.num_envs * cfg.num_steps
-    iterations = max(1, cfg.total_steps // batch_steps)
-    envs_per_mb = cfg.num_envs // cfg.num_minibatches
+    envs = make_envs(cfg, repeats)
+    burn_in = agent.burn_in(cfg.burn_in)
+    if burn_in >= T:
+        raise ValueError(f"burn_in ({burn_in}) must be smaller than num_steps ({T})")
+    params = list(actor.parameters()) + list(critic.parameters())
+    optimizer = torch.optim.Adam(params, lr=cfg.learning_rate, eps=cfg.adam_eps, fused=True)
+    modules = dict(actor=actor, critic=critic, optimizer=optimizer)
+    envs_per_mb = B // cfg.num_minibatches
+    gen, rng = run.gen, run.rng
 
-    # ----- run state (everything a checkpoint must hold)
-    first_seed = train_env_seed(cfg, cfg.num_envs)
-    obs_np, info = envs.reset(seed=[first_seed + i for i in range(cfg.num_envs)])
-    next_obs = torch.as_tensor(obs_np)
-    next_reset = torch.zeros(cfg.num_envs, dtype=torch.bool)
-    next_history = torch.zeros(cfg.num_envs, actor.last_action_dim)  # a_(t-1) ... a_(t-K), one-hot; width 0 if unused
+    # ----- the loop's state: the envs, their last observations, the actor's latches and last actions
+    first_seed = train_env_seed(cfg, B)
+    obs_np, info = envs.reset(seed=[first_seed + i for i in range(B)])
+    loop = dict(iteration=0, next_obs=torch.as_tensor(obs_np), next_reset=torch.zeros(B, dtype=torch.bool),
+                next_history=torch.zeros(B, actor.last_action_dim),  # a_(t-1) ... a_(t-K) one-hot; width 0 if unused
+                env_steps_seen=np.asarray(info.get("env_steps", np.zeros(B)), dtype=np.int64))
     with torch.no_grad():
-        actor_state = actor.initial_state(cfg.num_envs, obs=next_obs)  # instantaneous pass, as the paper
-    env_steps_seen = np.asarray(info.get("env_steps", np.zeros(cfg.num_envs)), dtype=np.int64)
-    state = dict(iteration=0, agent_steps=0, episodes=[], rows=[], evals=[], wall_time_s=0.0)
-    if resume:
-        ck = files.load()
-        actor.load_state_dict(ck["actor"])
-        critic.load_state_dict(ck["critic"])
-        optimizer.load_state_dict(ck["optimizer"])
-        restore_rng(ck, gen, rng)
-        envs = pickle.loads(ck["envs"])
-        next_obs, next_reset, actor_state = ck["next_obs"], ck["next_reset"], ck["actor_state"]
-        next_history = ck["next_history"]
-        env_steps_seen, state = ck["env_steps_seen"], ck["state"]
-    else:
-        files.start()
+        loop["actor_state"] = agent.initial_state(B, obs=loop["next_obs"])  # instantaneous pass, as the paper
+    saved = run.begin(modules)
+    if saved is not None:
+        set_env_state(envs, saved.pop("envs"))
+        loop = saved
 
-    def save_checkpoint():
-        if files.checkpoint is None:
-            return
-        files.save(state["rows"], state["episodes"], state["evals"], **rng_state(gen, rng), actor=actor.state_dict(),
-                   critic=critic.state_dict(), optimizer=optimizer.state_dict(), envs=pickle.dumps(envs), next_obs=next_obs,
-                   next_reset=next_reset, next_history=next_history, actor_state=actor_state,
-                   env_steps_seen=env_steps_seen,
-                   state={**state, "wall_time_s": state["wall_time_s"] + time.perf_counter() - t_start})
-
-    def act_logits(obs_seq, start_state, resets, histories):
-        """Actor outputs (float32) over a (T, B) sequence: delayed, or instantaneous for the baseline.
-        ``histories (T, B, K * actions)``: the last actions read at each tick (unused when K = 0)."""
+    def logits_over(obs_seq, start_state, resets, histories):
+        """Actor outputs (float32) over a ``(T, B)`` sequence; ``histories (T, B, K * actions)``: the
+        last actions read at each tick (unused when K = 0)."""
         with autocast(cfg):
-            if cfg.agent == "instantaneous":
-                logits = actor.instantaneous(obs_seq.flatten(0, 1)).unflatten(0, obs_seq.shape[:2])
-                return logits.float(), start_state
-            logits, end_state = actor.unroll(obs_seq, start_state, resets=resets,
-                                             last_actions=histories if actor.last_action_dim else None)
+            logits, end_state = agent.unroll(obs_seq, start_state, resets, histories)
             return logits.float(), end_state
 
     def after_step(history, action, done):
         """The next tick's last actions: ``action`` pushed in front, all cleared where an episode ended."""
         if not actor.last_action_dim:
             return history
-        history = push_action(history, nn.functional.one_hot(action, n_actions).float())
-        return clear_ended(history, done)
+        return clear_ended(push_action(history, nn.functional.one_hot(action, n_actions).float()), done)
 
     def value(obs):
         """The undelayed critic's value (float32) of a batch of observations."""
@@ -216,12 +185,12 @@ def train(cfg: PPOConfig, out: str | os.PathLike | None = None, resume: bool = F
             return critic.instantaneous(obs).float().squeeze(-1)
 
     def evaluation_policy(generator=None):
-        """The evaluation policy, the actor stepped one tick: the most likely action, or with a
-        ``generator`` an action drawn from the actor's distribution (the policy it trains)."""
+        """The actor stepped one tick: the most likely action, or with a ``generator`` an action drawn
+        from the actor's distribution (the policy it trains)."""
         def policy(obs, policy_state, reset):
             actor_state, history = policy_state
             history = clear_ended(history, reset)
-            logits, actor_state = act_logits(obs[None], actor_state, reset[None], history[None])
+            logits, actor_state = logits_over(obs[None], actor_state, reset[None], history[None])
             if generator is None:
                 action = logits[0].argmax(-1)
             else:
@@ -230,42 +199,27 @@ def train(cfg: PPOConfig, out: str | os.PathLike | None = None, resume: bool = F
 
         return policy
 
-    def run_evaluation():
-        with autocast(cfg):  # one autocast region: the weights are cast once, not at every step
-            return record_evaluation(cfg, files, state["evals"], state["agent_steps"],
-                                     lambda n, seed: make_envs(cfg, num_layers, n, seed), evaluation_policy(),
-                                     lambda obs: (actor.initial_state(obs.shape[0], obs=obs),
-                                                  torch.zeros(obs.shape[0], actor.last_action_dim)),
-                                     sampled=evaluation_policy)
+    def start_of_evaluation(obs):
+        return agent.initial_state(obs.shape[0], obs=obs), torch.zeros(obs.shape[0], actor.last_action_dim)
 
-    bar = None
-    if progress:
-        from tqdm.auto import tqdm
-
-        bar = tqdm(total=iterations * batch_steps, initial=state["agent_steps"], unit="step", dynamic_ncols=True)
-    t_start = time.perf_counter()
-    while state["iteration"] < iterations:
-        if stop_after is not None and state["iteration"] >= stop_after:
-            break
+    while loop["iteration"] < iterations and not run.stopped(loop["iteration"]):
         it_start = time.perf_counter()
         if cfg.anneal_lr:
-            optimizer.param_groups[0]["lr"] = cfg.learning_rate * (1 - state["iteration"] / iterations)
-        # ----- rollout
-        T, B = cfg.num_steps, cfg.num_envs
+            optimizer.param_groups[0]["lr"] = cfg.learning_rate * (1 - loop["iteration"] / iterations)
+        # ----- rollout: T ticks of the pipelined actor in B envs
+        next_obs, next_reset, next_history = loop["next_obs"], loop["next_reset"], loop["next_history"]
+        actor_state = loop["actor_state"]
         obs_buf = torch.zeros((T, B, *next_obs.shape[1:]), dtype=next_obs.dtype)
         resets = torch.zeros((T, B), dtype=torch.bool)
         actions = torch.zeros((T, B), dtype=torch.long)
         histories = torch.zeros((T, B, actor.last_action_dim))
-        logprobs = torch.zeros((T, B))
-        rewards = torch.zeros((T, B))
-        dones = torch.zeros((T, B))
+        logprobs, rewards, dones = torch.zeros((T, B)), torch.zeros((T, B)), torch.zeros((T, B))
         start_state = {k: v.clone() for k, v in actor_state.items()}
         with torch.no_grad(), autocast(cfg):  # one autocast region: the weights are cast once per rollout
             for t in range(T):
                 obs_buf[t], resets[t], histories[t] = next_obs, next_reset, next_history
-                logits, actor_state = act_logits(next_obs[None], actor_state, next_reset[None], next_history[None])
-                logits = logits[0]
-                dist = torch.distributions.Categorical(logits=logits)
+                logits, actor_state = logits_over(next_obs[None], actor_state, next_reset[None], next_history[None])
+                dist = torch.distributions.Categorical(logits=logits[0])
                 action = torch.multinomial(dist.probs, 1, generator=gen).squeeze(1)
                 actions[t], logprobs[t] = action, dist.log_prob(action)
                 obs_np, reward, term, trunc, info = envs.step(action.numpy())
@@ -275,11 +229,11 @@ def train(cfg: PPOConfig, out: str | os.PathLike | None = None, resume: bool = F
                 dones[t] = torch.as_tensor(done, dtype=torch.float32)
                 next_obs, next_reset = torch.as_tensor(obs_np), torch.as_tensor(done)
                 if "env_steps" in info:
-                    env_steps_seen = np.asarray(info["env_steps"], dtype=np.int64)
+                    loop["env_steps_seen"] = np.asarray(info["env_steps"], dtype=np.int64)
                 if "final_info" in info and "episode" in info["final_info"]:
                     ep = info["final_info"]["episode"]
                     for i in np.nonzero(info["final_info"]["_episode"])[0]:
-                        state["episodes"].append((int(env_steps_seen.sum()), float(ep["r"][i]), int(ep["l"][i])))
+                        run.episodes.append((int(loop["env_steps_seen"].sum()), float(ep["r"][i]), int(ep["l"][i])))
             # the critic does not act: one batched pass over the rollout, after it
             values = value(obs_buf.flatten(0, 1)).view(T, B)
             next_value = value(next_obs)
@@ -293,7 +247,8 @@ def train(cfg: PPOConfig, out: str | os.PathLike | None = None, resume: bool = F
                 last = delta_t + cfg.gamma * cfg.gae_lambda * nonterminal * last
                 advantages[t] = last
             returns = advantages + values
-        state["agent_steps"] += T * B
+        loop.update(next_obs=next_obs, next_reset=next_reset, next_history=next_history, actor_state=actor_state)
+        run.agent_steps += T * B
         # ----- update: minibatches over environments, the actor re-unrolled over the rollout
         stats = []
         loss_mask = torch.zeros(T, 1)
@@ -303,7 +258,7 @@ def train(cfg: PPOConfig, out: str | os.PathLike | None = None, resume: bool = F
             for k in range(cfg.num_minibatches):
                 mb = torch.as_tensor(order[k * envs_per_mb:(k + 1) * envs_per_mb])
                 mb_state = {key: v[mb] for key, v in start_state.items()}
-                logits, _ = act_logits(obs_buf[:, mb], mb_state, resets[:, mb], histories[:, mb])
+                logits, _ = logits_over(obs_buf[:, mb], mb_state, resets[:, mb], histories[:, mb])
                 dist = torch.distributions.Categorical(logits=logits)
                 new_logprob = dist.log_prob(actions[:, mb])
                 ratio = (new_logprob - logprobs[:, mb]).exp()
@@ -320,38 +275,28 @@ def train(cfg: PPOConfig, out: str | os.PathLike | None = None, resume: bool = F
                 loss = pg_loss - cfg.ent_coef * entropy + cfg.vf_coef * v_loss
                 optimizer.zero_grad()
                 loss.backward()
-                nn.utils.clip_grad_norm_(list(actor.parameters()) + list(critic.parameters()), cfg.max_grad_norm)
+                nn.utils.clip_grad_norm_(params, cfg.max_grad_norm)
                 optimizer.step()
                 with torch.no_grad():
                     approx_kl = ((((ratio - 1) - (new_logprob - logprobs[:, mb])) * used).sum() / used.sum())
                 stats.append((pg_loss.item(), v_loss.item(), entropy.item(), approx_kl.item()))
-        state["iteration"] += 1
-        recent = [r for _, r, _ in state["episodes"][-20:]]
+        loop["iteration"] += 1
+        # ----- log, evaluate, checkpoint
+        recent = [r for _, r, _ in run.episodes[-20:]]
         pg_l, v_l, ent, kl = np.mean(stats, axis=0)
-        row = dict(iteration=state["iteration"], agent_steps=state["agent_steps"], env_steps=int(env_steps_seen.sum()),
-                   episodes=len(state["episodes"]), recent_return=float(np.mean(recent)) if recent else float("nan"),
+        row = dict(iteration=loop["iteration"], agent_steps=run.agent_steps,
+                   env_steps=int(loop["env_steps_seen"].sum()), episodes=len(run.episodes),
+                   recent_return=float(np.mean(recent)) if recent else float("nan"),
                    policy_loss=float(pg_l), value_loss=float(v_l), entropy=float(ent), approx_kl=float(kl),
                    learning_rate=optimizer.param_groups[0]["lr"],
                    steps_per_sec=T * B / (time.perf_counter() - it_start))
-        state["rows"].append(row)
-        if callback is not None:
-            callback(row)
-        files.log(row, state["episodes"][state.get("episodes_written", 0):])
-        state["episodes_written"] = len(state["episodes"])
-        if due_for_eval(cfg, state["agent_steps"] - T * B, state["agent_steps"], iterations * batch_steps):
-            ev = run_evaluation()
-            if bar is not None:
-                bar.write(f"eval at {ev['agent_steps']} steps: return {ev['return_mean']:.3f} +- {ev['return_se']:.3f}")
-        if state["iteration"] == iterations or (cfg.checkpoint_every and state["iteration"] % cfg.checkpoint_every == 0):
-            save_checkpoint()
-        if bar is not None:
-            bar.update(T * B)
-            bar.set_postfix(steps_per_s=f"{row['steps_per_sec']:.0f}", ret=f"{row['recent_return']:.2f}")
-    if bar is not None:
-        bar.close()
-    if state["iteration"] == iterations:
-        files.finish(state["wall_time_s"] + time.perf_counter() - t_start, state["agent_steps"],
-                     int(env_steps_seen.sum()))
+        run.log(row)
+        if run.due_for_eval(run.agent_steps - T * B, run.agent_steps):
+            with autocast(cfg):  # one autocast region: the weights are cast once, not at every step
+                run.evaluate(lambda n, seed: make_envs(cfg, repeats, n, seed), evaluation_policy(), start_of_evaluation,
+                             sampled=evaluation_policy)
+        if loop["iteration"] == iterations or (cfg.checkpoint_every and loop["iteration"] % cfg.checkpoint_every == 0):
+            run.save(modules, **loop, envs=get_env_state(envs))
+        run.advance(T * B, steps_per_s=f"{row['steps_per_sec']:.0f}", ret=f"{row['recent_return']:.2f}")
     envs.close()
-    files.close()
-    return state["rows"]
+    return run.finish(int(loop["env_steps_seen"].sum()))

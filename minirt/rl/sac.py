@@ -26,6 +26,7 @@ import math
 import os
 import time
 from dataclasses import dataclass, field
+from typing import ClassVar
 
 import numpy as np
 import torch
@@ -33,10 +34,10 @@ import torch.nn.functional as F
 from gymnasium import spaces
 from torch import nn
 
-from ..envs import delta_layers_per_tick, make_env, make_vec_env, repeats_for_delta
+from ..envs import get_env_state, make_env, make_vec_env, set_env_state
 from ..nets import PipelinedMLP
-from .common import (RunConfig, RunFiles, actor_last_actions, autocast, check_run_config, clear_ended, due_for_eval,
-                     env_last_actions, make_rngs, push_action, record_evaluation, restore_rng, rng_state)
+from .agent import agent_kind
+from .common import RunConfig, RunLoop, actor_last_actions, autocast, clear_ended, env_last_actions, probe_spaces, push_action
 
 LOG_STD_MIN, LOG_STD_MAX = -5.0, 2.0
 
@@ -63,13 +64,13 @@ class SACConfig(RunConfig):
     log_every: int = field(default=1000, metadata={"help": "steps between metric rows"})
     checkpoint_every: int = field(default=50_000, metadata={"help": "steps between checkpoints (0: only at the end)"})
 
+    POSITIVE: ClassVar[tuple] = ("num_layers", "hidden", "buffer_size", "batch_size", "policy_frequency",
+                                 "target_frequency", "log_every")
 
-def check_config(cfg: SACConfig):
-    """Raise ``ValueError`` for a config that cannot run, before anything starts."""
-    check_run_config(cfg, positive=("num_layers", "hidden", "buffer_size", "batch_size", "policy_frequency",
-                                    "target_frequency", "log_every"))
-    if cfg.history < 0 or cfg.learning_starts < 0:
-        raise ValueError("history and learning_starts must be >= 0")
+    def check(self) -> None:
+        super().check()
+        if self.history < 0 or self.learning_starts < 0:
+            raise ValueError("history and learning_starts must be >= 0")
 
 
 class TwinQNetwork(nn.Module):
@@ -172,43 +173,6 @@ def squash(out: torch.Tensor, scale, bias, generator=None, deterministic=False):
     return y * scale + bias, log_prob
 
 
-# --------------------------------------------------------------------------- env state (exact resume)
-def get_env_state(env) -> list:
-    """Everything that changes while an env runs, wrapper by wrapper (MuJoCo physics included)."""
-    layers, layer = [], env
-    while True:
-        own = {k: copy.deepcopy(v) for k, v in vars(layer).items()
-               if k not in ("env", "_env", "model", "data", "mujoco_renderer", "spec", "_cached_spec")}
-        if hasattr(layer, "data") and hasattr(layer.data, "qpos"):
-            d = layer.data
-            own["__mujoco__"] = dict(qpos=d.qpos.copy(), qvel=d.qvel.copy(), act=d.act.copy(), time=d.time,
-                                     qacc_warmstart=d.qacc_warmstart.copy())
-        layers.append(own)
-        if not hasattr(layer, "env"):
-            return layers
-        layer = layer.env
-
-
-def set_env_state(env, layers: list) -> None:
-    layer = env
-    for own in layers:
-        own = dict(own)
-        physics = own.pop("__mujoco__", None)
-        for k, v in own.items():
-            setattr(layer, k, copy.deepcopy(v))
-        if physics is not None:
-            import mujoco
-
-            d = layer.data
-            d.qpos[:], d.qvel[:], d.act[:] = physics["qpos"], physics["qvel"], physics["act"]
-            d.qacc_warmstart[:] = physics["qacc_warmstart"]
-            d.time = physics["time"]
-            mujoco.mj_forward(layer.model, d)
-        if not hasattr(layer, "env"):
-            return
-        layer = layer.env
-
-
 METRIC_FIELDS = ["agent_steps", "env_steps", "episodes", "recent_return", "q_loss", "actor_loss", "alpha",
                  "steps_per_sec"]
 
@@ -224,27 +188,26 @@ def train(cfg: SACConfig, out: str | os.PathLike | None = None, resume: bool = F
     A folder that already holds a run is refused unless ``resume`` or ``overwrite``. Returns the
     metric rows.
     """
-    check_config(cfg)
-    files = RunFiles(out, cfg, "sac", METRIC_FIELDS, tensorboard=tensorboard, overwrite=overwrite)
-    gen, rng = make_rngs(cfg.seed)  # gen: action sampling; rng: minibatches / replay
+    run = RunLoop(cfg, "sac", METRIC_FIELDS, cfg.total_steps, out=out, resume=resume, progress=progress,
+              stop_after=stop_after, callback=callback, tensorboard=tensorboard, overwrite=overwrite)
+    gen, rng = run.gen, run.rng
 
     # ----- environment and networks
-    probe = make_env(cfg.env_id, num_last_actions=env_last_actions(cfg), num_frames=cfg.frames)
-    obs_space, act_space = probe.observation_space, probe.action_space
-    probe.close()
+    obs_space, act_space = probe_spaces(cfg)
     if not isinstance(act_space, spaces.Box) or len(act_space.shape) != 1:
         raise ValueError(f"SAC here needs a 1-D Box action space; {cfg.env_id} has {act_space}")
     if len(obs_space.shape) != 1:
         raise ValueError(f"SAC here needs vector observations; {cfg.env_id} gives shape {obs_space.shape}")
     obs_dim, act_dim = obs_space.shape[0], act_space.shape[0]
-    repeats = repeats_for_delta(cfg.delta) * (cfg.num_layers if cfg.agent == "sequential" else 1)
-    layers_per_tick = cfg.num_layers if cfg.agent == "sequential" else delta_layers_per_tick(cfg.delta)
+    kind = agent_kind(cfg.agent)
+    repeats, layers_per_tick = kind.timing(cfg.delta, cfg.num_layers)
     env = make_env(cfg.env_id, delta=repeats, num_last_actions=env_last_actions(cfg), num_frames=cfg.frames,
                    seed=cfg.seed)
     k = actor_last_actions(cfg)  # the actor's own last k actions, read undelayed
-    actor = PipelinedMLP(obs_dim, 2 * act_dim, hidden=cfg.hidden, num_layers=cfg.num_layers, skip=cfg.skip,
-                         lstm=cfg.lstm, layers_per_tick=layers_per_tick, last_action_dim=k * act_dim,
-                         num_last_actions=max(k, 1))
+    agent = kind(PipelinedMLP(obs_dim, 2 * act_dim, hidden=cfg.hidden, num_layers=cfg.num_layers, skip=cfg.skip,
+                              lstm=cfg.lstm, layers_per_tick=layers_per_tick, last_action_dim=k * act_dim,
+                              num_last_actions=max(k, 1)))
+    actor = agent.actor
     qs = TwinQNetwork(obs_dim, act_dim, cfg.hidden)
     q_targets = copy.deepcopy(qs)
     actor_params = list(actor.parameters())
@@ -253,116 +216,73 @@ def train(cfg: SACConfig, out: str | os.PathLike | None = None, resume: bool = F
     q_opt = torch.optim.Adam(qs.parameters(), lr=cfg.q_lr, fused=True)
     log_alpha = torch.zeros(1, requires_grad=True)
     alpha_opt = torch.optim.Adam([log_alpha], lr=cfg.q_lr, fused=True)
+    modules = dict(actor=actor, qs=qs, q_targets=q_targets, actor_opt=actor_opt, q_opt=q_opt, alpha_opt=alpha_opt)
     target_entropy = -float(act_dim)
     scale = torch.as_tensor((act_space.high - act_space.low) / 2, dtype=torch.float32)
     bias = torch.as_tensor((act_space.high + act_space.low) / 2, dtype=torch.float32)
-    stages = math.ceil(actor.num_layers / actor.layers_per_tick)
-    length = 1 if cfg.agent == "instantaneous" else stages + 1 + cfg.history
+    length = agent.replay_length(cfg.history)
     buffer = ReplayBuffer(min(cfg.buffer_size, cfg.total_steps), obs_dim, act_dim)
 
-    def actor_last(obs_seq, resets, histories):
-        """The actor's output at the last step of replayed ``(L, B, D)`` sub-trajectories
-        (``histories (L, B, k * A)``: the last actions at each step, unused when k = 0)."""
-        if cfg.agent == "instantaneous":
-            return actor.instantaneous(obs_seq[-1]).float()
-        return actor.last_output(obs_seq, actor.initial_state(obs_seq.shape[1]), resets=resets,
-                                 last_actions=histories if k else None).float()
-
-    # ----- run state
+    # ----- the loop's state: the env's last observation, the actor's latches and last actions, the buffer
     obs, _ = env.reset(seed=cfg.seed)
-    run = dict(step=0, episode_start=0, new_episode=True, episodes=[], rows=[], episodes_written=0,
-               act_state=actor.initial_state(1), action_history=torch.zeros(1, k * act_dim), obs=obs, losses=[], evals=[],
-               wall_time_s=0.0)
-    if resume:
-        ck = files.load()
-        for module, key in ((actor, "actor"), (qs, "qs"), (q_targets, "q_targets"), (actor_opt, "actor_opt"),
-                            (q_opt, "q_opt"), (alpha_opt, "alpha_opt")):
-            module.load_state_dict(ck[key])
+    loop = dict(episode_start=0, new_episode=True, act_state=agent.initial_state(1),
+                action_history=torch.zeros(1, k * act_dim), obs=obs, losses=[], env_steps=0)
+    saved = run.begin(modules)
+    if saved is not None:
         with torch.no_grad():
-            log_alpha.copy_(ck["log_alpha"])
-        restore_rng(ck, gen, rng)
-        buffer, run = ck["buffer"], ck["run"]
-        set_env_state(env, ck["env"])
-    else:
-        files.start()
-
-    def save_checkpoint():
-        if files.checkpoint is None:
-            return
-        files.save(run["rows"], run["episodes"], run["evals"], **rng_state(gen, rng), actor=actor.state_dict(),
-                   qs=qs.state_dict(), q_targets=q_targets.state_dict(), actor_opt=actor_opt.state_dict(), q_opt=q_opt.state_dict(),
-                   alpha_opt=alpha_opt.state_dict(), log_alpha=log_alpha.detach().clone(),
-                   buffer=buffer, env=get_env_state(env),
-                   run={**run, "wall_time_s": run["wall_time_s"] + time.perf_counter() - t_start})
+            log_alpha.copy_(saved.pop("log_alpha"))
+        set_env_state(env, saved.pop("env"))
+        buffer = saved.pop("buffer")
+        loop = saved
 
     def evaluation_policy(generator=None):
-        """The evaluation policy, the actor stepped one tick (or undelayed): the mean action, or with a
-        ``generator`` an action drawn from the actor's tanh-Gaussian (the policy it trains)."""
+        """The actor stepped one tick (or undelayed): the mean action, or with a ``generator`` an
+        action drawn from the actor's tanh-Gaussian (the policy it trains)."""
         def policy(obs, policy_state, reset):
             act_state, recent = policy_state  # recent: the last k actions, (B, k * A)
-            obs = obs.to(torch.float32)
-            if cfg.agent == "instantaneous":
-                out = actor.instantaneous(obs)
-            else:
-                recent = clear_ended(recent, reset)
-                out, act_state = actor(obs, act_state, reset=reset, last_action=recent if k else None)
+            recent = clear_ended(recent, reset)
+            out, act_state = agent.step(obs.to(torch.float32), act_state, reset, recent)
             action = squash(out, scale, bias, generator=generator, deterministic=generator is None)[0]
             return action.numpy(), (act_state, push_action(recent, action) if k else recent)
 
         return policy
 
-    def run_evaluation():
-        def make_envs(n, seed):
-            return make_vec_env(cfg.env_id, n, delta=repeats, num_last_actions=env_last_actions(cfg),
-                                num_frames=cfg.frames, seed=seed)
+    def make_eval_envs(n, seed):
+        return make_vec_env(cfg.env_id, n, delta=repeats, num_last_actions=env_last_actions(cfg),
+                            num_frames=cfg.frames, seed=seed)
 
-        return record_evaluation(cfg, files, run["evals"], run["step"], make_envs, evaluation_policy(),
-                                 (actor.initial_state(cfg.eval_episodes), torch.zeros(cfg.eval_episodes, k * act_dim)),
-                                 sampled=evaluation_policy)
-
-    bar = None
-    if progress:
-        from tqdm.auto import tqdm
-
-        bar = tqdm(total=cfg.total_steps, initial=run["step"], unit="step", dynamic_ncols=True)
-    t_start = time.perf_counter()
-    t_log, env_steps = time.perf_counter(), 0
-    while run["step"] < cfg.total_steps:
-        if stop_after is not None and run["step"] >= stop_after:
-            break
-        step = run["step"]
+    t_log = time.perf_counter()
+    while run.agent_steps < cfg.total_steps and not run.stopped(run.agent_steps):
+        step = run.agent_steps
         # ----- act (the pipeline runs in every case, so its state is right when learning starts)
         with torch.no_grad():
-            x = torch.as_tensor(run["obs"], dtype=torch.float32)[None]
-            if cfg.agent == "instantaneous":
-                out_now = actor.instantaneous(x)
-            else:
-                if run["new_episode"]:
-                    run["action_history"] = torch.zeros_like(run["action_history"])
-                out_now, run["act_state"] = actor(x, run["act_state"], reset=torch.tensor([run["new_episode"]]),
-                                                  last_action=run["action_history"] if k else None)
+            x = torch.as_tensor(loop["obs"], dtype=torch.float32)[None]
+            if loop["new_episode"]:
+                loop["action_history"] = torch.zeros_like(loop["action_history"])
+            out_now, loop["act_state"] = agent.step(x, loop["act_state"], torch.tensor([loop["new_episode"]]),
+                                                    loop["action_history"])
             if step < cfg.learning_starts:
                 action = torch.as_tensor(rng.uniform(act_space.low, act_space.high), dtype=torch.float32)
             else:
                 action = squash(out_now, scale, bias, generator=gen)[0][0]
         if k:
-            run["action_history"] = push_action(run["action_history"], action[None])
+            loop["action_history"] = push_action(loop["action_history"], action[None])
         next_obs, reward, term, trunc, info = env.step(action.numpy())
-        env_steps = int(info.get("env_steps", env_steps))
-        buffer.add(run["obs"], next_obs, action.numpy(), reward, float(term), run["episode_start"])
-        run["new_episode"] = bool(term or trunc)
-        if run["new_episode"]:
-            run["episodes"].append((env_steps, float(info["episode"]["r"]), int(info["episode"]["l"])))
+        loop["env_steps"] = int(info.get("env_steps", loop["env_steps"]))
+        buffer.add(loop["obs"], next_obs, action.numpy(), reward, float(term), loop["episode_start"])
+        loop["new_episode"] = bool(term or trunc)
+        if loop["new_episode"]:
+            run.episodes.append((loop["env_steps"], float(info["episode"]["r"]), int(info["episode"]["l"])))
             next_obs, _ = env.reset()
-            run["episode_start"] = step + 1
-        run["obs"] = next_obs
-        run["step"] = step + 1
+            loop["episode_start"] = step + 1
+        loop["obs"] = next_obs
+        run.agent_steps = step + 1
         # ----- learn
-        if run["step"] > cfg.learning_starts:
+        if run.agent_steps > cfg.learning_starts:
             seq, resets, o, a, r, o2, done, hist = buffer.sample(cfg.batch_size, length, rng, k)
             alpha = log_alpha.exp().detach() if cfg.autotune else torch.tensor(cfg.alpha)
             with torch.no_grad(), autocast(cfg):
-                nxt = actor_last(seq[1:], resets[1:], hist[1:])
+                nxt = agent.last_output(seq[1:], resets[1:], hist[1:]).float()
                 a2, logp2 = squash(nxt, scale, bias, generator=gen)
                 q_next = q_targets(o2, a2).min(dim=0).values - alpha * logp2
                 target = r + cfg.gamma * (1 - done) * q_next
@@ -372,10 +292,10 @@ def train(cfg: SACConfig, out: str | os.PathLike | None = None, resume: bool = F
             q_loss.backward()
             q_opt.step()
             actor_loss = torch.tensor(float("nan"))
-            if run["step"] % cfg.policy_frequency == 0:
+            if run.agent_steps % cfg.policy_frequency == 0:
                 for _ in range(cfg.policy_frequency):  # as CleanRL: catch up on the skipped updates
                     with autocast(cfg):  # a region per update: autocast casts each weight once per region
-                        now = actor_last(seq[:-1], resets[:-1], hist[:-1])
+                        now = agent.last_output(seq[:-1], resets[:-1], hist[:-1]).float()
                         a_pi, logp = squash(now, scale, bias, generator=gen)
                         q_pi = qs(o, a_pi).min(dim=0).values
                         actor_loss = (alpha * logp - q_pi).mean()
@@ -388,47 +308,37 @@ def train(cfg: SACConfig, out: str | os.PathLike | None = None, resume: bool = F
                         alpha_loss.backward()
                         alpha_opt.step()
                         alpha = log_alpha.exp().detach()
-            if run["step"] % cfg.target_frequency == 0:
+            if run.agent_steps % cfg.target_frequency == 0:
                 with torch.no_grad():
                     for p, pt in target_pairs:
                         pt.lerp_(p, cfg.tau)
-            run["losses"].append((q_loss.item(), actor_loss.item(), float(alpha)))
-        # ----- log and checkpoint
-        if run["step"] % cfg.log_every == 0 or run["step"] == cfg.total_steps:
-            recent = [ret for _, ret, _ in run["episodes"][-10:]]
-            losses = np.array(run["losses"]) if run["losses"] else np.full((1, 3), np.nan)
+            loop["losses"].append((q_loss.item(), actor_loss.item(), float(alpha)))
+        # ----- log, evaluate, checkpoint
+        at_row = run.agent_steps % cfg.log_every == 0 or run.agent_steps == cfg.total_steps
+        if at_row:
+            recent = [ret for _, ret, _ in run.episodes[-10:]]
+            losses = np.array(loop["losses"]) if loop["losses"] else np.full((1, 3), np.nan)
             actor_losses = losses[np.isfinite(losses[:, 1]), 1]
             now = time.perf_counter()
-            since = run["step"] - (run["rows"][-1]["agent_steps"] if run["rows"] else 0)  # the last row may be short
-            row = dict(agent_steps=run["step"], env_steps=env_steps, episodes=len(run["episodes"]),
+            since = run.agent_steps - (run.rows[-1]["agent_steps"] if run.rows else 0)  # the last row may be short
+            row = dict(agent_steps=run.agent_steps, env_steps=loop["env_steps"], episodes=len(run.episodes),
                        recent_return=float(np.mean(recent)) if recent else float("nan"),
                        q_loss=float(losses[:, 0].mean()),
                        actor_loss=float(actor_losses.mean()) if actor_losses.size else float("nan"),
                        alpha=float(losses[-1, 2]), steps_per_sec=since / max(now - t_log, 1e-9))
             t_log = now
-            run["losses"] = []
-            run["rows"].append(row)
-            files.log(row, run["episodes"][run["episodes_written"]:])
-            if callback is not None:
-                callback(row)
-            run["episodes_written"] = len(run["episodes"])
-        if due_for_eval(cfg, run["step"] - 1, run["step"], cfg.total_steps):
+            loop["losses"] = []
+            run.log(row)
+        if run.due_for_eval(run.agent_steps - 1, run.agent_steps):
             t_eval = time.perf_counter()
-            ev = run_evaluation()
+            run.evaluate(make_eval_envs, evaluation_policy(),
+                         (agent.initial_state(cfg.eval_episodes), torch.zeros(cfg.eval_episodes, k * act_dim)),
+                         sampled=evaluation_policy, digits=1)
             t_log += time.perf_counter() - t_eval  # steps/s counts training only
-            if bar is not None:
-                bar.write(f"eval at {ev['agent_steps']} steps: return {ev['return_mean']:.1f} +- {ev['return_se']:.1f}")
-        if run["step"] % cfg.log_every == 0 or run["step"] == cfg.total_steps:
-            if run["step"] == cfg.total_steps or (cfg.checkpoint_every and run["step"] % cfg.checkpoint_every == 0):
-                save_checkpoint()
-            if bar is not None:
-                bar.set_postfix(steps_per_s=f"{row['steps_per_sec']:.0f}", ret=f"{row['recent_return']:.1f}")
-        if bar is not None:
-            bar.update(1)
-    if bar is not None:
-        bar.close()
-    if run["step"] == cfg.total_steps:
-        files.finish(run["wall_time_s"] + time.perf_counter() - t_start, run["step"], env_steps)
+        if at_row and (run.agent_steps == cfg.total_steps
+                       or (cfg.checkpoint_every and run.agent_steps % cfg.checkpoint_every == 0)):
+            run.save(modules, **loop, log_alpha=log_alpha.detach().clone(), buffer=buffer, env=get_env_state(env))
+        run.advance(1, **({"steps_per_s": f"{row['steps_per_sec']:.0f}", "ret": f"{row['recent_return']:.1f}"}
+                          if at_row else {}))
     env.close()
-    files.close()
-    return run["rows"]
+    return run.finish(loop["env_steps"])
