@@ -1,10 +1,14 @@
-"""Where a stored result came from: the minirt commit, the command, versions."""
+"""Where a stored result came from (the minirt commit, the command, the machine, versions), and the one
+way minirt writes a file: atomically. Runs, sweeps and benchmarks all write through here."""
 
 from __future__ import annotations
 
 import json
+import os
+import platform
 import subprocess
 import sys
+from contextlib import contextmanager
 from pathlib import Path
 
 
@@ -33,13 +37,41 @@ def command_line() -> str:
     return " ".join(sys.argv)
 
 
-def write_json(path, data) -> None:
-    """Write ``data`` as JSON atomically: to a temp file beside ``path``, then renamed onto it.
+def versions() -> dict:
+    """The versions a result depends on: minirt, Python, torch, numpy, gymnasium."""
+    import gymnasium
+    import numpy
+    import torch
 
-    A reader never sees a half-written file; the folder is created if needed.
-    """
+    from . import __version__
+
+    return {"minirt": __version__, "python": platform.python_version(), "torch": torch.__version__,
+            "numpy": numpy.__version__, "gymnasium": gymnasium.__version__}
+
+
+def record(command: str | None = None, **fields) -> dict:
+    """The provenance a stored result starts from: the command (default: the one running), the
+    minirt commit, the machine and :func:`versions`; ``fields`` are added (and may replace these)."""
+    return {"command": command or command_line(), "minirt_commit": git_commit(), "machine": platform.platform(),
+            "versions": versions(), **fields}
+
+
+@contextmanager
+def atomic_write(path, mode: str = "w", **kwargs):
+    """Open a temp file beside ``path`` for writing; on a clean exit it is renamed onto ``path``, on an
+    error removed. A reader never sees a half-written file; the folder is created if needed."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(path.suffix + ".tmp")
-    tmp.write_text(json.dumps(data, indent=2, default=str))
-    tmp.replace(path)
+    tmp = path.with_name(f"{path.name}.{os.getpid()}.tmp")
+    try:
+        with open(tmp, mode, **kwargs) as f:
+            yield f
+        tmp.replace(path)
+    finally:
+        tmp.unlink(missing_ok=True)
+
+
+def write_json(path, data) -> None:
+    """Write ``data`` as JSON, atomically (:func:`atomic_write`)."""
+    with atomic_write(path) as f:
+        f.write(json.dumps(data, indent=2, default=str))

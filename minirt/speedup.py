@@ -34,7 +34,7 @@ from dataclasses import dataclass
 
 import torch
 
-from .provenance import write_json
+from .provenance import record, write_json
 
 METHODS = ("sequential", "stacked", "blockdiag", "blocksparse")
 MAX_BLOCK_ELEMENTS = 2 ** 26
@@ -367,6 +367,39 @@ def summary_table(data: dict, layers=(3, 10, 30, 100), batch: int = 1, threads: 
                          f"{r['ideal_speedup_pct']}%", f"{r['roofline_tick_s'] * 1e6:.1f}"])
     return Table(header, body, caption=f"median time per action, batch {batch}, {threads} thread(s)",
                  numeric=header)
+
+
+def add_arguments(parser):
+    """The ``python -m minirt bench-inference`` flags on ``parser``, their defaults those of
+    :func:`benchmark` (the device: CUDA when there is one); returns the command's handler."""
+    import inspect
+
+    default = {k: p.default for k, p in inspect.signature(benchmark).parameters.items()}
+    parser.add_argument("--layers", type=int, nargs="+", default=list(default["layers"]))
+    parser.add_argument("--batches", type=int, nargs="+", default=list(default["batches"]))
+    parser.add_argument("--threads", type=int, nargs="+", default=list(default["threads"]), help="CPU threads to try")
+    parser.add_argument("--hidden", type=int, default=default["hidden"])
+    parser.add_argument("--skip", choices=SPEEDUP_SKIPS, default=default["skip"])
+    parser.add_argument("--device", default="cuda" if torch.cuda.is_available() else default["device"])
+    parser.add_argument("--cuda-graph", action="store_true", help="replay CUDA graphs (both sides)")
+    parser.add_argument("--repeats", type=int, default=default["repeats"])
+    parser.add_argument("--out", default=None, help="JSON file to write (atomically)")
+    return main
+
+
+def main(args) -> int:
+    """``python -m minirt bench-inference``: time, print the summary table, write the JSON record."""
+    from .provenance import command_line
+
+    start = time.perf_counter()
+    measured = benchmark(layers=args.layers, batches=args.batches, threads=args.threads, hidden=args.hidden,
+                         skip=args.skip, device=args.device, repeats=args.repeats, cuda_graph=args.cuda_graph)
+    data = record(command=command_line(), seed=0, repeats=args.repeats,
+                  wall_time_s=round(time.perf_counter() - start, 1), **measured)
+    print(summary_table(data, layers=args.layers, batch=args.batches[0], threads=args.threads[0]))
+    if args.out:
+        write_results(data, args.out)
+    return 0
 
 
 def write_results(data: dict, path) -> None:

@@ -13,6 +13,7 @@ A sweep file (YAML) names a base config and a grid::
       delta: ["1"]
       seed: [0, 1, 2]
 
+The same content as a dict works wherever a file does (``run_sweep(spec)``, ``expand(load_sweep(spec))``).
 ``python -m minirt sweep configs/minigrid_small.yaml`` runs every combination through
 submitit: its local executor on this machine (at most ``--max-parallel`` runs at once,
 default: all cores), or SLURM with ``--executor slurm --partition NAME``. Each run writes to
@@ -35,6 +36,7 @@ with the learning curves. It refuses to write a summary with fewer seeds than th
 
 from __future__ import annotations
 
+import copy
 import csv
 import dataclasses
 import itertools
@@ -50,6 +52,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
+from .provenance import atomic_write
 from .results import read_eval
 from .rl import ppo, sac
 
@@ -77,13 +80,17 @@ class Run:
 
 
 def load_sweep(path) -> dict:
-    """Read and check a sweep file."""
-    if not Path(path).is_file():
-        raise ValueError(f"no sweep file at {path} (the sweep files are in configs/)")
-    try:
-        spec = yaml.safe_load(Path(path).read_text())
-    except yaml.YAMLError as err:
-        raise ValueError(f"{path} is not valid YAML: {' '.join(str(err).split())}") from None
+    """Read and check a sweep: a YAML file's path, or the same content as a dict (e.g. built in a
+    notebook; a copy is checked and returned)."""
+    if isinstance(path, dict):
+        spec, path = copy.deepcopy(path), "the sweep"
+    else:
+        if not Path(path).is_file():
+            raise ValueError(f"no sweep file at {path} (the sweep files are in configs/)")
+        try:
+            spec = yaml.safe_load(Path(path).read_text())
+        except yaml.YAMLError as err:
+            raise ValueError(f"{path} is not valid YAML: {' '.join(str(err).split())}") from None
     if not isinstance(spec, dict) or "name" not in spec or "grid" not in spec:
         raise ValueError(f"{path}: a sweep file needs 'name' and 'grid'")
     if not re.fullmatch(r"[A-Za-z0-9_.-]+", str(spec["name"])):
@@ -352,12 +359,10 @@ def _mean_se(values) -> tuple[float, float, int]:
 
 
 def _write_csv(target: Path, fields, rows) -> None:
-    tmp = target.with_suffix(".csv.tmp")
-    with tmp.open("w", newline="") as f:
+    with atomic_write(target, newline="") as f:
         writer = csv.DictWriter(f, fieldnames=fields)
         writer.writeheader()
         writer.writerows(rows)
-    tmp.replace(target)
 
 
 def _stored_seeds(target: Path) -> dict[tuple, set]:
@@ -404,7 +409,8 @@ def aggregate(path, runs_dir="runs", results_dir="results") -> Path:
             raise ValueError(f"{target} has seeds {sorted(seeds)} of {key}, but only {sorted(have)} are finished in "
                              f"{root} or {archive}; run the missing ones, or delete {target} to accept fewer")
     out_dir.mkdir(parents=True, exist_ok=True)
-    command = " ".join(["python -m minirt sweep", str(path)])
+    command = (f"minirt.sweep on a dict (name {spec['name']})" if isinstance(path, dict)
+               else " ".join(["python -m minirt sweep", str(path)]))
     rows, curves = [], []
     for (env_id, variant, delta), items in groups.items():
         finals = [final_return(d) for _, d, _ in items]
@@ -434,6 +440,31 @@ def aggregate(path, runs_dir="runs", results_dir="results") -> Path:
     _write_csv(out_dir / f"{spec['name']}_curves.csv", CURVE_FIELDS, curves)
     _write_csv(target, RESULT_FIELDS, rows)
     return target
+
+
+def add_arguments(parser):
+    """The ``python -m minirt sweep`` flags on ``parser``, their defaults those of :func:`run_sweep`;
+    returns the command's handler, :func:`main_sweep`."""
+    import inspect
+
+    default = {k: p.default for k, p in inspect.signature(run_sweep).parameters.items()}
+    parser.add_argument("file", help="the sweep's YAML file, e.g. configs/minigrid_small.yaml")
+    parser.add_argument("--executor", choices=["local", "slurm"], default=default["executor"],
+                        help="submitit executor: this machine, or a SLURM cluster")
+    parser.add_argument("--partition", default=default["partition"], help="SLURM partition (with --executor slurm)")
+    parser.add_argument("--max-parallel", type=int, default=default["max_parallel"],
+                        help="local runs at once (default: all cores)")
+    parser.add_argument("--runs-dir", default=default["runs_dir"],
+                        help=f"where the runs write (default: {default['runs_dir']})")
+    parser.add_argument("--results-dir", default=default["results_dir"],
+                        help=f"where the summary CSV goes (default: {default['results_dir']})")
+    parser.add_argument("--only", action="append", default=[], metavar="KEY=VALUE",
+                        help="run only the grid points with this env_id, variant, delta or seed (repeatable; "
+                             "aggregation still covers every finished run)")
+    parser.add_argument("--aggregate-only", action="store_true", help="only aggregate the finished runs")
+    parser.add_argument("--status", action="store_true",
+                        help="list where each run stands (archived, finished, partial, not started); run nothing")
+    return main_sweep
 
 
 def main_sweep(args) -> int:

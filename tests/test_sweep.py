@@ -237,3 +237,15 @@ def test_sweep_on_slurm_with_a_partition(tmp_path, monkeypatch):
         assert (tmp_path / "runs" / "tiny" / "_submitit" / f"{script.stem}_0_log.out").exists()  # written by srun
     (row,) = csv.DictReader(target.open())
     assert row["seeds"] == "0 1" and row["steps"] == "64" and row["command"].startswith("python -m minirt sweep")
+
+
+def test_a_sweep_from_a_dict_is_the_sweep_from_its_file(tmp_path):
+    import yaml
+
+    spec = yaml.safe_load(SPEC)
+    path = tmp_path / "spec.yaml"
+    path.write_text(SPEC)
+    from_dict, from_file = sweep.expand(sweep.load_sweep(spec)), sweep.expand(sweep.load_sweep(path))
+    assert [(r.name, r.config) for r in from_dict] == [(r.name, r.config) for r in from_file]
+    with pytest.raises(ValueError, match="the sweep: a sweep file needs"):
+        sweep.load_sweep({"name": "x"})

@@ -11,7 +11,6 @@ from __future__ import annotations
 import csv
 import dataclasses
 import json
-import platform
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -20,10 +19,9 @@ from typing import ClassVar
 import numpy as np
 import torch
 
-from .. import __version__
 from ..envs import make_env
+from ..provenance import atomic_write, command_line, git_commit, record, write_json
 from ..skips import SKIPS, check_skip
-from ..provenance import command_line, git_commit, write_json
 from .agent import AGENTS, agent_kind
 
 PRECISIONS = ("fp32", "bf16")
@@ -297,13 +295,8 @@ class RunFiles:
                              "--resume), replace it (overwrite=True, --overwrite), or choose another folder")
         for name in ("metrics.csv", "episodes.csv", "eval.csv"):
             (self.out / name).unlink(missing_ok=True)
-        import gymnasium
-
-        write_json(self.out / "provenance.json", {
-            "command": command_line(), "algo": self.algo, "config": self.config, "seed": self.cfg.seed,
-            "minirt_commit": git_commit(), "machine": platform.platform(), "out": str(self.out),
-            "versions": {"minirt": __version__, "python": platform.python_version(), "torch": torch.__version__,
-                         "numpy": np.__version__, "gymnasium": gymnasium.__version__}})
+        write_json(self.out / "provenance.json",
+                   record(algo=self.algo, config=self.config, seed=self.cfg.seed, out=str(self.out)))
 
     def load(self) -> dict:
         """The checkpoint to resume from; metrics and evaluations written after it are dropped
@@ -332,9 +325,8 @@ class RunFiles:
         """Write a checkpoint atomically."""
         if self.checkpoint is None:
             return
-        tmp = self.checkpoint.with_suffix(".pt.tmp")
-        torch.save(dict(config=self.config, rows=rows, episodes=episodes, evals=evals, **state), tmp)
-        tmp.replace(self.checkpoint)
+        with atomic_write(self.checkpoint, "wb") as f:
+            torch.save(dict(config=self.config, rows=rows, episodes=episodes, evals=evals, **state), f)
 
     def log(self, row, new_episodes) -> None:
         """Append one metrics row and the episodes that ended since the last one."""
