@@ -1,4 +1,5 @@
-"""Command line: ``python -m minirt train ...`` and ``python -m minirt sweep FILE``.
+"""Command line: ``python -m minirt train ...``, ``python -m minirt sweep FILE``, and the benchmarks
+``python -m minirt bench-inference`` (:mod:`minirt.speedup`) and ``bench-training`` (:mod:`minirt.bench`).
 
     python -m minirt train --algo ppo --env MinAtar/Breakout-v0 --skip proj-to-action-res \\
         --delta 1 --last-actions 1 --steps 2000000 --seed 0 --out runs/breakout-skip
@@ -96,7 +97,7 @@ def main_train(args) -> int:
 
 def main(argv=None) -> int:
     """``python -m minirt COMMAND ...``: each command's flags and handler live beside what it runs."""
-    from . import speedup, sweep
+    from . import bench, speedup, sweep
 
     argv = list(sys.argv[1:] if argv is None else argv)
     parser = argparse.ArgumentParser(prog="python -m minirt", description="minirt: real-time RL with pipelined networks")
@@ -117,6 +118,9 @@ def main(argv=None) -> int:
         "bench-inference": speedup.add_arguments(sub.add_parser(
             "bench-inference", help="time sequential against pipelined inference",
             description="Time one action of an N-layer MLP four ways (minirt.speedup) and write JSON.")),
+        "bench-training": bench.add_arguments(sub.add_parser(
+            "bench-training", help="training steps/s, pipelined against instantaneous actors",
+            description=bench.__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)),
     }
     args = parser.parse_args(argv)
     try:

@@ -225,39 +225,14 @@ def machine_description() -> dict:
             "platform": platform.platform(), "python": platform.python_version()}
 
 
-def _timeit(fn, repeats: int, min_time: float, device) -> list[float]:
-    """Seconds per call, one number per repeat (each repeat loops until ``min_time`` has passed)."""
-    for _ in range(10):
-        fn()
-    if device.type == "cuda":
-        torch.cuda.synchronize()
-    # calibrate the loop length
-    n = 1
-    while True:
-        t0 = time.perf_counter()
-        for _ in range(n):
-            fn()
-        if device.type == "cuda":
-            torch.cuda.synchronize()
-        if time.perf_counter() - t0 >= min_time or n >= 1 << 20:
-            break
-        n *= 2
-    out = []
-    for _ in range(repeats):
-        if device.type == "cuda":
-            start, end = torch.cuda.Event(enable_timing=True), torch.cuda.Event(enable_timing=True)
-            start.record()
-            for _ in range(n):
-                fn()
-            end.record()
-            torch.cuda.synchronize()
-            out.append(start.elapsed_time(end) / 1000 / n)
-        else:
-            t0 = time.perf_counter()
-            for _ in range(n):
-                fn()
-            out.append((time.perf_counter() - t0) / n)
-    return out
+def _timeit(fn, repeats: int, min_time: float) -> list[float]:
+    """Seconds per call, one number per repeat: the median block of ``torch.utils.benchmark``'s
+    ``blocked_autorange`` (it warms up, sizes its blocks to run at least ``min_time`` in all, and
+    synchronises CUDA), at the thread count set when it is called."""
+    from torch.utils.benchmark import Timer
+
+    timer = Timer(stmt="fn()", globals={"fn": fn}, num_threads=torch.get_num_threads())
+    return [timer.blocked_autorange(min_run_time=min_time).median for _ in range(repeats)]
 
 
 def measure_bandwidth(device="cpu", megabytes: int = 256, repeats: int = 5) -> float:
@@ -265,7 +240,7 @@ def measure_bandwidth(device="cpu", megabytes: int = 256, repeats: int = 5) -> f
     device = torch.device(device)
     n = megabytes * 2 ** 20 // 4
     a, b = torch.ones(n, device=device), torch.empty(n, device=device)
-    times = _timeit(lambda: b.copy_(a), repeats, 0.2, device)
+    times = _timeit(lambda: b.copy_(a), repeats, 0.2)
     return 2 * n * 4 / min(times) / 1e9
 
 
@@ -273,7 +248,7 @@ def measure_matmul(device="cpu", size: int = 1024, repeats: int = 5) -> float:
     """Matmul throughput in GFLOP/s on ``size x size`` float32 matrices."""
     device = torch.device(device)
     a, b = torch.randn(size, size, device=device), torch.randn(size, size, device=device)
-    times = _timeit(lambda: a @ b, repeats, 0.2, device)
+    times = _timeit(lambda: a @ b, repeats, 0.2)
     return 2 * size ** 3 / min(times) / 1e9
 
 
@@ -299,7 +274,7 @@ def time_method(w: PipelineWeights, method: str, batch: int, repeats: int = 7, m
             with torch.cuda.graph(graph):
                 fn()
             fn = graph.replay
-        return _timeit(fn, repeats, min_time, device)
+        return _timeit(fn, repeats, min_time)
 
 
 def benchmark(layers=(1, 2, 3, 5, 10, 20, 30, 50, 100), batches=(1, 64), threads=(1, 2), hidden: int = 256,

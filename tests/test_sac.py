@@ -183,15 +183,13 @@ def test_twin_critics_are_two_ordinary_q_networks():
 
 
 def test_training_benchmark_writes_its_numbers_with_provenance(tmp_path):
-    """scripts/bench_training.py: a short SAC measurement, stored as JSON with where it came from."""
+    """python -m minirt bench-training: a short SAC measurement, stored as JSON with where it came from."""
     import json
     import subprocess
     import sys
-    from pathlib import Path
 
-    root = Path(__file__).resolve().parents[1]
     out = tmp_path / "bench.json"
-    done = subprocess.run([sys.executable, str(root / "scripts" / "bench_training.py"), "--algos", "sac",
+    done = subprocess.run([sys.executable, "-m", "minirt", "bench-training", "--algos", "sac",
                            "--sac-steps", "1050", "--precision", "fp32", "bf16", "--repeats", "2", "--anatomy",
                            "--out", str(out)], capture_output=True, text=True, timeout=600)
     assert done.returncode == 0, done.stderr
@@ -214,9 +212,9 @@ def test_training_benchmark_writes_its_numbers_with_provenance(tmp_path):
     assert anatomy["narrow_hidden"] == 16 and anatomy["narrow_steps_per_s"] > 0
     assert "MFLOP" in done.stdout
     for args, word in ((["--sac-steps", "10"], "--sac-steps"), (["--precision", "bf16", "--anatomy"], "--anatomy")):
-        bad = subprocess.run([sys.executable, str(root / "scripts" / "bench_training.py"), *args],
+        bad = subprocess.run([sys.executable, "-m", "minirt", "bench-training", *args],
                              capture_output=True, text=True, timeout=60)
-        assert bad.returncode != 0 and word in bad.stderr
+        assert bad.returncode == 2 and bad.stderr.startswith("error:") and word in bad.stderr
 
 
 def sac_step_matmul_flop(obs_dim, act_dim, hidden=256, batch=256):
@@ -237,13 +235,8 @@ def sac_step_matmul_flop(obs_dim, act_dim, hidden=256, batch=256):
 
 def test_the_benchmark_counts_the_matrix_products_of_a_sac_step():
     """Counted with torch's flop counter on the real training loop, equal to the count by hand."""
-    import importlib.util
-    from pathlib import Path
+    from minirt import bench
 
-    path = Path(__file__).resolve().parents[1] / "scripts" / "bench_training.py"
-    spec = importlib.util.spec_from_file_location("bench_training", path)
-    bench = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(bench)
     assert bench.sac_matmul_flop_per_step(learning_steps=4) == sac_step_matmul_flop(obs_dim=11, act_dim=3)
 
 

@@ -65,8 +65,8 @@ class RunConfig:
                 "from the actor's distribution, by a generator seeded with the evaluation's seed"})
     precision: str = field(default="fp32", metadata={"help": f"{PRECISIONS}: bf16 runs the networks' matrix products "
                                                               "and convolutions in bfloat16 (torch.autocast), faster "
-                                                              "on CPUs with AMX (scripts/bench_training.py); losses, "
-                                                              "weights and optimiser state stay float32"})
+                                                              "on CPUs with AMX (python -m minirt bench-training); "
+                                                              "losses, weights and optimiser state stay float32"})
 
     #: fields that must be >= 1 (each algorithm adds its own)
     POSITIVE: ClassVar[tuple] = ()

@@ -1,8 +1,8 @@
 """Training throughput: env steps/s of minirt PPO and SAC, pipelined actor against instantaneous.
 
-    python scripts/bench_training.py [--algos ppo sac] [--ppo-steps 8192] [--sac-steps 3000]
-                                     [--precision fp32 bf16] [--repeats 1] [--anatomy]
-                                     [--out results/bench_training_cpu.json]
+    python -m minirt bench-training [--algos ppo sac] [--ppo-steps 8192] [--sac-steps 3000]
+                                    [--precision fp32 bf16] [--repeats 1] [--anatomy]
+                                    [--out results/bench_training_cpu.json]
 
 PPO: MinAtar/Breakout-v0, the paper's CNN with proj-to-action-res, 32 envs x 32 steps.
 SAC: Hopper-v4, 3-layer MLP with proj-from-obs, learning from step 1000 on.
@@ -24,7 +24,8 @@ take at this machine's float32 matmul rate on large matrices (``minirt.speedup.m
 and the step measured again, back to back with the same SAC at every width cut to 16, where almost
 nothing is arithmetic (medians of the repeats).
 """
-import argparse
+from __future__ import annotations
+
 import statistics
 import time
 from functools import partial
@@ -32,10 +33,10 @@ from functools import partial
 import torch
 from torch.utils.flop_counter import FlopCounterMode
 
-from minirt.provenance import command_line, git_commit, write_json
-from minirt.rl import ppo, sac
-from minirt.rl.common import PRECISIONS
-from minirt.speedup import machine_description, measure_matmul
+from .provenance import record, write_json
+from .rl import ppo, sac
+from .rl.common import PRECISIONS
+from .speedup import machine_description, measure_matmul
 
 
 def ppo_rate(agent, steps, precision="fp32"):
@@ -87,8 +88,8 @@ def sac_anatomy(steps, repeats, narrow_hidden=16):
                 repeats=[[round(f, 3), round(n, 3)] for f, n in pairs])
 
 
-def main():
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+def add_arguments(parser):
+    """The ``python -m minirt bench-training`` flags on ``parser``; returns the handler, :func:`main`."""
     parser.add_argument("--algos", nargs="+", choices=("ppo", "sac"), default=["ppo", "sac"],
                         help="algorithms to measure")
     parser.add_argument("--ppo-steps", type=int, default=8192, help="agent steps per PPO run (multiple of 1024)")
@@ -101,15 +102,19 @@ def main():
     parser.add_argument("--anatomy", action="store_true",
                         help="also say where a float32 SAC step's time goes (needs --algos sac and fp32)")
     parser.add_argument("--out", help="also write the results to this JSON file")
-    args = parser.parse_args()
+    return main
+
+
+def main(args) -> int:
+    """Measure the cases ``args`` asks for, print them, and write the JSON record with ``--out``."""
     if args.repeats < 1:
-        parser.error(f"--repeats must be at least 1; got {args.repeats}")
+        raise ValueError(f"--repeats must be at least 1; got {args.repeats}")
     if args.ppo_steps < 1024:
-        parser.error(f"--ppo-steps must be at least 1024 (one PPO iteration); got {args.ppo_steps}")
+        raise ValueError(f"--ppo-steps must be at least 1024 (one PPO iteration); got {args.ppo_steps}")
     if args.sac_steps <= 1000:
-        parser.error(f"--sac-steps must be more than 1000 (learning starts at step 1000); got {args.sac_steps}")
+        raise ValueError(f"--sac-steps must be more than 1000 (learning starts at step 1000); got {args.sac_steps}")
     if args.anatomy and ("sac" not in args.algos or "fp32" not in args.precision):
-        parser.error("--anatomy describes the float32 SAC step: it needs sac in --algos and fp32 in --precision")
+        raise ValueError("--anatomy describes the float32 SAC step: it needs sac in --algos and fp32 in --precision")
     machine = machine_description()
     print(f"# {machine['cpu']}, {machine['cores']} cores, torch {machine['torch']}, {torch.get_num_threads()} threads")
     cases = []
@@ -145,11 +150,8 @@ def main():
               f"{a['narrow_step_ms']:.1f} ms with widths {a['narrow_hidden']} "
               f"({time.perf_counter() - t0:.0f} s)", flush=True)
     if args.out:
-        write_json(args.out, dict(command=command_line(), minirt_commit=git_commit(), seed=0,
-                                  threads=torch.get_num_threads(), wall_time_s=round(time.perf_counter() - t_all, 1),
-                                  machine=machine, results=results, **extra))
+        write_json(args.out, record(seed=0, threads=torch.get_num_threads(),
+                                    wall_time_s=round(time.perf_counter() - t_all, 1), machine=machine,
+                                    results=results, **extra))
         print(f"wrote {args.out}")
-
-
-if __name__ == "__main__":
-    main()
+    return 0
