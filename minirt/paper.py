@@ -8,8 +8,13 @@ proj-from-obs) have 10. Tables: ``minigrid`` is the paper's table 11, ``minatari
 ``mujoco_mean`` table 8, ``mujoco-sticky`` table 6. Only the rows that minirt's sweep files also run are kept.
 Variant names are those of the sweep files (``configs/*.yaml``). At delta = 2 the paper's
 undelayed SAC row is "SAC-repeat-2" (each action repeated twice), which is what minirt's
-instantaneous agent does at delta = 2. MuJoCo rows are the evaluation return of the mean action
-(table 8's caption); MinAtar and MiniGrid rows are average returns.
+instantaneous agent does at delta = 2. Table 10's "CNN w/ skip & aug" is the public code's PPO with
+``add_last_action``: the previous action fed into the actor's fully connected layers, undelayed, which
+is minirt's ``last_actions_input="actor"`` with one action; its rows are kept under minirt's name for
+that variant, "CNN w/ skip & exact aug" (minirt's "& aug" appends the action to the observation,
+which the paper's MinAtar runs did not do). MuJoCo's "& aug" rows are what their name says: the
+public code's SAC appends the last actions to the observation. MuJoCo rows are the evaluation
+return of the mean action (table 8's caption); MinAtar and MiniGrid rows are average returns.
 """
 
 from __future__ import annotations
@@ -31,17 +36,17 @@ table:minigrid,MiniGrid-DoorKey-5x5-v0,CNN w/ skip & aug,1,0.922,0.0047,10M stat
 table:minatari,MinAtar/Breakout-v0,PPO,1,20.81,0.15,10M samples,3
 table:minatari,MinAtar/Breakout-v0,CNN,1,7.92,0.84,10M samples,3
 table:minatari,MinAtar/Breakout-v0,CNN w/ skip,1,14.46,1.81,10M samples,3
-table:minatari,MinAtar/Breakout-v0,CNN w/ skip & aug,1,16.96,0.58,10M samples,3
+table:minatari,MinAtar/Breakout-v0,CNN w/ skip & exact aug,1,16.96,0.58,10M samples,3
 table:minatari,MinAtar/Breakout-v0,Sequential CNN w/ aug,1,0.79,0.06,10M samples,3
 table:minatari,MinAtar/Freeway-v0,PPO,1,64.68,0.93,10M samples,3
 table:minatari,MinAtar/Freeway-v0,CNN,1,28.865,4.31,10M samples,3
 table:minatari,MinAtar/Freeway-v0,CNN w/ skip,1,52.11,2.43,10M samples,3
-table:minatari,MinAtar/Freeway-v0,CNN w/ skip & aug,1,50.79,2.06,10M samples,3
+table:minatari,MinAtar/Freeway-v0,CNN w/ skip & exact aug,1,50.79,2.06,10M samples,3
 table:minatari,MinAtar/Freeway-v0,Sequential CNN w/ aug,1,28.68,0.18,10M samples,3
 table:minatari,MinAtar/SpaceInvaders-v0,PPO,1,297.49,69.86,10M samples,3
 table:minatari,MinAtar/SpaceInvaders-v0,CNN,1,35.39,1.52,10M samples,3
 table:minatari,MinAtar/SpaceInvaders-v0,CNN w/ skip,1,69.80,1.42,10M samples,3
-table:minatari,MinAtar/SpaceInvaders-v0,CNN w/ skip & aug,1,73.58,3.72,10M samples,3
+table:minatari,MinAtar/SpaceInvaders-v0,CNN w/ skip & exact aug,1,73.58,3.72,10M samples,3
 table:minatari,MinAtar/SpaceInvaders-v0,Sequential CNN w/ aug,1,14.29,0.93,10M samples,3
 table:mujoco_mean,Hopper-v4,SAC,1,2672,463,1M states,3
 table:mujoco_mean,Hopper-v4,three layers,1,3115,173,1M states,10

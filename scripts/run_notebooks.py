@@ -11,6 +11,8 @@ import nbformat
 from jupyter_client.manager import KernelManager
 from nbclient import NotebookClient
 
+from minirt.provenance import atomic_write
+
 
 def run(path: Path) -> float:
     nb = nbformat.read(path, as_version=4)
@@ -21,9 +23,8 @@ def run(path: Path) -> float:
     NotebookClient(nb, km=km, timeout=int(os.environ.get("MINIRT_CELL_TIMEOUT", "600")), store_widget_state=True,
                    resources={"metadata": {"path": str(path.parent)}}).execute()
     elapsed = time.perf_counter() - start
-    tmp = path.with_suffix(".ipynb.tmp")
-    nbformat.write(nb, tmp)
-    tmp.replace(path)  # never leave a half-written notebook
+    with atomic_write(path, encoding="utf-8") as f:  # never leave a half-written notebook
+        nbformat.write(nb, f)
     return elapsed
 
 
