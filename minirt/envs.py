@@ -32,8 +32,8 @@ from gymnasium.wrappers import (FrameStackObservation, RecordEpisodeStatistics, 
 from .skips import check_positive_int
 from .timing import env_repeats
 
-__all__ = ["make_env", "make_vec_env", "LastActionObservation", "EnvStepCounter", "env_family", "get_env_state",
-           "set_env_state"]
+__all__ = ["make_env", "make_vec_env", "LastActionObservation", "EnvStepCounter", "env_family", "env_snapshot",
+           "restore_env"]
 
 
 def env_family(env_id: str) -> str:
@@ -242,11 +242,11 @@ def make_vec_env(env_id: str, num_envs: int, delta=1, num_last_actions: int = 0,
 _NOT_STATE = ("env", "_env", "envs", "model", "data", "mujoco_renderer", "spec", "_cached_spec")
 
 
-def get_env_state(env) -> list:
+def env_snapshot(env) -> list:
     """Everything that changes while ``env`` runs, wrapper by wrapper, for a checkpoint: the
-    attributes of every layer (random generators, counters, the game's own state), MuJoCo's physics
+    attributes of every layer (random generators, counters, the game itself), MuJoCo's physics
     (positions, velocities, warm start) and, for a vector env, the same for each of its envs.
-    :func:`set_env_state` puts it back into an env built the same way, which then goes on exactly
+    :func:`restore_env` puts it back into an env built the same way, which then goes on exactly
     as this one would."""
     layers, layer = [], env
     while True:
@@ -256,21 +256,21 @@ def get_env_state(env) -> list:
             own["__mujoco__"] = dict(qpos=d.qpos.copy(), qvel=d.qvel.copy(), act=d.act.copy(), time=d.time,
                                      qacc_warmstart=d.qacc_warmstart.copy())
         if isinstance(vars(layer).get("envs"), list):  # a vector env
-            own["__envs__"] = [get_env_state(e) for e in layer.envs]
+            own["__envs__"] = [env_snapshot(e) for e in layer.envs]
         layers.append(own)
         if not hasattr(layer, "env"):
             return layers
         layer = layer.env
 
 
-def set_env_state(env, layers: list) -> None:
-    """Restore what :func:`get_env_state` saved, in place."""
+def restore_env(env, layers: list) -> None:
+    """Restore what :func:`env_snapshot` saved, in place."""
     layer = env
     for own in layers:
         own = dict(own)
         physics = own.pop("__mujoco__", None)
-        for sub, state in zip(getattr(layer, "envs", ()), own.pop("__envs__", ())):
-            set_env_state(sub, state)
+        for sub, snapshot in zip(getattr(layer, "envs", ()), own.pop("__envs__", ())):
+            restore_env(sub, snapshot)
         for k, v in own.items():
             setattr(layer, k, copy.deepcopy(v))
         if physics is not None:

@@ -149,13 +149,13 @@ def make_rngs(seed: int):
     return torch.Generator().manual_seed(seed), np.random.default_rng(seed)
 
 
-def rng_state(gen: torch.Generator, rng: np.random.Generator) -> dict:
+def rng_snapshot(gen: torch.Generator, rng: np.random.Generator) -> dict:
     """The three random streams of a run, for a checkpoint."""
     return {"torch_rng": torch.get_rng_state(), "gen": gen.get_state(), "numpy_rng": rng.bit_generator.state}
 
 
 def restore_rng(ck: dict, gen: torch.Generator, rng: np.random.Generator) -> None:
-    """Put the streams saved by :func:`rng_state` back."""
+    """Put the streams saved by :func:`rng_snapshot` back."""
     torch.set_rng_state(ck["torch_rng"])
     gen.set_state(ck["gen"])
     rng.bit_generator.state = ck["numpy_rng"]
@@ -321,12 +321,12 @@ class RunFiles:
             write_json(path, prov)
         return ck
 
-    def save(self, rows, episodes, evals, **state) -> None:
+    def save(self, rows, episodes, evals, **contents) -> None:
         """Write a checkpoint atomically."""
         if self.checkpoint is None:
             return
         with atomic_write(self.checkpoint, "wb") as f:
-            torch.save(dict(config=self.config, rows=rows, episodes=episodes, evals=evals, **state), f)
+            torch.save(dict(config=self.config, rows=rows, episodes=episodes, evals=evals, **contents), f)
 
     def log(self, row, new_episodes) -> None:
         """Append one metrics row and the episodes that ended since the last one."""
@@ -461,7 +461,7 @@ class RunLoop:
             return
         books = dict(agent_steps=self.agent_steps, episodes_written=self.episodes_written,
                      wall_time_s=self.wall_time_s + time.perf_counter() - self._clock)
-        self.files.save(self.rows, self.episodes, self.evals, **rng_state(self.gen, self.rng),
+        self.files.save(self.rows, self.episodes, self.evals, **rng_snapshot(self.gen, self.rng),
                         **{name: module.state_dict() for name, module in modules.items()}, books=books, loop=loop)
 
     def advance(self, steps: int, **postfix) -> None:

@@ -33,7 +33,7 @@ import torch
 from gymnasium import spaces
 from torch import nn
 
-from ..envs import get_env_state, make_vec_env, set_env_state
+from ..envs import env_snapshot, make_vec_env, restore_env
 from ..nets import PipelinedCNN, PipelinedMLP
 from .agent import agent_kind
 from .common import (RunConfig, RunLoop, actor_last_actions, autocast, clear_ended, env_last_actions, probe_spaces,
@@ -163,7 +163,7 @@ def train(cfg: PPOConfig, out: str | os.PathLike | None = None, resume: bool = F
         loop["actor_state"] = agent.initial_state(B, obs=loop["next_obs"])  # instantaneous pass, as the paper
     saved = run.begin(modules)
     if saved is not None:
-        set_env_state(envs, saved.pop("envs"))
+        restore_env(envs, saved.pop("envs"))
         loop = saved
 
     def logits_over(obs_seq, start_state, resets, histories):
@@ -296,7 +296,7 @@ def train(cfg: PPOConfig, out: str | os.PathLike | None = None, resume: bool = F
                 run.evaluate(lambda n, seed: make_envs(cfg, repeats, n, seed), evaluation_policy(), start_of_evaluation,
                              sampled=evaluation_policy)
         if loop["iteration"] == iterations or (cfg.checkpoint_every and loop["iteration"] % cfg.checkpoint_every == 0):
-            run.save(modules, **loop, envs=get_env_state(envs))
+            run.save(modules, **loop, envs=env_snapshot(envs))
         run.advance(T * B, steps_per_s=f"{row['steps_per_sec']:.0f}", ret=f"{row['recent_return']:.2f}")
     envs.close()
     return run.finish(int(loop["env_steps_seen"].sum()))

@@ -34,7 +34,7 @@ import torch.nn.functional as F
 from gymnasium import spaces
 from torch import nn
 
-from ..envs import get_env_state, make_env, make_vec_env, set_env_state
+from ..envs import env_snapshot, make_env, make_vec_env, restore_env
 from ..nets import PipelinedMLP
 from .agent import agent_kind
 from .common import RunConfig, RunLoop, actor_last_actions, autocast, clear_ended, env_last_actions, probe_spaces, push_action
@@ -231,7 +231,7 @@ def train(cfg: SACConfig, out: str | os.PathLike | None = None, resume: bool = F
     if saved is not None:
         with torch.no_grad():
             log_alpha.copy_(saved.pop("log_alpha"))
-        set_env_state(env, saved.pop("env"))
+        restore_env(env, saved.pop("env"))
         buffer = saved.pop("buffer")
         loop = saved
 
@@ -337,7 +337,7 @@ def train(cfg: SACConfig, out: str | os.PathLike | None = None, resume: bool = F
             t_log += time.perf_counter() - t_eval  # steps/s counts training only
         if at_row and (run.agent_steps == cfg.total_steps
                        or (cfg.checkpoint_every and run.agent_steps % cfg.checkpoint_every == 0)):
-            run.save(modules, **loop, log_alpha=log_alpha.detach().clone(), buffer=buffer, env=get_env_state(env))
+            run.save(modules, **loop, log_alpha=log_alpha.detach().clone(), buffer=buffer, env=env_snapshot(env))
         run.advance(1, **({"steps_per_s": f"{row['steps_per_sec']:.0f}", "ret": f"{row['recent_return']:.1f}"}
                           if at_row else {}))
     env.close()
