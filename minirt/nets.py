@@ -153,8 +153,8 @@ class _PipelinedNet(nn.Module):
 
     @property
     def num_stages(self) -> int:
-        """Pipeline stages, ceil(num_layers / layers_per_tick): the ticks an observation takes to reach
-        the output (:func:`minirt.timing.num_stages`)."""
+        """The pipeline's stages, ceil(num_layers / layers_per_tick), which is the number of ticks an
+        observation takes to reach the output (:func:`minirt.timing.num_stages`)."""
         return num_stages(self.num_layers, self.layers_per_tick)
 
     @property

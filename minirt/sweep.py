@@ -444,7 +444,7 @@ def aggregate(path, runs_dir="runs", results_dir="results") -> Path:
 
 def add_arguments(parser):
     """The ``python -m minirt sweep`` flags on ``parser``, their defaults those of :func:`run_sweep`;
-    returns the command's handler, :func:`main_sweep`."""
+    returns the command's handler, ``main_sweep``."""
     import inspect
 
     default = {k: p.default for k, p in inspect.signature(run_sweep).parameters.items()}

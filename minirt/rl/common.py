@@ -386,11 +386,10 @@ class RunLoop:
     itself (PPO's or SAC's) keeps its own state (the envs, the latches, the replay buffer) and hands
     it to :meth:`save`; :meth:`begin` gives it back on resume.
 
-    Args:
-        total_steps: the agent steps of the whole run (evaluation at the end, the finish).
-        stop_after: stop the loop early, as an interruption would, once :meth:`stopped` is asked
-            with this count (the loop's unit: PPO iterations, SAC agent steps).
-        The others as :func:`minirt.rl.ppo.train` takes them.
+    ``total_steps`` is the agent steps of the whole run (its last evaluation, its finish);
+    ``stop_after`` stops the loop early, as an interruption would, once :meth:`stopped` is asked
+    with that count (in the loop's unit: PPO iterations, SAC agent steps). The other arguments are
+    those of :func:`minirt.rl.ppo.train`.
     """
 
     def __init__(self, cfg: RunConfig, algo: str, metric_fields, total_steps: int, out=None, resume=False,
