@@ -37,18 +37,27 @@ __all__ = ["make_env", "make_vec_env", "LastActionObservation", "EnvStepCounter"
 
 
 def env_family(env_id: str) -> str:
-    """``"minatar"``, ``"minigrid"``, ``"mujoco"`` or ``"gymnasium"`` (any other registered id)."""
+    """``"minatar"``, ``"minigrid"``, ``"mujoco"`` or ``"gymnasium"`` (any other registered id); an id
+    that is not registered (a typo, a missing version) is refused, naming the nearest ids."""
     if not isinstance(env_id, str) or not env_id:
         raise ValueError(f"env_id must be a non-empty string; got {env_id!r}")
     _register_families()
+    if env_id not in gym.registry:
+        versions = sorted(k for k in gym.registry if k.rsplit("-v", 1)[0] == env_id)
+        if versions:
+            raise ValueError(f"env_id needs its version, e.g. {', '.join(versions)}; got {env_id!r} "
+                             "(gymnasium would pick the newest version with a warning)")
+        import difflib
+
+        near = difflib.get_close_matches(env_id, list(gym.registry), n=3, cutoff=0.75)
+        hint = (f"did you mean {' or '.join(map(repr, near))}?" if near else
+                "use a MuJoCo id (e.g. 'Hopper-v4'), 'MinAtar/<Game>-v0' or '-v1', a 'MiniGrid-...' id, or "
+                "another gymnasium id")
+        raise ValueError(f"env_id {env_id!r} is not a registered environment; {hint}")
     if env_id.startswith("MinAtar/"):
         return "minatar"
     if env_id.startswith(("MiniGrid-", "BabyAI-")):
         return "minigrid"
-    if env_id not in gym.registry:
-        raise ValueError(f"env_id {env_id!r} is not a registered environment; use a MuJoCo id "
-                         f"(e.g. 'Hopper-v4'), 'MinAtar/<Game>-v0' or '-v1', a 'MiniGrid-...' id, "
-                         f"or another gymnasium id")
     entry = str(gym.registry[env_id].entry_point)
     return "mujoco" if "mujoco" in entry else "gymnasium"
 

@@ -79,6 +79,21 @@ class Run:
     config: object
 
 
+SPEC_KEYS = ("name", "algo", "base", "grid")
+GRID_KEYS = ("env_id", "variant", "delta", "seed")
+
+
+def _known_keys(mapping: dict, known, path, prefix: str) -> None:
+    """Refuse a key that is not one of ``known``, naming the nearest (a typo must not run a default)."""
+    import difflib
+
+    for key in mapping:
+        if key not in known:
+            near = difflib.get_close_matches(str(key), known, n=1, cutoff=0.5)
+            hint = f"did you mean {prefix}{near[0]}?" if near else f"the keys are {', '.join(prefix + k for k in known)}"
+            raise ValueError(f"{path}: unknown key {prefix}{key}; {hint}")
+
+
 def load_sweep(path) -> dict:
     """Read and check a sweep: a YAML file's path, or the same content as a dict (e.g. built in a
     notebook; a copy is checked and returned)."""
@@ -93,12 +108,26 @@ def load_sweep(path) -> dict:
             raise ValueError(f"{path} is not valid YAML: {' '.join(str(err).split())}") from None
     if not isinstance(spec, dict) or "name" not in spec or "grid" not in spec:
         raise ValueError(f"{path}: a sweep file needs 'name' and 'grid'")
+    _known_keys(spec, SPEC_KEYS, path, "")
+    if not isinstance(spec["grid"], dict):
+        raise ValueError(f"{path}: grid must be a mapping of {', '.join(GRID_KEYS)}; got {type(spec['grid']).__name__}")
+    _known_keys(spec["grid"], GRID_KEYS, path, "grid.")
+    for key in ("base",):
+        if spec.get(key) is not None and not isinstance(spec[key], dict):
+            raise ValueError(f"{path}: {key} must be a mapping of config settings; got {spec[key]!r}")
+    variants = spec["grid"].get("variant")
+    if variants is not None and not (isinstance(variants, dict)
+                                     and all(v is None or isinstance(v, dict) for v in variants.values())):
+        raise ValueError(f"{path}: grid.variant must map each variant's name to its config settings")
     if not re.fullmatch(r"[A-Za-z0-9_.-]+", str(spec["name"])):
         raise ValueError(f"{path}: name must use letters, digits, '_', '.', '-' only; got {spec['name']!r}")
     algo = spec.get("algo", "ppo")
     if algo not in ALGOS:
         raise ValueError(f"{path}: algo must be one of {sorted(ALGOS)}; got {algo!r}")
     grid = spec["grid"]
+    for key in ("env_id", "seed", "delta"):
+        if key in grid and not isinstance(grid[key], list):
+            raise ValueError(f"{path}: grid.{key} must be a list, e.g. [{grid[key]!r}]; got {grid[key]!r}")
     for key in ("env_id", "seed"):
         if not grid.get(key):
             raise ValueError(f"{path}: grid.{key} must list at least one value")
@@ -254,6 +283,13 @@ def run_sweep(path, executor: str = "local", partition: str | None = None, max_p
     command line's default)."""
     import submitit
 
+    if max_parallel is not None and (isinstance(max_parallel, bool) or not isinstance(max_parallel, int)
+                                     or max_parallel < 1):
+        raise ValueError(f"max_parallel must be an integer >= 1 (or None: all cores); got {max_parallel!r}")
+    if executor not in ("local", "slurm"):
+        raise ValueError(f"executor must be 'local' or 'slurm'; got {executor!r}")
+    if executor == "slurm" and not partition:
+        raise ValueError("--executor slurm needs --partition")
     spec = load_sweep(path)
     runs = select(expand(spec), parse_only(only))
     archive = Path(results_dir) / "runs" / spec["name"]

@@ -19,7 +19,7 @@ from typing import ClassVar
 import numpy as np
 import torch
 
-from ..envs import make_env
+from ..envs import env_family, make_env
 from ..provenance import atomic_write, command_line, git_commit, record, write_json
 from ..skips import SKIPS, check_skip
 from .agent import AGENTS, agent_kind
@@ -63,6 +63,9 @@ class RunConfig:
     eval_sampled: bool = field(default=False, metadata={
         "help": "also evaluate the stochastic policy: the same episodes (same env seeds) with actions drawn "
                 "from the actor's distribution, by a generator seeded with the evaluation's seed"})
+    threads: int = field(default=1, metadata={
+        "help": "torch CPU threads during the run: 1 (the default) gives the same numbers on every run of a seed "
+                "on one CPU; more can be faster, and change the last digits"})
     precision: str = field(default="fp32", metadata={"help": f"{PRECISIONS}: bf16 runs the networks' matrix products "
                                                               "and convolutions in bfloat16 (torch.autocast), faster "
                                                               "on CPUs with AMX (python -m minirt bench-training); "
@@ -70,6 +73,8 @@ class RunConfig:
 
     #: fields that must be >= 1 (each algorithm adds its own)
     POSITIVE: ClassVar[tuple] = ()
+    #: fields with a closed range ``(low, high)`` (None: unbounded), each algorithm adds its own
+    RANGES: ClassVar[dict] = {}
 
     def __post_init__(self):
         self.check()
@@ -77,13 +82,21 @@ class RunConfig:
     def check(self) -> None:
         """Raise ``ValueError`` for settings no agent can run (called when the config is made, and
         again when a run starts, in case a field was changed since)."""
+        env_family(self.env_id)  # a registered env id, with its version
         agent_kind(self.agent).timing(self.delta, 1)  # a kind that exists, a delta it can run
         if self.precision not in PRECISIONS:
             raise ValueError(f"precision must be one of {PRECISIONS}; got {self.precision!r}")
         check_skip(self.skip)
-        for name in ("total_steps", *self.POSITIVE):
-            if int(getattr(self, name)) < 1:
-                raise ValueError(f"{name} must be >= 1; got {getattr(self, name)}")
+        for name in ("total_steps", "threads", *self.POSITIVE):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+                raise ValueError(f"{name} must be an integer >= 1; got {value!r}")
+        for name, (low, high) in self.RANGES.items():
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not (
+                    (low is None or value >= low) and (high is None or value <= high)):  # NaN fails both
+                allowed = f"in [{low}, {high}]" if high is not None else f">= {low}"
+                raise ValueError(f"{name} must be a number {allowed}; got {value!r}")
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or not 0 <= self.seed < MAX_SEED:
             raise ValueError(f"seed must be an integer in 0 .. {MAX_SEED - 1}; got {self.seed!r}")
         if self.last_actions < 0 or self.frames < 1:
@@ -395,6 +408,8 @@ class RunLoop:
     def __init__(self, cfg: RunConfig, algo: str, metric_fields, total_steps: int, out=None, resume=False,
                  progress=True, stop_after=None, callback=None, tensorboard=False, overwrite=False):
         cfg.check()
+        self._threads = torch.get_num_threads()
+        torch.set_num_threads(cfg.threads)  # before anything computes: the numbers depend on it
         self.cfg, self.total_steps, self.resume = cfg, total_steps, resume
         self.stop_after, self.callback, self.progress = stop_after, callback, progress
         self.files = RunFiles(out, cfg, algo, metric_fields, tensorboard=tensorboard, overwrite=overwrite)
@@ -478,4 +493,5 @@ class RunLoop:
         if self.agent_steps >= self.total_steps:
             self.files.finish(self.wall_time_s + time.perf_counter() - self._clock, self.agent_steps, env_steps)
         self.files.close()
+        torch.set_num_threads(self._threads)
         return self.rows

@@ -70,6 +70,9 @@ class PPOConfig(RunConfig):
     checkpoint_every: int = field(default=50, metadata={"help": "iterations between checkpoints (0: only at the end)"})
 
     POSITIVE: ClassVar[tuple] = ("num_envs", "num_steps", "num_minibatches", "update_epochs", "hidden", "mlp_layers")
+    RANGES: ClassVar[dict] = {"gamma": (0, 1), "gae_lambda": (0, 1), "learning_rate": (0, None), "adam_eps": (0, None),
+                              "clip_coef": (0, None), "ent_coef": (0, None), "vf_coef": (0, None),
+                              "max_grad_norm": (0, None), "checkpoint_every": (0, None), "burn_in": (-1, None)}
 
     def check(self) -> None:
         super().check()

@@ -66,6 +66,9 @@ class SACConfig(RunConfig):
 
     POSITIVE: ClassVar[tuple] = ("num_layers", "hidden", "buffer_size", "batch_size", "policy_frequency",
                                  "target_frequency", "log_every")
+    RANGES: ClassVar[dict] = {"gamma": (0, 1), "tau": (0, 1), "policy_lr": (0, None), "q_lr": (0, None),
+                              "alpha": (0, None), "checkpoint_every": (0, None), "history": (0, None),
+                              "learning_starts": (0, None)}
 
     def check(self) -> None:
         super().check()

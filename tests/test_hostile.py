@@ -1,0 +1,87 @@
+"""Hostile input gets a prompt, one-line refusal naming the argument (issue: nothing hangs, nothing is
+silently wrong). Each case runs under a time limit."""
+
+import math
+import signal
+from contextlib import contextmanager
+
+import pytest
+
+from minirt import regret, sweep
+from minirt.rl import ppo, sac
+
+
+@contextmanager
+def within(seconds: float):
+    """Fail a case that takes longer than ``seconds`` (a refusal must be prompt)."""
+    def expire(*_):
+        raise TimeoutError(f"took more than {seconds} s")
+
+    old = signal.signal(signal.SIGALRM, expire)
+    signal.setitimer(signal.ITIMER_REAL, seconds)
+    try:
+        yield
+    finally:
+        signal.setitimer(signal.ITIMER_REAL, 0)
+        signal.signal(signal.SIGALRM, old)
+
+
+def refused(fn, word: str, seconds: float = 10):
+    with within(seconds), pytest.raises(ValueError) as err:
+        fn()
+    message = str(err.value)
+    assert word in message and "\n" not in message and len(message) < 400, message
+
+
+@pytest.mark.parametrize("field, value", [
+    ("gamma", 2.0), ("gamma", math.nan), ("gae_lambda", -0.1), ("clip_coef", -1.0), ("ent_coef", -0.5),
+    ("checkpoint_every", -1), ("learning_rate", -1e-3), ("threads", 0), ("num_envs", 2.5), ("burn_in", -2),
+    ("env_id", "MinAtar/Breakuot-v0"), ("env_id", "Hopper"),
+])
+def test_ppo_settings_out_of_range(field, value):
+    refused(lambda: ppo.PPOConfig(**{field: value}), field if field != "env_id" else "env_id")
+
+
+@pytest.mark.parametrize("field, value", [("gamma", 1.5), ("tau", -0.1), ("alpha", -1.0), ("q_lr", math.nan),
+                                          ("history", -1), ("learning_starts", -5)])
+def test_sac_settings_out_of_range(field, value):
+    refused(lambda: sac.SACConfig(**{field: value}), field)
+
+
+def test_a_typo_near_an_env_id_names_it():
+    refused(lambda: ppo.PPOConfig(env_id="MinAtar/Breakuot-v0"), "did you mean 'MinAtar/Breakout-v0'")
+
+
+BASE = {"name": "s", "algo": "ppo", "base": {"total_steps": 64}, "grid": {"env_id": ["CartPole-v1"], "seed": [0]}}
+
+
+@pytest.mark.parametrize("spec, word", [
+    ({**BASE, "bse": {"total_steps": 64}}, "unknown key bse; did you mean base?"),
+    ({**BASE, "algoo": "ppo"}, "unknown key algoo; did you mean algo?"),
+    ({**BASE, "grid": {**BASE["grid"], "varaint": {"a": {}}}}, "unknown key grid.varaint; did you mean grid.variant?"),
+    ({**BASE, "grid": {**BASE["grid"], "deltas": ["2"]}}, "unknown key grid.deltas; did you mean grid.delta?"),
+    ({**BASE, "grid": [{"env_id": "CartPole-v1"}]}, "grid must be a mapping"),
+    ({**BASE, "grid": {"env_id": "CartPole-v1", "seed": [0]}}, "grid.env_id must be a list"),
+    ({**BASE, "base": ["total_steps"]}, "base must be a mapping"),
+])
+def test_sweep_files_are_checked_against_their_schema(spec, word):
+    refused(lambda: sweep.load_sweep(spec), word)
+
+
+def test_a_sweep_with_an_env_id_typo_fails_before_anything_runs():
+    spec = {**BASE, "grid": {"env_id": ["CartPol-v1"], "seed": [0]}}
+    refused(lambda: sweep.expand(sweep.load_sweep(spec)), "did you mean 'CartPole-v1'")
+
+
+@pytest.mark.parametrize("value", [-1, 0, 1.5])
+def test_max_parallel_below_one_is_refused_not_spun_on(tmp_path, value):
+    refused(lambda: sweep.run_sweep(BASE, max_parallel=value, runs_dir=tmp_path / "runs",
+                                    results_dir=tmp_path / "results"), "max_parallel")
+    assert not (tmp_path / "runs").exists() and not (tmp_path / "results").exists()
+
+
+@pytest.mark.parametrize("kwargs, word", [(dict(alpha=math.nan), "alpha"), (dict(epsilon=2.0), "epsilon"),
+                                          (dict(eval_every=0), "eval_every"), (dict(gamma=1.0), "gamma")])
+def test_q_learning_settings(kwargs, word):
+    mdp = regret.sticky_guessing(3, 0.5)
+    refused(lambda: regret.q_learning(mdp, 1, False, steps=100, **kwargs), word)
