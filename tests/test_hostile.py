@@ -85,3 +85,11 @@ def test_max_parallel_below_one_is_refused_not_spun_on(tmp_path, value):
 def test_q_learning_settings(kwargs, word):
     mdp = regret.sticky_guessing(3, 0.5)
     refused(lambda: regret.q_learning(mdp, 1, False, steps=100, **kwargs), word)
+
+
+def test_a_resume_with_another_thread_count_is_refused(tmp_path):
+    cfg = dict(env_id="CartPole-v1", total_steps=3 * 32, num_envs=4, num_steps=8, num_minibatches=2,
+               update_epochs=1, hidden=8, checkpoint_every=1)
+    ppo.train(ppo.PPOConfig(**cfg), out=tmp_path, progress=False, stop_after=2)
+    refused(lambda: ppo.train(ppo.PPOConfig(**cfg, threads=2), out=tmp_path, progress=False, resume=True),
+            "threads=1 there, 2 here")

@@ -319,7 +319,9 @@ class RunFiles:
             raise ValueError(f"--resume given but there is no checkpoint in {self.out}")
         ck = torch.load(self.checkpoint, weights_only=False)
         if ck["config"] != self.config:
-            raise ValueError("the checkpoint was made with a different config; resume with the same flags")
+            changed = sorted(k for k in set(ck["config"]) | set(self.config) if ck["config"].get(k) != self.config.get(k))
+            shown = ", ".join(f"{k}={ck['config'].get(k)!r} there, {self.config.get(k)!r} here" for k in changed)
+            raise ValueError(f"the checkpoint was made with a different config ({shown}); resume with the same flags")
         for name, fields, rows in (("metrics.csv", self.metric_fields, ck["rows"]),
                                    ("episodes.csv", EPISODE_FIELDS, episode_rows(ck["episodes"])),
                                    ("eval.csv", EVAL_FIELDS, ck.get("evals", []))):
