@@ -43,6 +43,9 @@ from .timing import allowed_layers, as_fraction
 __all__ = ["PipelineDAG", "StepTiming", "DelayConstraintError", "MODES", "READS"]
 
 MODES = ("parallel", "sequential")
+MAX_NODES = 250_000
+"""The largest DAG built ((layers + 1) x ticks nodes; a few seconds at this size): larger ones are
+refused at once."""
 READS = ("previous-tick", "same-tick", "both")
 
 
@@ -124,6 +127,11 @@ class PipelineDAG:
             horizon = max(12, math.ceil(3 * n * max(self.delta, Fraction(1))) + 4)
         self.horizon = check_positive_int("horizon", horizon)
         self.num_ticks = math.ceil(Fraction(self.horizon) / self.tick_duration) + 1
+        nodes = (n + 1) * self.num_ticks
+        if nodes > MAX_NODES:
+            raise ValueError(f"PipelineDAG({n}, delta={self.delta}, horizon={self.horizon}) has {nodes:.3g} nodes "
+                             f"({n + 1} x {self.num_ticks} ticks), more than the limit of {MAX_NODES:,}: use fewer "
+                             "layers, a shorter horizon or a larger delta")
         self._edges = self._make_edges()
         self._reach = self._propagate("observation")
         self._action_reach = self._propagate("action")

@@ -36,6 +36,10 @@ from torch import nn
 from .skips import SKIPS, check_positive_int, check_skip, layer_sources
 from .timing import num_stages
 
+MAX_WEIGHTS = 10**9
+"""The largest network minirt builds (weights of its main path): larger ones are refused at once
+instead of allocating until memory runs out."""
+
 __all__ = ["PipelinedMLP", "PipelinedCNN", "PipelineLayer", "PipelineLSTMLayer", "SKIPS"]
 
 State = dict[str, torch.Tensor]
@@ -434,6 +438,10 @@ class PipelinedMLP(_PipelinedNet):
         self._init_common(skip, layers_per_tick, lstm, last_action_dim, num_last_actions)
         if lstm and num_layers < 2:
             raise ValueError(f"lstm=True needs num_layers >= 2 (the LSTM replaces layer N-1); got {num_layers}")
+        weights = (num_layers - 1) * hidden * hidden + obs_dim * hidden + hidden * out_dim  # without skips
+        if weights > MAX_WEIGHTS:
+            raise ValueError(f"num_layers={num_layers} x hidden={hidden} needs about {weights:.2g} weights, more than "
+                             f"minirt builds ({MAX_WEIGHTS:.0e}, 4 GB in float32)")
         shapes = [(obs_dim,)] + [(hidden,)] * (num_layers - 1) + [(out_dim,)]
         kinds = ["fc"] * num_layers
         if lstm:

@@ -30,7 +30,7 @@ import numpy as np
 
 from .dag import PipelineDAG
 from .timing import as_fraction
-from .skips import check_positive_int
+from .skips import check_positive_int, check_skip
 
 __all__ = ["TabularMDP", "DelayedMDP", "delayed_num_states", "AverageSolution", "p_minimax", "solve_average", "solve_finite",
            "evaluate_average", "optimal_gain", "delayed_gain", "memoryless_best", "deterministic_memoryless_best",
@@ -635,7 +635,7 @@ def pipelined_delay(num_layers: int, delta=1, skip: str = "none") -> int:
     """
     n = check_positive_int("num_layers", num_layers)
     d = as_fraction(delta)
-    PipelineDAG(n, skip=skip)  # validates skip
+    check_skip(skip)
     return math.ceil(d) if skip != "none" and n > 1 else math.ceil(n * d)
 
 

@@ -93,3 +93,23 @@ def test_a_resume_with_another_thread_count_is_refused(tmp_path):
     ppo.train(ppo.PPOConfig(**cfg), out=tmp_path, progress=False, stop_after=2)
     refused(lambda: ppo.train(ppo.PPOConfig(**cfg, threads=2), out=tmp_path, progress=False, resume=True),
             "threads=1 there, 2 here")
+
+
+@pytest.mark.parametrize("make, word", [
+    (lambda: __import__("minirt").PipelineDAG(10**4), "limit"),
+    (lambda: __import__("minirt").PipelineDAG(3, delta="1/10000000"), "limit"),
+    (lambda: __import__("minirt").PipelineDAG(3, horizon=10**8), "limit"),
+    (lambda: __import__("minirt").PipelineDAG(3, delta=1e-7), "delta"),
+    (lambda: __import__("minirt").PipelineDAG(3, delta=1e-300), "delta"),
+    (lambda: regret.action_pattern(10**5), "limit"),
+    (lambda: __import__("minirt").PipelinedMLP(11, 6, num_layers=10**6), "num_layers"),
+])
+def test_huge_requests_are_refused_at_once(make, word):
+    refused(make, word, seconds=5)
+
+
+def test_the_closed_forms_answer_at_once():
+    with within(1):
+        assert regret.pipelined_delay(10**6) == 10**6
+        assert regret.pipelined_delay(10**6, skip="proj-to-action") == 1
+    refused(lambda: regret.pipelined_delay(3, skip="bogus"), "skip", seconds=1)
