@@ -254,7 +254,7 @@ def status(path, runs_dir="runs", results_dir="results", only=()) -> list[dict]:
                     pass
             logged = int(float(last["agent_steps"])) if last else 0
         rows.append(dict(name=run.name, state=state, logged_steps=logged, total_steps=run.config.total_steps,
-                         checkpoint=(run_dir / "checkpoint.pt").exists()))
+                         checkpoint=any((run_dir / n).exists() for n in ("checkpoint.pt", "checkpoint.prev.pt"))))
     return rows
 
 
@@ -264,7 +264,7 @@ def _run_one(algo: str, config, out: str) -> str:
     out_path = Path(out)
     if is_finished(out_path):
         return out
-    resume = (out_path / "checkpoint.pt").exists()
+    resume = any((out_path / n).exists() for n in ("checkpoint.pt", "checkpoint.prev.pt"))
     train(config, out=out_path, resume=resume, progress=False, overwrite=True)  # the sweep's own run folder
     return out
 

@@ -113,3 +113,46 @@ def test_the_closed_forms_answer_at_once():
         assert regret.pipelined_delay(10**6) == 10**6
         assert regret.pipelined_delay(10**6, skip="proj-to-action") == 1
     refused(lambda: regret.pipelined_delay(3, skip="bogus"), "skip", seconds=1)
+
+
+TINY_PPO = dict(env_id="CartPole-v1", total_steps=4 * 32, num_envs=4, num_steps=8, num_minibatches=2,
+                update_epochs=1, hidden=8, checkpoint_every=1)
+
+
+def metrics(path):
+    import csv
+
+    with open(path) as f:
+        return [{k: v for k, v in r.items() if k != "steps_per_sec"} for r in csv.DictReader(f)]
+
+
+@pytest.mark.parametrize("damage, word", [
+    (lambda p: p.write_bytes(b""), "not a minirt checkpoint"),
+    (lambda p: p.write_bytes(bytes(range(256)) * 8), "not a minirt checkpoint"),
+    (lambda p: p.write_text("hello"), "not a minirt checkpoint"),
+    (lambda p: p.write_bytes(p.read_bytes()[: len(p.read_bytes()) // 2]), "damaged"),
+    (lambda p: p.write_bytes(p.read_bytes()[:-100] + bytes(b ^ 1 for b in p.read_bytes()[-100:])), "damaged"),
+    (lambda p: (p.unlink(), p.mkdir()), "cannot read"),
+])
+def test_a_damaged_checkpoint_is_refused_in_one_line_and_the_previous_one_resumes(tmp_path, damage, word):
+    full, cut = tmp_path / "full", tmp_path / "cut"
+    ppo.train(ppo.PPOConfig(**TINY_PPO), out=full, progress=False)
+    ppo.train(ppo.PPOConfig(**TINY_PPO), out=cut, progress=False, stop_after=3)
+    assert (cut / "checkpoint.prev.pt").exists()
+    damage(cut / "checkpoint.pt")
+    refused(lambda: ppo.train(ppo.PPOConfig(**TINY_PPO), out=cut, progress=False, resume=True), word)
+    # what the message says to do: the previous checkpoint goes on, exactly
+    if (cut / "checkpoint.pt").is_dir():
+        (cut / "checkpoint.pt").rmdir()
+    (cut / "checkpoint.prev.pt").replace(cut / "checkpoint.pt")
+    ppo.train(ppo.PPOConfig(**TINY_PPO), out=cut, progress=False, resume=True)
+    assert metrics(cut / "metrics.csv") == metrics(full / "metrics.csv")
+
+
+def test_a_run_cut_off_between_the_two_checkpoint_renames_resumes_from_the_previous_one(tmp_path):
+    full, cut = tmp_path / "full", tmp_path / "cut"
+    ppo.train(ppo.PPOConfig(**TINY_PPO), out=full, progress=False)
+    ppo.train(ppo.PPOConfig(**TINY_PPO), out=cut, progress=False, stop_after=3)
+    (cut / "checkpoint.pt").unlink()  # as if killed after keeping the previous one
+    ppo.train(ppo.PPOConfig(**TINY_PPO), out=cut, progress=False, resume=True)
+    assert metrics(cut / "metrics.csv") == metrics(full / "metrics.csv")

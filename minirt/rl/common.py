@@ -3,14 +3,18 @@
 A run folder holds ``metrics.csv``, ``episodes.csv`` and ``eval.csv`` (appended as training goes;
 with ``tensorboard=True`` also TensorBoard event files in ``tensorboard/``),
 ``provenance.json`` (command, config, seed, minirt commit, versions; steps and wall time
-when finished) and ``checkpoint.pt`` (everything needed to resume exactly).
+when finished), ``checkpoint.pt`` (everything needed to resume exactly, with its checksum) and
+``checkpoint.prev.pt`` (the one before, kept in case the last one is damaged).
 """
 
 from __future__ import annotations
 
 import csv
 import dataclasses
+import hashlib
+import io
 import json
+import os
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -258,6 +262,27 @@ def record_evaluation(cfg: RunConfig, files: "RunFiles", evals: list, agent_step
     return row
 
 
+CHECKPOINT_MAGIC = b"minirt checkpoint sha256 "
+
+
+def read_checkpoint(path: Path) -> dict:
+    """A checkpoint written by :meth:`RunFiles.save`, its checksum verified; a damaged, truncated or
+    foreign file is refused in one line that says what can be done."""
+    remedy = (f"restart the run (--overwrite), or resume from the previous checkpoint "
+              f"({path.with_name('checkpoint.prev.pt')}, if there is one: move it onto {path.name})")
+    try:
+        data = path.read_bytes()
+    except OSError as err:
+        raise ValueError(f"cannot read the checkpoint {path} ({err.strerror or err}); {remedy}") from None
+    head, _, payload = data.partition(b"\n")
+    digest = head[len(CHECKPOINT_MAGIC):].decode(errors="replace")
+    if not head.startswith(CHECKPOINT_MAGIC) or len(digest) != 64:
+        raise ValueError(f"{path} is not a minirt checkpoint (or an older format); {remedy}")
+    if hashlib.sha256(payload).hexdigest() != digest:
+        raise ValueError(f"the checkpoint {path} is damaged (its checksum does not match); {remedy}")
+    return torch.load(io.BytesIO(payload), weights_only=False)
+
+
 def episode_rows(episodes):
     return [{"env_steps": e, "return": r, "length": ln} for e, r, ln in episodes]
 
@@ -297,17 +322,23 @@ class RunFiles:
     def checkpoint(self) -> Path | None:
         return self.out / "checkpoint.pt" if self.out is not None else None
 
+    @property
+    def previous_checkpoint(self) -> Path | None:
+        """The checkpoint before the last one, kept in case the last one is damaged."""
+        return self.out / "checkpoint.prev.pt" if self.out is not None else None
+
     def start(self) -> None:
         """A fresh run: clear old metrics, write the provenance. Refuses a folder that holds a run
         unless ``overwrite``: nothing is replaced that the user did not ask to replace."""
         if self.out is None:
             return
-        held = [n for n in ("provenance.json", "metrics.csv", "checkpoint.pt") if (self.out / n).exists()]
+        held = [n for n in ("provenance.json", "metrics.csv", "checkpoint.pt", "checkpoint.prev.pt")
+                if (self.out / n).exists()]
         if held and not self.overwrite:
             raise ValueError(f"out {self.out} already holds a run ({', '.join(held)}): resume it (resume=True, "
                              "--resume), replace it (overwrite=True, --overwrite), or choose another folder")
-        for name in ("metrics.csv", "episodes.csv", "eval.csv"):
-            (self.out / name).unlink(missing_ok=True)
+        for name in ("metrics.csv", "episodes.csv", "eval.csv", "checkpoint.pt", "checkpoint.prev.pt"):
+            (self.out / name).unlink(missing_ok=True)  # nothing of the replaced run to resume from
         write_json(self.out / "provenance.json",
                    record(algo=self.algo, config=self.config, seed=self.cfg.seed, out=str(self.out)))
 
@@ -315,9 +346,10 @@ class RunFiles:
         """The checkpoint to resume from; metrics and evaluations written after it are dropped
         (they run again). The provenance gains a ``resumed`` entry (command, minirt commit, and
         the agent step it goes on from), so a run that spans two checkouts names both."""
-        if self.checkpoint is None or not self.checkpoint.exists():
+        if self.checkpoint is None or not (self.checkpoint.exists() or self.previous_checkpoint.exists()):
             raise ValueError(f"--resume given but there is no checkpoint in {self.out}")
-        ck = torch.load(self.checkpoint, weights_only=False)
+        # cut off between keeping the previous checkpoint and writing the new one: go on from the previous
+        ck = read_checkpoint(self.checkpoint if self.checkpoint.exists() else self.previous_checkpoint)
         if ck["config"] != self.config:
             changed = sorted(k for k in set(ck["config"]) | set(self.config) if ck["config"].get(k) != self.config.get(k))
             shown = ", ".join(f"{k}={ck['config'].get(k)!r} there, {self.config.get(k)!r} here" for k in changed)
@@ -340,8 +372,13 @@ class RunFiles:
         """Write a checkpoint atomically."""
         if self.checkpoint is None:
             return
+        buf = io.BytesIO()
+        torch.save(dict(config=self.config, rows=rows, episodes=episodes, evals=evals, **contents), buf)
+        payload = buf.getvalue()
         with atomic_write(self.checkpoint, "wb") as f:
-            torch.save(dict(config=self.config, rows=rows, episodes=episodes, evals=evals, **contents), f)
+            f.write(CHECKPOINT_MAGIC + hashlib.sha256(payload).hexdigest().encode() + b"\n" + payload)
+            if self.checkpoint.exists():  # the last good one stays, as the previous checkpoint
+                os.replace(self.checkpoint, self.previous_checkpoint)
 
     def log(self, row, new_episodes) -> None:
         """Append one metrics row and the episodes that ended since the last one."""
