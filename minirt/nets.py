@@ -88,6 +88,18 @@ class PipelineLSTMLayer(nn.Module):
         return torch.cat(xs, dim=1) if len(xs) > 1 else xs[0]
 
 
+def _as_tensor(obs, name: str) -> torch.Tensor:
+    """``obs`` as a real tensor: numpy arrays and nested lists are converted, complex values refused."""
+    if not isinstance(obs, torch.Tensor):
+        try:
+            obs = torch.as_tensor(obs)
+        except (TypeError, ValueError, RuntimeError):
+            raise TypeError(f"{name} must be a tensor (or a numpy array); got {type(obs).__name__}") from None
+    if obs.is_complex():
+        raise ValueError(f"{name} must be real; got dtype {obs.dtype}")
+    return obs
+
+
 class _PipelinedNet(nn.Module):
     """Shared machinery of :class:`PipelinedMLP` and :class:`PipelinedCNN`.
 
@@ -212,7 +224,7 @@ class _PipelinedNet(nn.Module):
             state[f"c{j}"] = torch.zeros((batch_size, *self.shapes[j]), dtype=dt, device=dev)
         if obs is None:
             return state
-        x = self._prepare(obs, batch_dims=1)
+        x = self._prepare(_as_tensor(obs, "obs"), batch_dims=1)
         if x.shape[0] != batch_size:
             raise ValueError(f"obs must have batch size {batch_size}; got shape {tuple(obs.shape)}")
         values, cells = self._instant_pass(x, keep_output=False)
@@ -257,7 +269,7 @@ class _PipelinedNet(nn.Module):
 
         Recurrent stages start from zero; the last action, if any, is zero.
         """
-        values, _ = self._instant_pass(self._prepare(obs, batch_dims=1))
+        values, _ = self._instant_pass(self._prepare(_as_tensor(obs, "obs"), batch_dims=1))
         return values[self.num_layers]
 
     def forward(self, obs: torch.Tensor, state: State, reset: torch.Tensor | None = None,
@@ -277,6 +289,7 @@ class _PipelinedNet(nn.Module):
         Returns:
             ``(out, state)`` with ``out`` of shape ``(B, out_dim)``.
         """
+        obs = _as_tensor(obs, "obs")
         self._check_obs(obs, 1)  # before the time axis is added, so that an error names the shape given
         outs, state = self.unroll(obs.unsqueeze(0), state,
                                   resets=None if reset is None else reset.unsqueeze(0),
@@ -329,16 +342,33 @@ class _PipelinedNet(nn.Module):
         seqs, _ = self._run(x, state, keep, acts, windows)
         return seqs[n][-1]
 
+    def _check_state(self, state, batch: int) -> None:
+        """Raise ``ValueError`` unless ``state`` holds exactly this net's latches, each of shape
+        ``(batch, *shape)`` (a state of another net, or of another batch size, is refused)."""
+        if not isinstance(state, dict):
+            raise ValueError(f"state must be the dict that net.initial_state(batch_size) makes; got "
+                             f"{type(state).__name__}")
+        keys = self.state_keys()
+        missing, extra = set(keys) - set(state), set(state) - set(keys)
+        if missing or extra:
+            raise ValueError(f"state has latches {sorted(state)}, this net has {keys} (a state of another net?); "
+                             "make it with net.initial_state(batch_size)")
+        for key in keys:
+            i = 0 if key == "obs" else int(key[1:])
+            want = (batch, *self.shapes[i])
+            if not isinstance(state[key], torch.Tensor) or tuple(state[key].shape) != want:
+                got = tuple(state[key].shape) if isinstance(state[key], torch.Tensor) else type(state[key]).__name__
+                raise ValueError(f"state[{key!r}] has shape {got}; this net's {key} is {want} for batch size {batch}")
+
     def _check_inputs(self, obs_seq, state, resets, last_actions):
         """Validate :meth:`unroll`'s arguments; return ``x (T, B, ...)``, ``keep (T, B)`` or None,
         and the last actions ``(T, B, A)`` (zeroed at resets) or None."""
-        x = self._prepare(obs_seq, batch_dims=2)
+        x = self._prepare(_as_tensor(obs_seq, "obs_seq"), batch_dims=2)
         T, B = x.shape[:2]
-        missing = set(self.state_keys()) - set(state)
-        if missing:
-            raise ValueError(f"state lacks {sorted(missing)}; make it with net.initial_state(batch_size)")
-        if state["obs"].shape[0] != B:
-            raise ValueError(f"state is for batch size {state['obs'].shape[0]}, obs_seq has {B}")
+        if T == 0:
+            raise ValueError("obs_seq must hold at least one tick (T >= 1); got shape "
+                             f"{tuple(obs_seq.shape)}")
+        self._check_state(state, B)
         keep = None
         if resets is not None:
             resets = _as_bool_mask(resets, "resets")

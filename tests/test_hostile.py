@@ -156,3 +156,23 @@ def test_a_run_cut_off_between_the_two_checkpoint_renames_resumes_from_the_previ
     (cut / "checkpoint.pt").unlink()  # as if killed after keeping the previous one
     ppo.train(ppo.PPOConfig(**TINY_PPO), out=cut, progress=False, resume=True)
     assert metrics(cut / "metrics.csv") == metrics(full / "metrics.csv")
+
+
+def test_a_state_of_another_net_and_odd_observations_are_refused_by_name():
+    import numpy as np
+    import torch
+
+    import minirt
+
+    net3, net4 = (minirt.PipelinedMLP(4, 2, hidden=8, num_layers=n) for n in (3, 4))
+    wide = minirt.PipelinedMLP(4, 2, hidden=16, num_layers=3)
+    x = torch.zeros(2, 4)
+    refused(lambda: net3(x, net4.initial_state(2)), "state has latches")
+    refused(lambda: net3(x, wide.initial_state(2)), "state['h1'] has shape (2, 16)")
+    refused(lambda: net3(x, None), "state must be the dict")
+    refused(lambda: net3.unroll(torch.zeros(0, 2, 4), net3.initial_state(2)), "T >= 1")
+    refused(lambda: net3(torch.zeros(2, 4, dtype=torch.complex64), net3.initial_state(2)), "must be real")
+    out, _ = net3(np.zeros((2, 4), np.float32), net3.initial_state(2))  # numpy arrays are accepted
+    assert out.shape == (2, 2)
+    with pytest.raises(TypeError, match="obs must be a tensor"):
+        net3(object(), net3.initial_state(2))
