@@ -244,7 +244,7 @@ def test_bad_call_arguments():
         net(torch.zeros(3, 3), state, last_action=torch.zeros(3, 2))
     with pytest.raises(ValueError, match="bool"):
         net(x, state, reset=torch.zeros(2), last_action=torch.zeros(2, 2))
-    with pytest.raises(ValueError, match="state lacks"):
+    with pytest.raises(ValueError, match="state has latches"):
         net(x, {"obs": state["obs"]}, last_action=torch.zeros(2, 2))
     with pytest.raises(ValueError, match="batch_size"):
         net.initial_state(0)
