@@ -292,6 +292,10 @@ def run_sweep(path, executor: str = "local", partition: str | None = None, max_p
         raise ValueError("--executor slurm needs --partition")
     spec = load_sweep(path)
     runs = select(expand(spec), parse_only(only))
+    for name, folder in (("runs_dir", runs_dir), ("results_dir", results_dir)):  # before any compute is spent
+        for part in (Path(folder), *Path(folder).parents):
+            if part.exists() and not part.is_dir():
+                raise ValueError(f"{name} {folder} cannot be a folder: {part} is a file")
     archive = Path(results_dir) / "runs" / spec["name"]
     algo = spec.get("algo", "ppo")
     root = Path(runs_dir) / spec["name"]

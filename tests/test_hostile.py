@@ -176,3 +176,12 @@ def test_a_state_of_another_net_and_odd_observations_are_refused_by_name():
     assert out.shape == (2, 2)
     with pytest.raises(TypeError, match="obs must be a tensor"):
         net3(object(), net3.initial_state(2))
+
+
+def test_a_sweep_whose_folders_cannot_be_made_spends_no_compute(tmp_path):
+    blocker = tmp_path / "a_file"
+    blocker.write_text("")
+    for kwargs in (dict(runs_dir=blocker, results_dir=tmp_path / "r"), dict(runs_dir=tmp_path / "runs",
+                                                                          results_dir=blocker / "sub")):
+        refused(lambda: sweep.run_sweep(BASE, **kwargs), "is a file")
+    assert not (tmp_path / "runs").exists()
