@@ -30,6 +30,20 @@ def git_commit() -> str:
         return "unknown"
 
 
+def commit_descends(commit: str, ancestor: str) -> bool | None:
+    """Whether ``commit`` (a stored id, perhaps short, perhaps ``-dirty``) contains ``ancestor`` in its
+    history, asked of the minirt checkout's git; None where git cannot tell (no checkout, unknown id)."""
+    here = Path(__file__).resolve().parent
+    if not (here.parent / "pyproject.toml").exists():
+        return None
+    try:
+        done = subprocess.run(["git", "merge-base", "--is-ancestor", ancestor, commit.removesuffix("-dirty")],
+                              capture_output=True, cwd=here, timeout=10)
+    except (OSError, subprocess.SubprocessError):
+        return None
+    return {0: True, 1: False}.get(done.returncode)
+
+
 def command_line() -> str:
     """The command that is running, as a user would type it."""
     if sys.argv and sys.argv[0].endswith("__main__.py"):

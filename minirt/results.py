@@ -22,6 +22,22 @@ tree); ``None`` for an installed wheel, which ships no results: pass ``results_d
 :meta hide-value:
 """
 
+OWN_EVAL_EPISODES_SINCE = "766c4bb"
+"""The commit from which every run is evaluated on episodes of its own (before it, runs of neighbouring
+seeds shared most of their evaluation episodes, so the evaluation SE over seeds came out too small)."""
+
+
+def own_eval_episodes(rows: list[dict]) -> str:
+    """Whether the runs behind summary ``rows`` were evaluated on episodes of their own: ``"all runs"``,
+    ``"no run"``, ``"some runs"``, from the commits the rows name (``"unknown"`` where git cannot tell)."""
+    from .provenance import commit_descends
+
+    answers = {commit_descends(c, OWN_EVAL_EPISODES_SINCE) for r in rows for c in r["minirt_commit"].split()}
+    if None in answers or not answers:
+        return "unknown"
+    return "all runs" if answers == {True} else "no run" if answers == {False} else "some runs"
+
+
 _FLOATS = ("final_return_mean", "final_return_se", "eval_return_mean", "eval_return_se", "eval_length_mean",
            "sampled_eval_return_mean", "sampled_eval_return_se", "wall_time_s",
            "return_mean", "return_se")

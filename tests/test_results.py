@@ -207,3 +207,19 @@ def test_check_widget_moves_every_control_and_names_the_failures():
     assert {"a": 4, "b": 1.0, "c": "y", "d": 3} in sample and len(sample) == len({tuple(p.values()) for p in sample})
     ok = widgets.interactive(lambda a=1: None, a=widgets.IntSlider(value=1, min=1, max=4))
     assert plotting.check_widget(ok) == "widget positions drawn without error: all 4"
+
+
+def test_which_summaries_hold_runs_evaluated_on_shared_episodes():
+    import subprocess
+
+    root = Path(__file__).resolve().parents[1]
+    before = subprocess.run(["git", "rev-parse", results.OWN_EVAL_EPISODES_SINCE + "~1"], capture_output=True,
+                            text=True, cwd=root).stdout.strip()
+    after = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, cwd=root).stdout.strip()
+    if not before:
+        pytest.skip("needs the repository's history (not a shallow clone)")
+    row = lambda *commits: {"minirt_commit": " ".join(c[:12] for c in commits)}  # noqa: E731
+    assert results.own_eval_episodes([row(after)]) == "all runs"
+    assert results.own_eval_episodes([row(before)]) == "no run"
+    assert results.own_eval_episodes([row(after), row(before, after)]) == "some runs"
+    assert results.own_eval_episodes([row("f" * 12)]) == "unknown"
