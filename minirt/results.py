@@ -216,12 +216,15 @@ class Table:
         frame = pd.DataFrame(self.body, columns=list(self.header))
         uid = hashlib.sha1(repr((self.header, self.body, self.caption)).encode()).hexdigest()[:10]
         styler = Styler(frame, uuid=uid, cell_ids=False).hide(axis="index")
+        styler = styler.format(escape="html").format_index(escape="html", axis=1)  # "<name>" is text, not a tag
         styler = styler.set_table_attributes('class="minirt-table"')
         numeric = [name for name in self.header if name in self.numeric]
         if numeric:
             styler = styler.set_properties(subset=numeric, **{"text-align": "right", "white-space": "nowrap"})
         if self.caption:
-            styler = styler.set_caption(self.caption)
+            import html
+
+            styler = styler.set_caption(html.escape(self.caption))
         return styler.to_html()
 
 
