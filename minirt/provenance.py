@@ -12,11 +12,18 @@ from contextlib import contextmanager
 from pathlib import Path
 
 
+def checkout_root() -> Path | None:
+    """The repository checkout minirt runs from (an editable install or the source tree), or None
+    for an installed wheel, even one inside some other repository."""
+    root = Path(__file__).resolve().parents[1]
+    return root if (root / "pyproject.toml").exists() else None
+
+
 def git_commit() -> str:
     """The minirt checkout's commit, with ``-dirty`` if tracked files differ; ``unknown`` when minirt
     does not run from a git checkout of itself (an installed wheel: its version is in the provenance)."""
-    here = Path(__file__).resolve().parent
-    if not (here.parent / "pyproject.toml").exists():  # site-packages, even inside some other repository
+    here = checkout_root()
+    if here is None:
         return "unknown"
     try:
         commit = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, cwd=here,
@@ -33,8 +40,8 @@ def git_commit() -> str:
 def commit_descends(commit: str, ancestor: str) -> bool | None:
     """Whether ``commit`` (a stored id, perhaps short, perhaps ``-dirty``) contains ``ancestor`` in its
     history, asked of the minirt checkout's git; None where git cannot tell (no checkout, unknown id)."""
-    here = Path(__file__).resolve().parent
-    if not (here.parent / "pyproject.toml").exists():
+    here = checkout_root()
+    if here is None:
         return None
     try:
         done = subprocess.run(["git", "merge-base", "--is-ancestor", ancestor, commit.removesuffix("-dirty")],

@@ -11,8 +11,10 @@ from pathlib import Path
 from .paper import paper_result
 
 def _checkout_results() -> Path | None:
-    root = Path(__file__).resolve().parents[1]
-    return root / "results" if (root / "pyproject.toml").exists() and (root / "results").is_dir() else None
+    from .provenance import checkout_root
+
+    root = checkout_root()
+    return root / "results" if root is not None and (root / "results").is_dir() else None
 
 
 RESULTS_DIR = _checkout_results()
