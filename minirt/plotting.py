@@ -10,7 +10,7 @@ import matplotlib.pyplot as plt
 from matplotlib.patches import FancyArrowPatch
 
 __all__ = ["STYLE", "SMALLEST_FONT_PT", "COLORS", "SKIP_COLORS", "use_style", "style", "draw_dag", "plot_curves",
-           "curve_grid", "LiveCurves", "slider_gallery"]
+           "curve_grid", "LiveCurves", "slider_gallery", "show_widget"]
 
 STYLE = {
     "figure.dpi": 100,
@@ -279,6 +279,17 @@ class LiveCurves:
             self._handle = display(self.fig, display_id=True)
         else:
             self._handle.update(self.fig)
+
+
+def show_widget(widget, text: str = "interactive figure: run the notebook to move its controls") -> None:
+    """Display an ipywidgets ``widget`` with ``text`` as its plain-text form (what a viewer without
+    widgets shows, and what the notebook stores beside the widget), instead of its ``repr``, a line
+    of about 110 characters that runs past the column."""
+    from IPython.display import display
+
+    bundle = widget._repr_mimebundle_()
+    bundle["text/plain"] = text
+    display(bundle, raw=True)
 
 
 def slider_gallery(draw, params: dict, defaults: dict | None = None, dpi: int = 100, label: str = "",
