@@ -69,6 +69,8 @@ def add_train_arguments(parser, algo: str):
     parser.add_argument("--overwrite", action="store_true", help="replace the run that --out holds")
     parser.add_argument("--no-progress", dest="progress", action="store_false", help="no progress bar")
     parser.add_argument("--tensorboard", action="store_true", help="also log to OUT/tensorboard (needs tensorboard)")
+    parser.add_argument("--check-finite", action="store_true",
+                        help="debug check: stop at the first NaN or infinite observation or reward")
     module = CONFIGS[algo]
     _add_config_flags(parser, module.PPOConfig if module is ppo else module.SACConfig)
     return main_train
@@ -90,7 +92,7 @@ def main_train(args) -> int:
         raise ValueError("--resume needs --out, the folder of the run to continue")
     out = Path(args.out) if args.out else default_out(args.algo, cfg)
     rows = module.train(cfg, out=out, resume=args.resume, progress=args.progress, tensorboard=args.tensorboard,
-                        overwrite=args.overwrite)
+                        overwrite=args.overwrite, check_finite=args.check_finite)
     print(finished_line(out, rows))
     return 0
 

@@ -4,12 +4,14 @@
 innermost first:
 
 1. the base environment (MiniGrid: the paper's 56x56x3 RGB partial view);
-2. ``RecordEpisodeStatistics``: episode return and length in *true* env steps, and
+2. with ``check_finite=True`` (a debug check), :class:`FiniteCheck`: a NaN or infinite observation
+   or reward is refused where it appears, instead of flowing into the networks;
+3. ``RecordEpisodeStatistics``: episode return and length in *true* env steps, and
    :class:`EnvStepCounter`: the running total of env steps in ``info["env_steps"]``;
-3. integer delta > 1: ``RepeatAction(delta)``; the default policy repeats the agent's
+4. integer delta > 1: ``RepeatAction(delta)``; the default policy repeats the agent's
    action for delta env steps, rewards summed (paper section 3.1);
-4. ``FrameStackObservation(num_frames)``, frames merged into the channel (or feature) axis;
-5. :class:`LastActionObservation` (num_last_actions): the agent's last k actions.
+5. ``FrameStackObservation(num_frames)``, frames merged into the channel (or feature) axis;
+6. :class:`LastActionObservation` (num_last_actions): the agent's last k actions.
 
 delta = 1/m (m layers per env step) needs no wrapper: build the network with
 ``layers_per_tick=m`` instead. Other values of delta (1.5, 0.4) are valid for
@@ -32,8 +34,8 @@ from gymnasium.wrappers import (FrameStackObservation, RecordEpisodeStatistics, 
 from .skips import check_positive_int
 from .timing import env_repeats
 
-__all__ = ["make_env", "make_vec_env", "LastActionObservation", "EnvStepCounter", "env_family", "env_snapshot",
-           "restore_env"]
+__all__ = ["make_env", "make_vec_env", "LastActionObservation", "EnvStepCounter", "FiniteCheck", "env_family",
+           "env_snapshot", "restore_env"]
 
 
 def env_family(env_id: str) -> str:
@@ -160,6 +162,43 @@ class EnvStepCounter(gym.Wrapper):
         return obs, reward, terminated, truncated, {**info, "env_steps": self.env_steps}
 
 
+class FiniteCheck(gym.Wrapper):
+    """Refuse an observation or reward that is NaN or infinite (``ValueError``), at the reset or step
+    that produced it: a debug check, since such values otherwise flow silently into the networks
+    and the losses. Numbers pass through unchanged."""
+
+    def __init__(self, env: gym.Env):
+        super().__init__(env)
+        self.steps = 0  # steps since the last reset, for the message
+
+    @staticmethod
+    def _bad(value) -> str:
+        arr = np.asarray(value)
+        if not np.issubdtype(arr.dtype, np.number) or np.isfinite(arr).all():
+            return ""
+        return f"{int(np.isnan(arr).sum())} NaN and {int(np.isinf(arr).sum())} infinite of {arr.size} entries"
+
+    def _check(self, what: str, value) -> None:
+        bad = self._bad(value)
+        if bad:
+            where = "at reset" if self.steps == 0 else f"at step {self.steps} after the reset"
+            raise ValueError(f"env {self.spec.id if self.spec else self.env}: the {what} {where} is not finite "
+                             f"({bad}); check_finite=True refused it")
+
+    def reset(self, **kwargs):
+        self.steps = 0
+        obs, info = self.env.reset(**kwargs)
+        self._check("observation", obs)
+        return obs, info
+
+    def step(self, action):
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        self.steps += 1
+        self._check("observation", obs)
+        self._check("reward", reward)
+        return obs, reward, terminated, truncated, info
+
+
 def _merge_frames(frames):
     """``(k, ..., C)`` stacked frames -> ``(..., k * C)``, oldest first (a module function: picklable)."""
     frames = np.asarray(frames)
@@ -175,7 +214,7 @@ def _frames_to_channels(env: gym.Env, num_frames: int) -> gym.Env:
 
 
 def make_env(env_id: str, delta=1, num_last_actions: int = 0, num_frames: int = 1,
-             seed: int | None = None, **kwargs) -> gym.Env:
+             seed: int | None = None, check_finite: bool = False, **kwargs) -> gym.Env:
     """Make one delayed environment.
 
     Args:
@@ -187,6 +226,9 @@ def make_env(env_id: str, delta=1, num_last_actions: int = 0, num_frames: int = 
         num_last_actions: k >= 0 last actions appended to the observation.
         num_frames: number of stacked frames (1 = no stacking).
         seed: seeds the first reset and the action space.
+        check_finite: refuse NaN or infinite observations and rewards where the base env returns
+            them (:class:`FiniteCheck`), a debug check; off by default, as it costs a pass over
+            every observation.
         **kwargs: passed to ``gymnasium.make`` (e.g. ``sticky_action_prob`` for MinAtar).
 
     Returns:
@@ -213,6 +255,10 @@ def make_env(env_id: str, delta=1, num_last_actions: int = 0, num_frames: int = 
         from minigrid.wrappers import ImgObsWrapper, RGBImgPartialObsWrapper
 
         env = ImgObsWrapper(RGBImgPartialObsWrapper(env))
+    if not isinstance(check_finite, bool):
+        raise ValueError(f"check_finite must be True or False; got {check_finite!r}")
+    if check_finite:
+        env = FiniteCheck(env)
     env = EnvStepCounter(RecordEpisodeStatistics(env))
     if repeats > 1:
         env = RepeatAction(env, repeats)
@@ -227,7 +273,7 @@ def make_env(env_id: str, delta=1, num_last_actions: int = 0, num_frames: int = 
 
 
 def make_vec_env(env_id: str, num_envs: int, delta=1, num_last_actions: int = 0, num_frames: int = 1,
-                 seed: int = 0, **kwargs) -> gym.vector.SyncVectorEnv:
+                 seed: int = 0, check_finite: bool = False, **kwargs) -> gym.vector.SyncVectorEnv:
     """``num_envs`` copies of :func:`make_env` (env i seeded ``seed + i``) in a ``SyncVectorEnv``.
 
     Autoreset happens in the same step (``AutoresetMode.SAME_STEP``): the observation returned
@@ -238,7 +284,7 @@ def make_vec_env(env_id: str, num_envs: int, delta=1, num_last_actions: int = 0,
     seed = check_positive_int("seed", seed, minimum=0)
     env_family(env_id)
     env_repeats(delta)
-    fns = [functools.partial(make_env, env_id, delta, num_last_actions, num_frames, None, **kwargs)
+    fns = [functools.partial(make_env, env_id, delta, num_last_actions, num_frames, None, check_finite, **kwargs)
            for _ in range(num_envs)]  # partials, not lambdas: the vector env can be pickled
     venv = gym.vector.SyncVectorEnv(fns, autoreset_mode=gym.vector.AutoresetMode.SAME_STEP)
     venv.reset(seed=[seed + i for i in range(num_envs)])

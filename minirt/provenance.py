@@ -92,6 +92,26 @@ def atomic_write(path, mode: str = "w", **kwargs):
         tmp.unlink(missing_ok=True)
 
 
+def remove_stale_temps(folder) -> list[Path]:
+    """Remove the temp files that :func:`atomic_write` left in ``folder`` when its process was killed
+    (their process is gone); returns them. A temp file of a live process is left alone."""
+    removed = []
+    for tmp in Path(folder).glob("*.*.tmp"):
+        pid = tmp.name.rsplit(".", 2)[-2]
+        if not pid.isdigit() or int(pid) == os.getpid():
+            continue
+        try:
+            os.kill(int(pid), 0)
+            continue  # alive: its writer may still rename it
+        except ProcessLookupError:
+            pass
+        except PermissionError:
+            continue  # alive, another user's
+        tmp.unlink(missing_ok=True)
+        removed.append(tmp)
+    return removed
+
+
 def write_json(path, data) -> None:
     """Write ``data`` as JSON, atomically (:func:`atomic_write`)."""
     with atomic_write(path) as f:

@@ -185,3 +185,69 @@ def test_a_sweep_whose_folders_cannot_be_made_spends_no_compute(tmp_path):
                                                                           results_dir=blocker / "sub")):
         refused(lambda: sweep.run_sweep(BASE, **kwargs), "is a file")
     assert not (tmp_path / "runs").exists()
+
+
+class _NanAfter(__import__("gymnasium").Env):
+    """A 3-entry observation that turns NaN at step 2 (the reward at step 3 is infinite)."""
+
+    def __init__(self):
+        import gymnasium as gym
+        import numpy as np
+
+        self.observation_space = gym.spaces.Box(-1, 1, (3,), np.float32)
+        self.action_space = gym.spaces.Discrete(2)
+        self.t = 0
+
+    def reset(self, seed=None, options=None):
+        import numpy as np
+
+        super().reset(seed=seed)
+        self.t = 0
+        return np.zeros(3, np.float32), {}
+
+    def step(self, action):
+        import numpy as np
+
+        self.t += 1
+        obs = np.full(3, np.nan if self.t == 2 else 0.0, np.float32)
+        return obs, (math.inf if self.t == 3 else 0.0), False, False, {}
+
+
+def test_check_finite_stops_at_the_first_nan_observation_or_reward():
+    import gymnasium as gym
+    import numpy as np
+
+    import minirt
+
+    if "minirt-test/NanAfter-v0" not in gym.registry:
+        gym.register("minirt-test/NanAfter-v0", entry_point=_NanAfter)
+    quiet = minirt.make_env("minirt-test/NanAfter-v0")
+    quiet.reset(seed=0)
+    for _ in range(3):  # without the check the NaN flows on silently
+        obs, *_ = quiet.step(0)
+    checked = minirt.make_env("minirt-test/NanAfter-v0", check_finite=True, num_last_actions=1)
+    checked.reset(seed=0)
+    checked.step(0)
+    with within(5), pytest.raises(ValueError, match=r"observation at step 2 after the reset is not finite "
+                                                    r"\(3 NaN and 0 infinite of 3 entries\); check_finite"):
+        checked.step(0)
+    env = minirt.make_env("minirt-test/NanAfter-v0", check_finite=True)
+    env.reset(seed=0)
+    env.unwrapped.t = 2  # the next step's reward is infinite, its observation finite
+    with pytest.warns(UserWarning, match="inf"), pytest.raises(ValueError, match=r"the reward at step 1 after "
+                                                                               r"the reset is not finite \(0 NaN"):
+        env.step(0)
+    refused(lambda: minirt.make_env("CartPole-v1", check_finite="yes"), "check_finite")
+    venv = minirt.make_vec_env("CartPole-v1", 2, check_finite=True)  # finite envs pass unchanged
+    plain = minirt.make_vec_env("CartPole-v1", 2)
+    for _ in range(20):
+        a, b = venv.step(np.array([0, 1])), plain.step(np.array([0, 1]))
+        assert np.array_equal(a[0], b[0]) and np.array_equal(a[1], b[1])
+
+
+def test_the_out_folder_that_cannot_be_made_is_named(tmp_path):
+    blocker = tmp_path / "a_file"
+    blocker.write_text("")
+    refused(lambda: ppo.train(ppo.PPOConfig(**TINY_PPO), out=blocker / "run", progress=False),
+            f"out {blocker / 'run'}: cannot make the folder (Not a directory)")
+    refused(lambda: ppo.train(ppo.PPOConfig(**TINY_PPO), out=blocker, progress=False), "out must be a folder")

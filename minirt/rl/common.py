@@ -24,7 +24,7 @@ import numpy as np
 import torch
 
 from ..envs import env_family, make_env
-from ..provenance import atomic_write, command_line, git_commit, record, write_json
+from ..provenance import atomic_write, command_line, git_commit, record, remove_stale_temps, write_json
 from ..skips import SKIPS, check_skip
 from .agent import AGENTS, agent_kind
 
@@ -308,7 +308,10 @@ class RunFiles:
         self.config = dataclasses.asdict(cfg)
         self.writer = None
         if self.out is not None:
-            self.out.mkdir(parents=True, exist_ok=True)
+            try:
+                self.out.mkdir(parents=True, exist_ok=True)
+            except OSError as err:
+                raise ValueError(f"out {self.out}: cannot make the folder ({err.strerror or err})") from None
         if tensorboard:
             if self.out is None:
                 raise ValueError("tensorboard=True needs an output folder (out / --out)")
@@ -339,6 +342,7 @@ class RunFiles:
                              "--resume), replace it (overwrite=True, --overwrite), or choose another folder")
         for name in ("metrics.csv", "episodes.csv", "eval.csv", "checkpoint.pt", "checkpoint.prev.pt"):
             (self.out / name).unlink(missing_ok=True)  # nothing of the replaced run to resume from
+        remove_stale_temps(self.out)
         write_json(self.out / "provenance.json",
                    record(algo=self.algo, config=self.config, seed=self.cfg.seed, out=str(self.out)))
 
@@ -348,6 +352,7 @@ class RunFiles:
         the agent step it goes on from), so a run that spans two checkouts names both."""
         if self.checkpoint is None or not (self.checkpoint.exists() or self.previous_checkpoint.exists()):
             raise ValueError(f"--resume given but there is no checkpoint in {self.out}")
+        remove_stale_temps(self.out)  # half-written files of a killed run (a checkpoint can be large)
         # cut off between keeping the previous checkpoint and writing the new one: go on from the previous
         ck = read_checkpoint(self.checkpoint if self.checkpoint.exists() else self.previous_checkpoint)
         if ck["config"] != self.config:

@@ -82,11 +82,14 @@ class PPOConfig(RunConfig):
             raise ValueError(f"num_envs ({self.num_envs}) must be divisible by num_minibatches ({self.num_minibatches})")
 
 
-def make_envs(cfg: PPOConfig, repeats: int, num_envs: int | None = None, seed: int | None = None):
-    """The vector env the agent acts in, each action repeated ``repeats`` env steps (the agent's timing)."""
+def make_envs(cfg: PPOConfig, repeats: int, num_envs: int | None = None, seed: int | None = None,
+              check_finite: bool = False):
+    """The vector env the agent acts in, each action repeated ``repeats`` env steps (the agent's timing);
+    ``check_finite`` as in :func:`minirt.make_env`."""
     num_envs = num_envs or cfg.num_envs
     return make_vec_env(cfg.env_id, num_envs, delta=repeats, num_last_actions=env_last_actions(cfg),
-                        num_frames=cfg.frames, seed=train_env_seed(cfg, num_envs) if seed is None else seed)
+                        num_frames=cfg.frames, seed=train_env_seed(cfg, num_envs) if seed is None else seed,
+                        check_finite=check_finite)
 
 
 def make_net(cfg: PPOConfig, obs_space, out_dim: int, layers_per_tick: int = 1, actor: bool = True):
@@ -117,7 +120,8 @@ METRIC_FIELDS = ["iteration", "agent_steps", "env_steps", "episodes", "recent_re
 
 
 def train(cfg: PPOConfig, out: str | os.PathLike | None = None, resume: bool = False, progress: bool = True,
-          stop_after: int | None = None, callback=None, tensorboard: bool = False, overwrite: bool = False):
+          stop_after: int | None = None, callback=None, tensorboard: bool = False, overwrite: bool = False,
+          check_finite: bool = False):
     """Train; write ``metrics.csv``, ``episodes.csv``, ``provenance.json`` and checkpoints to ``out``.
 
     With ``resume=True`` the run continues from ``out/checkpoint.pt``; on CPU with the same
@@ -126,7 +130,9 @@ def train(cfg: PPOConfig, out: str | os.PathLike | None = None, resume: bool = F
     interruption would. ``callback(row)``, if given, is called with every metrics row as it is
     written (e.g. to draw a live learning curve); ``tensorboard=True`` also logs to
     ``out/tensorboard/``. A folder that already holds a run is refused unless ``resume`` or
-    ``overwrite``. Returns the list of metric rows (dicts).
+    ``overwrite``. ``check_finite=True`` refuses a NaN or infinite observation or reward where the
+    env returns it (:class:`minirt.envs.FiniteCheck`, a debug check that leaves the numbers as they
+    are). Returns the list of metric rows (dicts).
     """
     cfg.check()
     T, B = cfg.num_steps, cfg.num_envs
@@ -146,7 +152,7 @@ def train(cfg: PPOConfig, out: str | os.PathLike | None = None, resume: bool = F
     agent = kind(make_net(cfg, obs_space, n_actions, layers_per_tick=layers_per_tick))
     actor, critic = agent.actor, make_net(cfg, obs_space, 1, actor=False)
     assert actor.num_layers == num_layers, (actor.num_layers, num_layers)
-    envs = make_envs(cfg, repeats)
+    envs = make_envs(cfg, repeats, check_finite=check_finite)
     burn_in = agent.burn_in(cfg.burn_in)
     if burn_in >= T:
         raise ValueError(f"burn_in ({burn_in}) must be smaller than num_steps ({T})")
@@ -296,8 +302,8 @@ def train(cfg: PPOConfig, out: str | os.PathLike | None = None, resume: bool = F
         run.log(row)
         if run.due_for_eval(run.agent_steps - T * B, run.agent_steps):
             with autocast(cfg):  # one autocast region: the weights are cast once, not at every step
-                run.evaluate(lambda n, seed: make_envs(cfg, repeats, n, seed), evaluation_policy(), start_of_evaluation,
-                             sampled=evaluation_policy)
+                run.evaluate(lambda n, seed: make_envs(cfg, repeats, n, seed, check_finite), evaluation_policy(),
+                             start_of_evaluation, sampled=evaluation_policy)
         if loop["iteration"] == iterations or (cfg.checkpoint_every and loop["iteration"] % cfg.checkpoint_every == 0):
             run.save(modules, **loop, envs=env_snapshot(envs))
         run.advance(T * B, steps_per_s=f"{row['steps_per_sec']:.0f}", ret=f"{row['recent_return']:.2f}")

@@ -181,15 +181,17 @@ METRIC_FIELDS = ["agent_steps", "env_steps", "episodes", "recent_return", "q_los
 
 
 def train(cfg: SACConfig, out: str | os.PathLike | None = None, resume: bool = False, progress: bool = True,
-          stop_after: int | None = None, callback=None, tensorboard: bool = False, overwrite: bool = False):
+          stop_after: int | None = None, callback=None, tensorboard: bool = False, overwrite: bool = False,
+          check_finite: bool = False):
     """Train; write ``metrics.csv``, ``episodes.csv``, ``provenance.json`` and checkpoints to ``out``.
 
     ``resume=True`` continues from ``out/checkpoint.pt`` and ends with the same metrics as an
     uninterrupted run on CPU (steps/s aside). ``stop_after`` stops after that many agent steps
     without a final checkpoint, as an interruption would. ``callback(row)``, if given, is called
     with every metrics row as it is written; ``tensorboard=True`` also logs to ``out/tensorboard/``.
-    A folder that already holds a run is refused unless ``resume`` or ``overwrite``. Returns the
-    metric rows.
+    A folder that already holds a run is refused unless ``resume`` or ``overwrite``.
+    ``check_finite=True`` refuses a NaN or infinite observation or reward where the env returns it
+    (:class:`minirt.envs.FiniteCheck`). Returns the metric rows.
     """
     run = RunLoop(cfg, "sac", METRIC_FIELDS, cfg.total_steps, out=out, resume=resume, progress=progress,
               stop_after=stop_after, callback=callback, tensorboard=tensorboard, overwrite=overwrite)
@@ -205,7 +207,7 @@ def train(cfg: SACConfig, out: str | os.PathLike | None = None, resume: bool = F
     kind = agent_kind(cfg.agent)
     repeats, layers_per_tick = kind.timing(cfg.delta, cfg.num_layers)
     env = make_env(cfg.env_id, delta=repeats, num_last_actions=env_last_actions(cfg), num_frames=cfg.frames,
-                   seed=cfg.seed)
+                   seed=cfg.seed, check_finite=check_finite)
     k = actor_last_actions(cfg)  # the actor's own last k actions, read undelayed
     agent = kind(PipelinedMLP(obs_dim, 2 * act_dim, hidden=cfg.hidden, num_layers=cfg.num_layers, skip=cfg.skip,
                               lstm=cfg.lstm, layers_per_tick=layers_per_tick, last_action_dim=k * act_dim,
@@ -252,7 +254,7 @@ def train(cfg: SACConfig, out: str | os.PathLike | None = None, resume: bool = F
 
     def make_eval_envs(n, seed):
         return make_vec_env(cfg.env_id, n, delta=repeats, num_last_actions=env_last_actions(cfg),
-                            num_frames=cfg.frames, seed=seed)
+                            num_frames=cfg.frames, seed=seed, check_finite=check_finite)
 
     t_log = time.perf_counter()
     while run.agent_steps < cfg.total_steps and not run.stopped(run.agent_steps):
