@@ -52,7 +52,7 @@ def test_a_typo_near_an_env_id_names_it():
     refused(lambda: ppo.PPOConfig(env_id="MinAtar/Breakuot-v0"), "did you mean 'MinAtar/Breakout-v0'")
 
 
-BASE = {"name": "s", "algo": "ppo", "base": {"total_steps": 64}, "grid": {"env_id": ["CartPole-v1"], "seed": [0]}}
+BASE = {"name": "s", "algo": "ppo", "base": {"total_steps": 1024}, "grid": {"env_id": ["CartPole-v1"], "seed": [0]}}
 
 
 @pytest.mark.parametrize("spec, word", [
@@ -251,3 +251,23 @@ def test_the_out_folder_that_cannot_be_made_is_named(tmp_path):
     refused(lambda: ppo.train(ppo.PPOConfig(**TINY_PPO), out=blocker / "run", progress=False),
             f"out {blocker / 'run'}: cannot make the folder (Not a directory)")
     refused(lambda: ppo.train(ppo.PPOConfig(**TINY_PPO), out=blocker, progress=False), "out must be a folder")
+
+
+def test_the_command_line_refuses_in_one_error_line_and_writes_nothing(tmp_path, capsys):
+    from minirt.__main__ import main
+
+    spec = tmp_path / "s.yaml"
+    spec.write_text("name: s\nalgo: ppo\nbase: {total_steps: 1024}\ngrid: {env_id: [CartPol-v1], seed: [0]}\n")
+    out = ["--out", str(tmp_path / "run")]
+    dirs = ["--runs-dir", str(tmp_path / "runs"), "--results-dir", str(tmp_path / "results")]
+    for argv, word in [
+        (["train", "--gamma", "2", *out], "gamma"), (["train", "--checkpoint-every", "-1", *out], "checkpoint_every"),
+        (["train", "--steps", "64", *out], "total_steps"), (["train", "--env", "Hoper-v4", *out], "Hopper-v4"),
+        (["train", "--resume", *out], "no run in"), (["sweep", str(spec), "--status", *dirs], "CartPole-v1"),
+        (["sweep", str(spec), "--max-parallel", "-1", *dirs], "max_parallel"),
+    ]:
+        with within(30), pytest.raises(SystemExit) as ended:
+            main(argv)
+        err = capsys.readouterr().err
+        assert ended.value.code == 2 and err.startswith("error: ") and err.count("\n") == 1 and word in err, err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["s.yaml"]

@@ -95,12 +95,14 @@ class RunConfig:
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise ValueError(f"{name} must be an integer >= 1; got {value!r}")
+        defaults = {f.name: f.default for f in dataclasses.fields(self)}
         for name, (low, high) in self.RANGES.items():
             value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, (int, float)) or not (
+            counts = isinstance(defaults[name], int)  # a count (checkpoint_every, burn_in), not a real number
+            if isinstance(value, bool) or not isinstance(value, int if counts else (int, float)) or not (
                     (low is None or value >= low) and (high is None or value <= high)):  # NaN fails both
                 allowed = f"in [{low}, {high}]" if high is not None else f">= {low}"
-                raise ValueError(f"{name} must be a number {allowed}; got {value!r}")
+                raise ValueError(f"{name} must be {'an integer' if counts else 'a number'} {allowed}; got {value!r}")
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or not 0 <= self.seed < MAX_SEED:
             raise ValueError(f"seed must be an integer in 0 .. {MAX_SEED - 1}; got {self.seed!r}")
         if self.last_actions < 0 or self.frames < 1:
@@ -300,10 +302,13 @@ def append_csv(path: Path, fields, rows) -> None:
 class RunFiles:
     """The files of one run in ``out`` (or nothing at all when ``out`` is None)."""
 
-    def __init__(self, out, cfg, algo: str, metric_fields, tensorboard: bool = False, overwrite: bool = False):
+    def __init__(self, out, cfg, algo: str, metric_fields, tensorboard: bool = False, overwrite: bool = False,
+                 resume: bool = False):
         self.out = Path(out) if out is not None else None
         if self.out is not None and self.out.exists() and not self.out.is_dir():
             raise ValueError(f"out must be a folder; {self.out} is a file")
+        if resume and (self.out is None or not self.out.exists()):
+            raise ValueError(f"--resume given but there is no run in {self.out} (no such folder)")
         self.cfg, self.algo, self.metric_fields, self.overwrite = cfg, algo, metric_fields, overwrite
         self.config = dataclasses.asdict(cfg)
         self.writer = None
@@ -456,7 +461,8 @@ class RunLoop:
         torch.set_num_threads(cfg.threads)  # before anything computes: the numbers depend on it
         self.cfg, self.total_steps, self.resume = cfg, total_steps, resume
         self.stop_after, self.callback, self.progress = stop_after, callback, progress
-        self.files = RunFiles(out, cfg, algo, metric_fields, tensorboard=tensorboard, overwrite=overwrite)
+        self.files = RunFiles(out, cfg, algo, metric_fields, tensorboard=tensorboard, overwrite=overwrite,
+                              resume=resume)
         self.gen, self.rng = make_rngs(cfg.seed)  # gen: action sampling; rng: minibatches, replay
         self.rows, self.episodes, self.evals = [], [], []
         self.agent_steps, self.episodes_written, self.wall_time_s = 0, 0, 0.0

@@ -80,6 +80,9 @@ class PPOConfig(RunConfig):
             raise ValueError(f"net must be one of {NETS}; got {self.net!r}")
         if self.num_envs % self.num_minibatches:
             raise ValueError(f"num_envs ({self.num_envs}) must be divisible by num_minibatches ({self.num_minibatches})")
+        if self.total_steps < self.num_envs * self.num_steps:
+            raise ValueError(f"total_steps must be at least one iteration, num_envs x num_steps = {self.num_envs} x "
+                             f"{self.num_steps} = {self.num_envs * self.num_steps}; got {self.total_steps}")
 
 
 def make_envs(cfg: PPOConfig, repeats: int, num_envs: int | None = None, seed: int | None = None,
@@ -124,7 +127,8 @@ def train(cfg: PPOConfig, out: str | os.PathLike | None = None, resume: bool = F
           check_finite: bool = False):
     """Train; write ``metrics.csv``, ``episodes.csv``, ``provenance.json`` and checkpoints to ``out``.
 
-    With ``resume=True`` the run continues from ``out/checkpoint.pt``; on CPU with the same
+    The run takes ``total_steps // (num_envs * num_steps)`` whole iterations (a config of less than
+    one iteration is refused). With ``resume=True`` the run continues from ``out/checkpoint.pt``; on CPU with the same
     seed it ends with the same metrics as an uninterrupted run (steps/s aside).
     ``stop_after`` stops after that many iterations without a final checkpoint, as an
     interruption would. ``callback(row)``, if given, is called with every metrics row as it is
