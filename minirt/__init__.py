@@ -25,6 +25,7 @@ from .dag import PipelineDAG, StepTiming, DelayConstraintError
 from .audit import AuditReport, audit, measure_paths, observation_lags
 from .envs import LastActionObservation, make_env, make_vec_env
 from . import regret, timing
+from .timing import RandomDelta
 from . import plotting
 
 __all__ = [
@@ -33,5 +34,5 @@ __all__ = [
     "PipelineDAG", "StepTiming", "DelayConstraintError",
     "audit", "observation_lags", "measure_paths", "AuditReport",
     "make_env", "make_vec_env", "LastActionObservation",
-    "regret", "plotting", "timing", "__version__",
+    "RandomDelta", "regret", "plotting", "timing", "__version__",
 ]

@@ -292,6 +292,27 @@ class PipelineDAG:
         """``{lag k: sorted distinct numbers of layers on the paths from a_{t-k}}``."""
         return {k: tuple(d) for k, d in self.action_paths(step).items()}
 
+    def tick_spans(self, step: int | None = None) -> dict[int, tuple[int, ...]]:
+        """``{ticks spanned: sorted distinct numbers of layers}`` for the paths reaching the action at
+        ``step``: a path from the observation read at tick sigma to the output of tick tau spans
+        tau - sigma + 1 ticks. Time does not enter: with tick lengths that vary, this is what stays."""
+        _, tau = self._reference_step(step)
+        reach = self._reach[(self.num_layers, tau)]
+        return dict(sorted((tau - sigma + 1, tuple(sorted(depths))) for sigma, depths in reach.items()))
+
+    def random_lags(self, delta, step: int | None = None) -> dict[int, dict[int, Fraction]]:
+        """With tick lengths drawn independently from ``delta`` (a :class:`minirt.timing.RandomDelta`
+        or a mapping it reads) instead of this DAG's fixed timing: ``{ticks spanned: distribution of
+        the lag in env steps}`` for each path of :meth:`tick_spans`, the action applied when its tick
+        ends (:meth:`RandomDelta.lag`). Needs a DAG of one layer per tick (or ``mode="sequential"``)."""
+        from .timing import RandomDelta
+
+        if self.layers_per_tick != 1 and self.mode != "sequential":
+            raise ValueError(f"random_lags needs layers_per_tick=1 (one layer per tick); this DAG has "
+                             f"layers_per_tick={self.layers_per_tick}")
+        delta = RandomDelta(delta)
+        return {span: delta.lag(span) for span in self.tick_spans(step)}
+
     def observation_lags(self, step: int | None = None) -> list[int]:
         """Sorted lags k (env steps) whose observation ``s_{t-k}`` reaches the action."""
         return list(self.paths(step))

@@ -9,7 +9,9 @@ innermost first:
 3. ``RecordEpisodeStatistics``: episode return and length in *true* env steps, and
    :class:`EnvStepCounter`: the running total of env steps in ``info["env_steps"]``;
 4. integer delta > 1: ``RepeatAction(delta)``; the default policy repeats the agent's
-   action for delta env steps, rewards summed (paper section 3.1);
+   action for delta env steps, rewards summed (paper section 3.1); a random delta
+   (:class:`minirt.timing.RandomDelta`): :class:`RandomRepeatAction`, each action repeated for a
+   random number of steps;
 5. ``FrameStackObservation(num_frames)``, frames merged into the channel (or feature) axis;
 6. :class:`LastActionObservation` (num_last_actions): the agent's last k actions.
 
@@ -32,10 +34,10 @@ from gymnasium.wrappers import (FrameStackObservation, RecordEpisodeStatistics, 
                                 TransformObservation)
 
 from .skips import check_positive_int
-from .timing import env_repeats
+from .timing import RandomDelta, env_repeats
 
-__all__ = ["make_env", "make_vec_env", "LastActionObservation", "EnvStepCounter", "FiniteCheck", "env_family",
-           "env_snapshot", "restore_env"]
+__all__ = ["make_env", "make_vec_env", "LastActionObservation", "EnvStepCounter", "FiniteCheck", "RandomRepeatAction",
+           "env_family", "env_snapshot", "restore_env"]
 
 
 def env_family(env_id: str) -> str:
@@ -162,6 +164,37 @@ class EnvStepCounter(gym.Wrapper):
         return obs, reward, terminated, truncated, {**info, "env_steps": self.env_steps}
 
 
+class RandomRepeatAction(gym.Wrapper):
+    """Repeat each action for a random number of env steps, drawn from ``delta`` (a
+    :class:`minirt.timing.RandomDelta`) for every agent step: a pipelined net whose ticks take a
+    random time, the default policy repeating the last action while the next one is late. Rewards
+    are summed; an episode that ends inside a repeat ends the step there (as ``RepeatAction``).
+
+    The draws come from the wrapper's own generator, seeded by ``reset(seed=...)`` (a stream apart
+    from the env's), so a seeded run repeats. ``info["tick_steps"]`` is the length drawn for the step.
+    """
+
+    def __init__(self, env: gym.Env, delta):
+        super().__init__(env)
+        self.delta = RandomDelta(delta)
+        self.tick_rng = np.random.default_rng()
+
+    def reset(self, *, seed=None, options=None):
+        if seed is not None:
+            self.tick_rng = np.random.default_rng([seed, 0x7E1A])
+        return self.env.reset(seed=seed, options=options)
+
+    def step(self, action):
+        steps = int(self.delta.sample(self.tick_rng))
+        total = 0.0
+        for _ in range(steps):
+            obs, reward, terminated, truncated, info = self.env.step(action)
+            total += float(reward)
+            if terminated or truncated:
+                break
+        return obs, total, terminated, truncated, {**info, "tick_steps": steps}
+
+
 class FiniteCheck(gym.Wrapper):
     """Refuse an observation or reward that is NaN or infinite (``ValueError``), at the reset or step
     that produced it: a debug check, since such values otherwise flow silently into the networks
@@ -221,8 +254,9 @@ def make_env(env_id: str, delta=1, num_last_actions: int = 0, num_frames: int = 
         env_id: ``"Hopper-v4"`` (MuJoCo -v4 as in the paper, or -v5), ``"MinAtar/Breakout-v0"``
             (v0: all 6 actions as in the paper; v1: minimal set), ``"MiniGrid-DoorKey-5x5-v0"``
             (56x56x3 RGB partial view), or any other gymnasium id.
-        delta: neural execution time: a positive integer (repeat each action delta times) or
-            1/m (no wrapper; run the net with ``layers_per_tick=m``).
+        delta: neural execution time: a positive integer (repeat each action delta times),
+            1/m (no wrapper; run the net with ``layers_per_tick=m``), or a
+            :class:`minirt.timing.RandomDelta` (repeat each action a random number of times).
         num_last_actions: k >= 0 last actions appended to the observation.
         num_frames: number of stacked frames (1 = no stacking).
         seed: seeds the first reset and the action space.
@@ -240,7 +274,8 @@ def make_env(env_id: str, delta=1, num_last_actions: int = 0, num_frames: int = 
         versions = sorted(k for k in gym.registry if isinstance(env_id, str) and k.rsplit("-v", 1)[0] == env_id)
         raise ValueError(f"env_id needs its version, e.g. {', '.join(versions) or 'Hopper-v4'}; got {env_id!r} "
                          "(gymnasium would pick the newest version with a warning)")
-    repeats = env_repeats(delta)
+    random_delta = RandomDelta(delta) if isinstance(delta, (RandomDelta, dict)) else None
+    repeats = 1 if random_delta else env_repeats(delta)
     num_last_actions = check_positive_int("num_last_actions", num_last_actions, minimum=0)
     num_frames = check_positive_int("num_frames", num_frames)
     if seed is not None:
@@ -260,7 +295,9 @@ def make_env(env_id: str, delta=1, num_last_actions: int = 0, num_frames: int = 
     if check_finite:
         env = FiniteCheck(env)
     env = EnvStepCounter(RecordEpisodeStatistics(env))
-    if repeats > 1:
+    if random_delta is not None:
+        env = RandomRepeatAction(env, random_delta)
+    elif repeats > 1:
         env = RepeatAction(env, repeats)
     if num_frames > 1:
         env = _frames_to_channels(env, num_frames)
@@ -283,7 +320,10 @@ def make_vec_env(env_id: str, num_envs: int, delta=1, num_last_actions: int = 0,
     num_envs = check_positive_int("num_envs", num_envs)
     seed = check_positive_int("seed", seed, minimum=0)
     env_family(env_id)
-    env_repeats(delta)
+    if isinstance(delta, (RandomDelta, dict)):
+        delta = RandomDelta(delta)
+    else:
+        env_repeats(delta)
     fns = [functools.partial(make_env, env_id, delta, num_last_actions, num_frames, None, check_finite, **kwargs)
            for _ in range(num_envs)]  # partials, not lambdas: the vector env can be pickled
     venv = gym.vector.SyncVectorEnv(fns, autoreset_mode=gym.vector.AutoresetMode.SAME_STEP)

@@ -25,17 +25,19 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from fractions import Fraction
 
 import numpy as np
 
 from .dag import PipelineDAG
-from .timing import as_fraction
+from .timing import RandomDelta, as_fraction
 from .skips import check_positive_int, check_skip
 
 __all__ = ["TabularMDP", "DelayedMDP", "delayed_num_states", "AverageSolution", "p_minimax", "solve_average", "solve_finite",
            "evaluate_average", "optimal_gain", "delayed_gain", "memoryless_best", "deterministic_memoryless_best",
            "stochastic_memoryless_best", "MemorylessBounds", "memoryless_gain", "delay_regret",
-           "delay_regret_curve", "actor_gain", "actor_regret", "pipelined_delay", "action_pattern", "schedule_mdp", "inaction_regret",
+           "delay_regret_curve", "actor_gain", "actor_regret", "age_distribution", "random_delay_gain",
+           "random_delay_regret", "pipelined_delay", "action_pattern", "schedule_mdp", "inaction_regret",
            "sticky_guessing", "sticky_delay_regret", "guessing_game", "search_guessing_regret", "action_chain",
            "inaction_model",
            "transition_given_delayed_state", "q_learning"]
@@ -602,7 +604,15 @@ def actor_gain(mdp: TabularMDP, num_layers: int, delta=1, skip: str = "none",
     - any skip variant without actions: exact only when the dynamics ignore the action (then
       the freshest state is sufficient, by the Markov property); refused otherwise, since the
       optimum over the whole history window is a partially observed problem.
+    - ``delta`` a :class:`minirt.timing.RandomDelta` (random tick lengths): the best memoryless
+      policy on the freshest input, whose age at each step is :func:`age_distribution` (the
+      default policy's hold included), by :func:`random_delay_gain`; action-independent
+      dynamics only.
     """
+    if isinstance(delta, RandomDelta):
+        if augment_actions:
+            raise ValueError("with a random delta (RandomDelta) only augment_actions=False is solved exactly")
+        return random_delay_gain(mdp, age_distribution(num_layers, delta, skip))
     d = pipelined_delay(num_layers, delta, skip)
     single_input = skip == "none" or num_layers == 1
     if augment_actions:
@@ -613,6 +623,73 @@ def actor_gain(mdp: TabularMDP, num_layers: int, delta=1, skip: str = "none",
         return memoryless_best(mdp, d)[0]
     raise ValueError("the skip-connected actor without actions on action-driven dynamics is a "
                      "partially observed problem with no exact solver here; use augment_actions=True")
+
+
+def age_distribution(num_layers: int, delta, skip: str = "none") -> dict[int, Fraction]:
+    """Distribution of the age of the freshest input behind the action in force at a random env
+    step, for an N-layer pipelined actor whose ticks last ``delta`` (a :class:`minirt.timing.RandomDelta`,
+    or anything it reads, such as ``{1: 0.9, 2: 0.1}``): the path to the action spans N ticks without
+    skips, 1 with any skip variant (:func:`pipelined_delay` at delta = 1), and its age is
+    :meth:`RandomDelta.age` of that many ticks, the default policy's hold included."""
+    ticks = pipelined_delay(num_layers, 1, skip)
+    return RandomDelta(delta).age(ticks)
+
+
+def _age_weights(ages) -> dict[int, float]:
+    if isinstance(ages, RandomDelta) or not isinstance(ages, dict) or not ages:
+        raise ValueError("ages must be a distribution of delays, {delay: probability} (e.g. from "
+                         f"age_distribution); got {ages!r}")
+    weights = {}
+    for k, p in ages.items():
+        k = check_positive_int("ages' delays", k, minimum=0)
+        weights[k] = float(p)
+    total = sum(weights.values())
+    if any(w < 0 for w in weights.values()) or abs(total - 1) > 1e-9:
+        raise ValueError(f"ages' probabilities must be >= 0 and sum to 1; they sum to {total:.6g}")
+    if max(weights) > 100_000:
+        raise ValueError(f"ages up to {max(weights)} steps: more than the 100,000 computed here")
+    return weights
+
+
+def random_delay_gain(mdp: TabularMDP, ages, knows_age: bool = False) -> float:
+    """Best average reward when the action in force at step t was chosen from ``s_(t-k)`` alone, with
+    the age k random (``ages``: {k: probability}, independent of the states; :func:`age_distribution`
+    gives an actor's). Exact, for dynamics that ignore the action (refused otherwise).
+
+    - ``knows_age=False``: the best memoryless policy on the observation, not told its age: for
+      each observed state, the action with the largest expected reward under the mixture
+      ``sum_k P(k) P^k`` of the chain's k-step transitions. The gain is linear in the policy, so
+      no stochastic memoryless policy does better.
+    - ``knows_age=True``: a policy on the pair (observation, its age): the best action for each
+      age, averaged over the ages. At least the former; the two agree when the same action is
+      best at every age (sticky guessing: guess the observed state).
+
+    With a single age d both equal :func:`deterministic_memoryless_best` at delay d.
+    """
+    if not mdp.action_independent():
+        raise ValueError("random_delay_gain is exact for dynamics that ignore the action only (mdp."
+                         "action_independent()); with a random delay the actions in flight make the problem "
+                         "partially observed")
+    if not isinstance(knows_age, bool):
+        raise ValueError(f"knows_age must be True or False; got {knows_age!r}")
+    weights = _age_weights(ages)
+    chain = mdp.P[:, 0, :]
+    mu = _lazy_limit(mdp.start, lambda x: x @ chain)  # law of the observed state
+    mixture = np.zeros((mdp.num_states, mdp.num_actions))  # sum_k P(k) E[R(s_t, a) | s_(t-k)]
+    best_each = np.zeros(mdp.num_states)                  # sum_k P(k) max_a E[R(s_t, a) | s_(t-k)]
+    power = np.eye(mdp.num_states)
+    for k in range(max(weights) + 1):
+        if k in weights:
+            score = power @ mdp.R
+            mixture += weights[k] * score
+            best_each += weights[k] * score.max(axis=1)
+        power = power @ chain
+    return float(mu @ (best_each if knows_age else mixture.max(axis=1)))
+
+
+def random_delay_regret(mdp: TabularMDP, ages, knows_age: bool = False) -> float:
+    """Per-step regret of :func:`random_delay_gain` against the instantaneous optimum."""
+    return optimal_gain(mdp) - random_delay_gain(mdp, ages, knows_age)
 
 
 def actor_regret(mdp: TabularMDP, num_layers: int, delta=1, skip: str = "none",

@@ -11,15 +11,19 @@ all ask it:
   regrets, which keep exact time, but not for a run;
 - :func:`num_stages`: how many ticks an observation needs to reach the output, ceil(N / m);
 - :func:`allowed_layers`: the delay constraint, an input from k steps back may reach the action
-  through at most floor(k / δ) layers.
+  through at most floor(k / δ) layers;
+- :class:`RandomDelta`: a random execution time (the paper assumes δ fixed: its section 6, Limitations):
+  each tick lasts a random whole number of env steps, and the lags become distributions.
 """
 
 from __future__ import annotations
 
 import math
 from fractions import Fraction
+from typing import Mapping
 
-__all__ = ["as_fraction", "env_repeats", "layers_per_tick", "num_stages", "allowed_layers"]
+__all__ = ["as_fraction", "env_repeats", "layers_per_tick", "num_stages", "allowed_layers", "RandomDelta",
+           "random_delta", "convolve"]
 
 _MAX_DECIMAL_DENOMINATOR = 10**6   # floats with at most 6 decimals are read as written
 _MAX_SNAP_DENOMINATOR = 1000       # others must be within rounding of p/q with q <= this
@@ -89,3 +93,158 @@ def allowed_layers(lag: int, delta) -> int:
     """The delay constraint's bound: an input from ``lag`` steps back may reach the action through at
     most ``floor(lag / delta)`` layers (``delta`` an int or a ``Fraction``)."""
     return math.floor(Fraction(lag) / Fraction(delta))
+
+
+# --------------------------------------------------------------------------- random execution time
+MAX_TICK_STEPS = 1000
+"""The longest tick a :class:`RandomDelta` may draw, in env steps."""
+
+
+def _probability(value, name: str) -> Fraction:
+    if isinstance(value, bool):
+        raise ValueError(f"{name} must be a probability in [0, 1]; got {value!r}")
+    try:
+        p = Fraction(repr(value)) if isinstance(value, float) else Fraction(value)
+    except (TypeError, ValueError, ZeroDivisionError, OverflowError):
+        raise ValueError(f"{name} must be a probability in [0, 1]; got {value!r}") from None
+    if isinstance(value, float) and p.denominator > _MAX_DECIMAL_DENOMINATOR:
+        p = _snap_float(value, name)
+    if not 0 <= p <= 1:
+        raise ValueError(f"{name} must be a probability in [0, 1]; got {value!r}")
+    return p
+
+
+def convolve(a: Mapping[int, Fraction], b: Mapping[int, Fraction]) -> dict[int, Fraction]:
+    """The distribution of X + Y for independent X ~ ``a`` and Y ~ ``b`` (value -> probability)."""
+    out: dict[int, Fraction] = {}
+    for x, p in a.items():
+        for y, q in b.items():
+            out[x + y] = out.get(x + y, Fraction(0)) + p * q
+    return dict(sorted(out.items()))
+
+
+class RandomDelta:
+    """A random neural execution time: every tick of a pipelined net (each layer computing once, all
+    layers at the same time) lasts D env steps, D drawn independently for each tick from ``probs``.
+
+    ``RandomDelta({1: 0.9, 2: 0.1})`` is a net that misses its tick one time in ten; ``{2: 1}`` is
+    the fixed δ = 2. Where a tick lasts D > 1 steps, no new action arrives at D - 1 of them and the
+    default policy repeats the last action (the paper's section 3.1 for a fixed δ). Probabilities
+    are kept exact (floats are read by their decimals, as :func:`as_fraction` reads δ).
+
+    What follows, exactly, for an input that reaches the action through a path spanning k ticks
+    (k = N for a vanilla N-layer net, 1 for its skip to the action):
+
+    - :meth:`lag`: its lag where the action is applied, the sum of k independent ticks;
+    - :meth:`hold`: how long that action has been in force at a random env step (the backward
+      recurrence time of the ticks, P(A = a) = P(D > a) / E[D]; a long tick is more likely to
+      cover a given step, so this is not the hold of a typical tick);
+    - :meth:`age`: the age of the information behind the action in force at a random env step,
+      lag + hold (independent: the step falls in the tick after the k the path spans).
+
+    Args:
+        probs: tick length in env steps (an integer >= 1) -> probability; they sum to 1.
+    """
+
+    def __init__(self, probs: Mapping[int, float]):
+        if isinstance(probs, RandomDelta):
+            probs = probs.probs
+        if not isinstance(probs, Mapping) or not probs:
+            raise ValueError(f"probs must be a non-empty mapping of tick lengths (integers >= 1) to probabilities, "
+                             f"e.g. {{1: 0.9, 2: 0.1}}; got {probs!r}")
+        clean = {}
+        for steps, p in probs.items():
+            if isinstance(steps, bool) or not isinstance(steps, int) or not 1 <= steps <= MAX_TICK_STEPS:
+                raise ValueError(f"probs' tick lengths must be integers in 1..{MAX_TICK_STEPS} (env steps); got "
+                                 f"{steps!r}")
+            p = _probability(p, f"probs[{steps}]")
+            if p:
+                clean[steps] = p
+        total = sum(clean.values())
+        if total != 1:
+            raise ValueError(f"probs must sum to 1; they sum to {total} ({float(total):.6g})")
+        self.probs: dict[int, Fraction] = dict(sorted(clean.items()))
+
+    @classmethod
+    def parse(cls, text: str) -> "RandomDelta":
+        """``"1:0.9,2:0.1"`` (tick length: probability, comma separated) as a :class:`RandomDelta`."""
+        try:
+            pairs = [item.split(":") for item in str(text).replace(" ", "").split(",")]
+            probs = {int(steps): Fraction(p) for steps, p in pairs}
+        except (ValueError, ZeroDivisionError):
+            raise ValueError(f"a random delta is written 'steps:probability,...', e.g. '1:0.9,2:0.1'; got "
+                             f"{text!r}") from None
+        if len(probs) != len(pairs):
+            raise ValueError(f"a random delta names each tick length once; got {text!r}")
+        return cls(probs)
+
+    def __repr__(self) -> str:
+        return "RandomDelta({" + ", ".join(f"{k}: {p}" for k, p in self.probs.items()) + "})"
+
+    def __eq__(self, other) -> bool:
+        return isinstance(other, RandomDelta) and self.probs == other.probs
+
+    def __hash__(self) -> int:
+        return hash(tuple(self.probs.items()))
+
+    @property
+    def mean(self) -> Fraction:
+        """E[D], env steps per tick."""
+        return sum(k * p for k, p in self.probs.items())
+
+    @property
+    def variance(self) -> Fraction:
+        """Var[D], in env steps squared."""
+        return sum(k * k * p for k, p in self.probs.items()) - self.mean ** 2
+
+    @property
+    def fixed(self) -> bool:
+        """Whether every tick lasts the same number of steps (a fixed integer δ)."""
+        return len(self.probs) == 1
+
+    def lag(self, ticks: int) -> dict[int, Fraction]:
+        """Distribution of the lag, in env steps, of an input whose path to the action spans ``ticks``
+        ticks, where that action is applied: the sum of ``ticks`` independent tick lengths."""
+        if isinstance(ticks, bool) or not isinstance(ticks, int) or ticks < 0:
+            raise ValueError(f"ticks must be an integer >= 0; got {ticks!r}")
+        if ticks * max(self.probs) > 10**6:
+            raise ValueError(f"ticks={ticks} with ticks of up to {max(self.probs)} steps: lags of more than 10^6 "
+                             "steps are not computed")
+        out, power = {0: Fraction(1)}, dict(self.probs)
+        while ticks:  # square and multiply: log2(ticks) convolutions
+            if ticks & 1:
+                out = convolve(out, power)
+            ticks >>= 1
+            if ticks:
+                power = convolve(power, power)
+        return out
+
+    def hold(self) -> dict[int, Fraction]:
+        """Distribution of how many steps ago the action in force at a random env step was applied:
+        P(A = a) = P(D > a) / E[D], a = 0 .. max D - 1."""
+        mean = self.mean
+        return {a: sum(p for k, p in self.probs.items() if k > a) / mean for a in range(max(self.probs))}
+
+    def age(self, ticks: int) -> dict[int, Fraction]:
+        """Distribution of the age of the information behind the action in force at a random env step,
+        for an input whose path spans ``ticks`` ticks: :meth:`lag` + :meth:`hold`."""
+        return convolve(self.lag(ticks), self.hold())
+
+    def sample(self, rng, size=None):
+        """Tick lengths drawn with ``rng`` (a ``numpy.random.Generator``)."""
+        values = list(self.probs)
+        weights = [float(p) for p in self.probs.values()]
+        return rng.choice(values, size=size, p=weights)
+
+
+def random_delta(delta) -> RandomDelta | None:
+    """``delta`` as a :class:`RandomDelta` when it is one: a ``RandomDelta``, a mapping of tick lengths
+    to probabilities, or a string ``"steps:probability,..."`` (a run's ``delta`` setting, e.g.
+    ``"1:0.9,2:0.1"``); None for a fixed delta (an int, a fraction, ``"2"``, ``"1/2"``)."""
+    if isinstance(delta, RandomDelta):
+        return delta
+    if isinstance(delta, Mapping):
+        return RandomDelta(delta)
+    if isinstance(delta, str) and ":" in delta:
+        return RandomDelta.parse(delta)
+    return None

@@ -21,7 +21,7 @@ pipeline (:meth:`~PipelinedAgent.burn_in`, :meth:`~PipelinedAgent.replay_length`
 
 from __future__ import annotations
 
-from ..timing import env_repeats, layers_per_tick
+from ..timing import env_repeats, layers_per_tick, random_delta
 
 __all__ = ["AGENTS", "PipelinedAgent", "InstantaneousAgent", "SequentialAgent", "agent_kind"]
 
@@ -40,7 +40,11 @@ class PipelinedAgent:
 
     @staticmethod
     def timing(delta, num_layers: int) -> tuple[int, int]:
-        """``(env repeats, layers per tick)`` that realise ``delta`` (:mod:`minirt.timing`)."""
+        """``(env repeats, layers per tick)`` that realise ``delta`` (:mod:`minirt.timing`); for a random
+        delta (``"1:0.9,2:0.1"``) the repeats are that :class:`~minirt.timing.RandomDelta`, drawn per tick."""
+        rd = random_delta(delta)
+        if rd is not None:
+            return rd, 1
         return env_repeats(delta), layers_per_tick(delta)
 
     def _actions(self, last_actions):
@@ -87,6 +91,8 @@ class SequentialAgent(PipelinedAgent):
 
     @staticmethod
     def timing(delta, num_layers: int) -> tuple[int, int]:
+        if random_delta(delta) is not None:
+            raise ValueError("the sequential agent needs a fixed integer delta, not a random one")
         if layers_per_tick(delta) != 1:
             raise ValueError("the sequential agent needs an integer delta")
         return env_repeats(delta) * num_layers, num_layers

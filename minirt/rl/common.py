@@ -54,7 +54,8 @@ class RunConfig:
     seed: int = field(default=0, metadata={"help": "seeds torch, numpy and the envs"})
     agent: str = field(default="pipelined", metadata={"help": f"one of {tuple(AGENTS)}"})
     skip: str = field(default="none", metadata={"help": f"skip connections of the actor, one of {SKIPS}"})
-    delta: str = field(default="1", metadata={"help": "neural execution time: an integer, or 1/m"})
+    delta: str = field(default="1", metadata={"help": "neural execution time: an integer, 1/m, or random tick "
+                                               "lengths 'steps:probability,...' such as '1:0.9,2:0.1'"})
     last_actions: int = field(default=0, metadata={"help": "K: the agent's last K actions as an input"})
     last_actions_input: str = field(default="observation", metadata={
         "help": f"{LAST_ACTION_INPUTS}: where the last actions go: appended to the observation (they reach a "
