@@ -37,7 +37,7 @@ from .skips import check_positive_int
 from .timing import RandomDelta, env_repeats
 
 __all__ = ["make_env", "make_vec_env", "LastActionObservation", "EnvStepCounter", "FiniteCheck", "RandomRepeatAction",
-           "env_family", "env_snapshot", "restore_env"]
+           "TabularEnv", "TOY_ENVS", "env_family", "env_snapshot", "restore_env"]
 
 
 def env_family(env_id: str) -> str:
@@ -77,7 +77,69 @@ def _register_families() -> None:
     import minigrid  # noqa: F401  (registers the MiniGrid ids)
 
     minatar.gym.register_envs()
+    for env_id, kwargs in TOY_ENVS.items():
+        if env_id not in gym.registry:
+            gym.register(env_id, entry_point="minirt.envs:TabularEnv", kwargs=kwargs)
     _registered = True
+
+
+TOY_ENVS = {
+    "minirt/StickyGuessing-v0": dict(model="sticky_guessing", num_states=3, p=0.8),
+    "minirt/ActionChain-v0": dict(model="action_chain", num_cells=3, target_stay=0.8),
+}
+"""The gymnasium ids of minirt's toy models (:mod:`minirt.regret`), for learning where the exact
+delay regrets are known: keyword arguments of :class:`TabularEnv`."""
+
+
+class TabularEnv(gym.Env):
+    """A :class:`minirt.regret.TabularMDP` as a gymnasium env: the state one-hot (``(S,)`` float32),
+    actions ``Discrete(A)``, reward ``R[s, a]``, the next state drawn from ``P[s, a]``; episodes
+    start from the model's start distribution and are truncated after ``episode_steps`` steps.
+
+    Args:
+        model: the MDP, or the name of a toy of :mod:`minirt.regret` (``"sticky_guessing"``,
+            ``"action_chain"``), built with ``**model_kwargs``.
+        episode_steps: env steps per episode (the average reward per step is the return over it).
+    """
+
+    metadata = {"render_modes": []}
+
+    def __init__(self, model="sticky_guessing", episode_steps: int = 500, **model_kwargs):
+        from . import regret
+
+        toys = {"sticky_guessing": regret.sticky_guessing, "action_chain": regret.action_chain}
+        if isinstance(model, str):
+            if model not in toys:
+                raise ValueError(f"model must be a TabularMDP or one of {sorted(toys)}; got {model!r}")
+            model = toys[model](**model_kwargs)
+        elif model_kwargs:
+            raise ValueError(f"model_kwargs apply to a toy's name only; got {sorted(model_kwargs)}")
+        if not isinstance(model, regret.TabularMDP):
+            raise ValueError(f"model must be a TabularMDP or a toy's name; got {type(model).__name__}")
+        self.mdp = model
+        self.episode_steps = check_positive_int("episode_steps", episode_steps)
+        S, A = model.num_states, model.num_actions
+        self.observation_space = spaces.Box(0.0, 1.0, (S,), np.float32)
+        self.action_space = spaces.Discrete(A)
+        self.state, self.t = 0, 0
+
+    def _obs(self):
+        obs = np.zeros(self.mdp.num_states, np.float32)
+        obs[self.state] = 1.0
+        return obs
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        self.state = int(self.np_random.choice(self.mdp.num_states, p=self.mdp.start))
+        self.t = 0
+        return self._obs(), {"state": self.state}
+
+    def step(self, action):
+        a = int(action)
+        reward = float(self.mdp.R[self.state, a])
+        self.state = int(self.np_random.choice(self.mdp.num_states, p=self.mdp.P[self.state, a]))
+        self.t += 1
+        return self._obs(), reward, False, self.t >= self.episode_steps, {"state": self.state}
 
 
 class LastActionObservation(gym.ObservationWrapper):

@@ -30,7 +30,7 @@ from fractions import Fraction
 import numpy as np
 
 from .dag import PipelineDAG
-from .timing import RandomDelta, as_fraction
+from .timing import RandomDelta, as_fraction, env_repeats, layers_per_tick, num_stages, random_delta
 from .skips import check_positive_int, check_skip
 
 __all__ = ["TabularMDP", "DelayedMDP", "delayed_num_states", "AverageSolution", "p_minimax", "solve_average", "solve_finite",
@@ -625,14 +625,29 @@ def actor_gain(mdp: TabularMDP, num_layers: int, delta=1, skip: str = "none",
                      "partially observed problem with no exact solver here; use augment_actions=True")
 
 
-def age_distribution(num_layers: int, delta, skip: str = "none") -> dict[int, Fraction]:
-    """Distribution of the age of the freshest input behind the action in force at a random env
-    step, for an N-layer pipelined actor whose ticks last ``delta`` (a :class:`minirt.timing.RandomDelta`,
-    or anything it reads, such as ``{1: 0.9, 2: 0.1}``): the path to the action spans N ticks without
-    skips, 1 with any skip variant (:func:`pipelined_delay` at delta = 1), and its age is
-    :meth:`RandomDelta.age` of that many ticks, the default policy's hold included."""
-    ticks = pipelined_delay(num_layers, 1, skip)
-    return RandomDelta(delta).age(ticks)
+def age_distribution(num_layers: int, delta, skip: str = "none", agent: str = "pipelined") -> dict[int, Fraction]:
+    """Distribution of the age of the freshest input behind the action in force at a random env step,
+    for an N-layer actor run at ``delta`` (an integer, 1/m, or random tick lengths: a
+    :class:`minirt.timing.RandomDelta` or anything it reads, such as ``{1: 0.9, 2: 0.1}``).
+
+    The freshest input's path spans N pipeline stages without skips (ceil(N / m) at delta = 1/m), 1
+    with any skip variant, 0 for ``agent="instantaneous"``; each stage is a tick of ``delta`` env
+    steps (1 at delta = 1/m), and the default policy holds the action until the next tick ends
+    (:meth:`RandomDelta.age`). For a fixed integer delta the age is N delta at the steps where the
+    agent acts and up to delta - 1 more at the steps between.
+    """
+    n = check_positive_int("num_layers", num_layers)
+    check_skip(skip)
+    if agent not in ("pipelined", "instantaneous"):
+        raise ValueError(f"agent must be 'pipelined' or 'instantaneous'; got {agent!r}")
+    ticks = random_delta(delta)
+    if ticks is None:
+        steps, per_tick = env_repeats(delta), layers_per_tick(delta)
+        ticks = RandomDelta({steps: 1})
+    else:
+        per_tick = 1
+    stages = 0 if agent == "instantaneous" else (1 if skip != "none" and n > 1 else num_stages(n, per_tick))
+    return ticks.age(stages)
 
 
 def _age_weights(ages) -> dict[int, float]:
