@@ -156,3 +156,36 @@ def test_last_action_wrapper_refuses_continuous_actions_on_images():
 
     with pytest.raises(ValueError, match="discrete"):
         LastActionObservation(ImageBox(), 1)
+
+
+def test_the_toy_models_as_envs():
+    import numpy as np
+
+    import minirt
+    from minirt import regret
+    from minirt.envs import TabularEnv
+
+    env = minirt.make_env("minirt/StickyGuessing-v0", seed=0)
+    obs, info = env.reset(seed=0)
+    assert obs.shape == (3,) and obs.dtype == np.float32 and obs.sum() == 1 and env.action_space.n == 3
+    stays, total, steps = 0, 0.0, 0
+    while True:  # naming the state just seen earns 1 at every step, without delay
+        state = int(obs.argmax())
+        obs, reward, terminated, truncated, info = env.step(state)
+        total, steps, stays = total + reward, steps + 1, stays + (int(obs.argmax()) == state)
+        if terminated or truncated:
+            break
+    assert (total, steps, terminated, truncated) == (500.0, 500, False, True)
+    # the chain stays with probability 0.8 + 0.2 / 3 (within 4 standard errors over 500 steps)
+    p = 0.8 + 0.2 / 3
+    assert abs(stays / steps - p) < 4 * np.sqrt(p * (1 - p) / steps)
+    chain = minirt.make_env("minirt/ActionChain-v0")
+    assert chain.observation_space.shape == (9,) and chain.action_space.n == 2
+    mdp = regret.inaction_model(3, 0.5)
+    direct = TabularEnv(mdp, episode_steps=7)
+    direct.reset(seed=1)
+    assert [direct.step(3)[1] for _ in range(7)] == [0.0] * 7  # the no-op never earns
+    for bad, word in [(dict(model="bogus"), "model must be"), (dict(model=mdp, p=0.5), "model_kwargs"),
+                      (dict(model="sticky_guessing", num_states=3, p=0.5, episode_steps=0), "episode_steps")]:
+        with pytest.raises(ValueError, match=word):
+            TabularEnv(**bad)
