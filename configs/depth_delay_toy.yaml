@@ -1,9 +1,9 @@
 # Depth and delay on a toy whose exact regrets are known: PPO on minirt/StickyGuessing-v0 (3 states, stay
-# with probability 0.8, else jump uniformly; reward 1 for naming the current state; 500-step episodes),
+# with probability 0.8, else jump uniformly; reward 1 for naming the current state; 2000-step episodes),
 # for N = 1, 2, 3, 4, 6 layers and delta = 1/2, 1, 2, 3: the vanilla pipelined MLP, the MLP with the
 # skip to the action (proj-to-action), and the instantaneous actor (N = 3) as the ceiling.
-# 60k agent steps per run, 5 seeds; evaluated at the end on 16 episodes with the greedy action and the
-# same 16 with sampled actions. The chapter compares each run's greedy return per step with the exact
+# 60k agent steps per run, 5 seeds; evaluated at the end on 8 episodes with the greedy action and the
+# same 8 with sampled actions. The chapter compares each run's greedy return per step with the exact
 # best memoryless gain on the freshest input (minirt.regret.random_delay_gain of age_distribution).
 # Compute: 200 runs of about 20 s on one core (4 s of it the evaluation): about 1.1 core-hours.
 # Run: python -m minirt sweep configs/depth_delay_toy.yaml --max-parallel 2
@@ -19,7 +19,7 @@ base:
   learning_rate: 0.001
   gamma: 0.9
   checkpoint_every: 40
-  eval_episodes: 16
+  eval_episodes: 8
   eval_sampled: true
 grid:
   env_id: [minirt/StickyGuessing-v0]

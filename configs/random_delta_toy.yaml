@@ -17,7 +17,7 @@ base:
   learning_rate: 0.001
   gamma: 0.9
   checkpoint_every: 40
-  eval_episodes: 16
+  eval_episodes: 8
   eval_sampled: true
 grid:
   env_id: [minirt/StickyGuessing-v0]

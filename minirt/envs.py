@@ -84,11 +84,13 @@ def _register_families() -> None:
 
 
 TOY_ENVS = {
-    "minirt/StickyGuessing-v0": dict(model="sticky_guessing", num_states=3, p=0.8),
-    "minirt/ActionChain-v0": dict(model="action_chain", num_cells=3, target_stay=0.8),
+    "minirt/StickyGuessing-v0": dict(model="sticky_guessing", num_states=3, p=0.8, episode_steps=2000),
+    "minirt/ActionChain-v0": dict(model="action_chain", num_cells=3, target_stay=0.8, episode_steps=2000),
 }
 """The gymnasium ids of minirt's toy models (:mod:`minirt.regret`), for learning where the exact
-delay regrets are known: keyword arguments of :class:`TabularEnv`."""
+delay regrets are known: keyword arguments of :class:`TabularEnv`. Episodes are long (2000 steps)
+so that the first steps of each, where a pipeline still holds its reset, weigh little against
+the steady state the exact values describe."""
 
 
 class TabularEnv(gym.Env):

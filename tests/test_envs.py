@@ -175,8 +175,8 @@ def test_the_toy_models_as_envs():
         total, steps, stays = total + reward, steps + 1, stays + (int(obs.argmax()) == state)
         if terminated or truncated:
             break
-    assert (total, steps, terminated, truncated) == (500.0, 500, False, True)
-    # the chain stays with probability 0.8 + 0.2 / 3 (within 4 standard errors over 500 steps)
+    assert (total, steps, terminated, truncated) == (2000.0, 2000, False, True)
+    # the chain stays with probability 0.8 + 0.2 / 3 (within 4 standard errors over 2000 steps)
     p = 0.8 + 0.2 / 3
     assert abs(stays / steps - p) < 4 * np.sqrt(p * (1 - p) / steps)
     chain = minirt.make_env("minirt/ActionChain-v0")
