@@ -304,7 +304,8 @@ class PipelineDAG:
         """With tick lengths drawn independently from ``delta`` (a :class:`minirt.timing.RandomDelta`
         or a mapping it reads) instead of this DAG's fixed timing: ``{ticks spanned: distribution of
         the lag in env steps}`` for each path of :meth:`tick_spans`, the action applied when its tick
-        ends (:meth:`RandomDelta.lag`). Needs a DAG of one layer per tick (or ``mode="sequential"``)."""
+        ends (:meth:`minirt.timing.RandomDelta.lag`). Needs a DAG of one layer per tick (or
+        ``mode="sequential"``)."""
         from .timing import RandomDelta
 
         if self.layers_per_tick != 1 and self.mode != "sequential":

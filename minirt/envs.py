@@ -37,7 +37,7 @@ from .skips import check_positive_int
 from .timing import RandomDelta, env_repeats
 
 __all__ = ["make_env", "make_vec_env", "LastActionObservation", "EnvStepCounter", "FiniteCheck", "RandomRepeatAction",
-           "TabularEnv", "TOY_ENVS", "env_family", "env_snapshot", "restore_env"]
+           "TabularEnv", "TOY_ENVS", "toy_model", "env_family", "env_snapshot", "restore_env"]
 
 
 def env_family(env_id: str) -> str:
@@ -91,6 +91,13 @@ TOY_ENVS = {
 delay regrets are known: keyword arguments of :class:`TabularEnv`. Episodes are long (2000 steps)
 so that the first steps of each, where a pipeline still holds its reset, weigh little against
 the steady state the exact values describe."""
+
+
+def toy_model(env_id: str):
+    """The :class:`minirt.regret.TabularMDP` behind a toy env id of :data:`TOY_ENVS`."""
+    if env_id not in TOY_ENVS:
+        raise ValueError(f"env_id must be one of the toy ids {sorted(TOY_ENVS)}; got {env_id!r}")
+    return TabularEnv(**TOY_ENVS[env_id]).mdp
 
 
 class TabularEnv(gym.Env):

@@ -633,8 +633,8 @@ def age_distribution(num_layers: int, delta, skip: str = "none", agent: str = "p
     The freshest input's path spans N pipeline stages without skips (ceil(N / m) at delta = 1/m), 1
     with any skip variant, 0 for ``agent="instantaneous"``; each stage is a tick of ``delta`` env
     steps (1 at delta = 1/m), and the default policy holds the action until the next tick ends
-    (:meth:`RandomDelta.age`). For a fixed integer delta the age is N delta at the steps where the
-    agent acts and up to delta - 1 more at the steps between.
+    (:meth:`minirt.timing.RandomDelta.age`). For a fixed integer delta the age is N delta at the
+    steps where the agent acts and up to delta - 1 more at the steps between.
     """
     n = check_positive_int("num_layers", num_layers)
     check_skip(skip)

@@ -125,6 +125,26 @@ def welch(mean_a: float, se_a: float, n_a: int, mean_b: float, se_b: float, n_b:
     return float(2 * stats.t.sf(abs(t), df))
 
 
+EXACT_TEST = (f"a one-sample t-test of the seed mean against the exact value, two-sided, at alpha = {ALPHA}, "
+              "with n - 1 degrees of freedom")
+
+
+def versus_exact(mean: float, se: float, n: int, exact: float, alpha: float = ALPHA) -> tuple[float, str]:
+    """A learned value over ``n`` seeds (``mean`` and its standard error ``se``) against an exact one,
+    by :data:`EXACT_TEST`: ``(p, verdict)``, the verdict ``"below"`` or ``"above"`` when the test
+    tells them apart, else ``"undecided"`` (the seeds cannot tell the two apart: they may still
+    differ by less than the noise)."""
+    from scipy import stats
+
+    if n < 2:
+        raise ValueError(f"a t-test needs at least 2 seeds; got {n}")
+    if se == 0:
+        p = 0.0 if mean != exact else 1.0
+    else:
+        p = float(2 * stats.t.sf(abs(mean - exact) / se, n - 1))
+    return p, ("undecided" if p >= alpha else ("below" if mean < exact else "above"))
+
+
 def _order(mean_a, se_a, n_a, mean_b, se_b, n_b, alpha) -> int:
     """+1 if a is above b by the test, -1 if below, 0 if the test cannot tell them apart."""
     if welch(mean_a, se_a, n_a, mean_b, se_b, n_b) >= alpha:

@@ -223,3 +223,16 @@ def test_which_summaries_hold_runs_evaluated_on_shared_episodes():
     assert results.own_eval_episodes([row(before)]) == "no run"
     assert results.own_eval_episodes([row(after), row(before, after)]) == "some runs"
     assert results.own_eval_episodes([row("f" * 12)]) == "unknown"
+
+
+def test_versus_exact_by_hand():
+    from minirt.results import versus_exact
+
+    # t = (0.9 - 1) / 0.02 = -5 with 4 degrees of freedom: p = 0.00749 (two-sided), below
+    p, verdict = versus_exact(0.9, 0.02, 5, 1.0)
+    assert abs(p - 0.007490) < 1e-5 and verdict == "below"
+    assert versus_exact(0.99, 0.02, 5, 1.0)[1] == "undecided"
+    assert versus_exact(1.2, 0.02, 5, 1.0)[1] == "above"
+    assert versus_exact(1.0, 0.0, 3, 1.0) == (1.0, "undecided")
+    with pytest.raises(ValueError, match="2 seeds"):
+        versus_exact(1.0, 0.1, 1, 1.0)
