@@ -3,7 +3,7 @@
 # SAC code does: a pipelined actor then receives them as late as the observation) or fed into the actor's
 # layers undelayed ("& exact aug": a_(t-1), a_(t-2), last_actions_input: actor), at delta = 1 and 2.
 # Evaluation every 5k steps: 8 episodes with the mean action, in the delayed setting, on evaluation
-# seeds that no other run shares. About 4 to 8 min per run on one core.
+# seeds that no run of another seed shares. About 4 to 8 min per run on one core.
 # Run: python -m minirt sweep configs/mujoco_aug_small.yaml
 name: mujoco_aug_small
 algo: sac

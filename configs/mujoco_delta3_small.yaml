@@ -1,7 +1,8 @@
 # MuJoCo Hopper at delta = 3 (each layer takes 3 env steps), where the paper's figure 3 shows the skip
 # connections' largest advantage; the same small scale as configs/mujoco_small.yaml: 15k agent steps per
 # run (45k env steps), learning from step 5000, evaluation every 5k steps on 8 episodes with the mean
-# action and the same 8 with sampled actions, on evaluation seeds no other run shares. "& aug" appends
+# action and the same 8 with sampled actions, on evaluation seeds no run of another
+# seed shares (the runs of one seed play the same episodes in every variant). "& aug" appends
 # the last 2 actions to the observation (as the paper's SAC code does).
 # Compute: 12 runs of about 4 to 6 min on one core: about 1 core-hour.
 # Run: python -m minirt sweep configs/mujoco_delta3_small.yaml --max-parallel 2

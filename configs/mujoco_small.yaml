@@ -2,7 +2,8 @@
 # step 5000 (the paper: 10k, which would leave most of such a short run without learning).
 # About 2 to 5 min per run on one core. Run: python -m minirt sweep configs/mujoco_small.yaml
 # Evaluation every 5k steps: 8 episodes with the mean action, in the delayed setting, and the same 8
-# episodes with actions sampled from the policy (eval_sampled), on evaluation seeds no other run shares.
+# episodes with actions sampled from the policy (eval_sampled), on evaluation seeds no run of another
+# seed shares (the runs of one seed play the same episodes in every variant).
 # "& aug" appends the last 2 actions to the observation (as the paper's SAC code does); the exact
 # augmentation, undelayed, is compared with it in configs/mujoco_aug_small.yaml.
 name: mujoco_small

@@ -25,8 +25,9 @@ tree); ``None`` for an installed wheel, which ships no results: pass ``results_d
 """
 
 OWN_EVAL_EPISODES_SINCE = "766c4bb"
-"""The commit from which every run is evaluated on episodes of its own (before it, runs of neighbouring
-seeds shared most of their evaluation episodes, so the evaluation SE over seeds came out too small)."""
+"""The commit from which no two runs of different seeds share an evaluation episode (before it, runs of
+neighbouring seeds shared most of them, so the evaluation SE over seeds came out too small). Runs of
+one seed in different variants play the same episodes: a paired design."""
 
 
 def own_eval_episodes(rows: list[dict]) -> str:
@@ -143,6 +144,63 @@ def versus_exact(mean: float, se: float, n: int, exact: float, alpha: float = AL
     else:
         p = float(2 * stats.t.sf(abs(mean - exact) / se, n - 1))
     return p, ("undecided" if p >= alpha else ("below" if mean < exact else "above"))
+
+
+NORMALISATION = ("each variant's return divided by that of the undelayed agent (PPO or SAC, agent "
+                 "'instantaneous') on the same env and delta, as the paper's section 5 normalises its figure 1b; "
+                 "the standard error of a ratio by the delta method, and of an average over n tables as "
+                 "sqrt(sum of squared SEs) / n")
+
+
+def family(cfg) -> str:
+    """The kind of agent a run config is, by its settings (not its name in a sweep file):
+    ``"undelayed"``, ``"vanilla"``, ``"skip"``, and ``" & aug"`` (last actions or frames appended to
+    the observation) or ``" & exact aug"`` (the agent's own last actions fed to the actor) after
+    either; ``"sequential"`` for the sequential agent."""
+    if cfg.agent == "instantaneous":
+        return "undelayed"
+    base = "sequential" if cfg.agent == "sequential" else ("vanilla" if cfg.skip == "none" else "skip")
+    if cfg.last_actions and cfg.last_actions_input == "actor":
+        return base + " & exact aug"
+    if cfg.last_actions or cfg.frames > 1:
+        return base + " & aug"
+    return base
+
+
+def normalised(rows: list[dict], configs: dict) -> list[dict]:
+    """Summary rows divided by their undelayed agent (:data:`NORMALISATION`), on the metric the paper
+    reports for each env (:func:`metric`). ``configs`` maps ``(variant, delta)`` to the run config
+    (``minirt.sweep.expand``). Each item: ``env_id, delta, variant, family, mean, se``; groups
+    without an undelayed agent, or whose undelayed mean is not positive, are left out."""
+    out = []
+    for row in rows:
+        cfg = configs[row["variant"], row["delta"]]
+        if family(cfg) == "undelayed":
+            continue
+        key = metric(row["env_id"])
+        refs = [r for r in rows if r["env_id"] == row["env_id"] and r["delta"] == row["delta"]
+                and family(configs[r["variant"], r["delta"]]) == "undelayed"]
+        if len(refs) != 1 or not refs[0][f"{key}_mean"] > 0:
+            continue
+        m, s = row[f"{key}_mean"], row[f"{key}_se"]
+        m0, s0 = refs[0][f"{key}_mean"], refs[0][f"{key}_se"]
+        ratio = m / m0
+        se = abs(ratio) * math.sqrt((s / m) ** 2 + (s0 / m0) ** 2) if m else s / m0
+        out.append(dict(env_id=row["env_id"], delta=row["delta"], variant=row["variant"], family=family(cfg),
+                        mean=ratio, se=se))
+    return out
+
+
+def average_by_family(items: list[dict]) -> dict[str, dict]:
+    """``{family: {"mean", "se", "tables"}}``: the normalised scores of :func:`normalised` averaged
+    over the (env, delta) tables each family appears in (:data:`NORMALISATION`)."""
+    out = {}
+    for name in sorted({i["family"] for i in items}):
+        group = [i for i in items if i["family"] == name]
+        n = len(group)
+        out[name] = dict(mean=sum(i["mean"] for i in group) / n,
+                         se=math.sqrt(sum(i["se"] ** 2 for i in group)) / n, tables=n)
+    return out
 
 
 def _order(mean_a, se_a, n_a, mean_b, se_b, n_b, alpha) -> int:

@@ -236,3 +236,30 @@ def test_versus_exact_by_hand():
     assert versus_exact(1.0, 0.0, 3, 1.0) == (1.0, "undecided")
     with pytest.raises(ValueError, match="2 seeds"):
         versus_exact(1.0, 0.1, 1, 1.0)
+
+
+def test_normalised_scores_by_hand():
+    from types import SimpleNamespace as Cfg
+
+    from minirt.results import average_by_family, family, normalised
+
+    def cfg(**kw):
+        base = dict(agent="pipelined", skip="none", last_actions=0, last_actions_input="observation", frames=1)
+        return Cfg(**{**base, **kw})
+
+    configs = {("PPO", "1"): cfg(agent="instantaneous"), ("CNN", "1"): cfg(),
+               ("CNN w/ skip", "1"): cfg(skip="proj-to-action-res"),
+               ("CNN w/ skip & aug", "1"): cfg(skip="proj-to-action-res", frames=4),
+               ("exact", "1"): cfg(last_actions=5, last_actions_input="actor")}
+    assert [family(c) for c in configs.values()] == ["undelayed", "vanilla", "skip", "skip & aug", "vanilla & exact aug"]
+
+    def row(env, variant, mean, se):
+        return {"env_id": env, "variant": variant, "delta": "1", "final_return_mean": mean, "final_return_se": se}
+
+    rows = [row("A-v0", "PPO", 2.0, 0.0), row("A-v0", "CNN", 1.0, 0.1), row("B-v0", "PPO", 4.0, 0.4),
+            row("B-v0", "CNN", 2.0, 0.0), row("C-v0", "CNN", 9.0, 0.0)]  # C has no undelayed agent: left out
+    items = normalised(rows, configs)
+    assert [(i["env_id"], i["mean"]) for i in items] == [("A-v0", 0.5), ("B-v0", 0.5)]
+    assert abs(items[0]["se"] - 0.05) < 1e-12 and abs(items[1]["se"] - 0.05) < 1e-12  # 0.5 * 0.1, 0.5 * 0.1
+    avg = average_by_family(items)["vanilla"]
+    assert avg["tables"] == 2 and avg["mean"] == 0.5 and abs(avg["se"] - math.sqrt(2) * 0.05 / 2) < 1e-12
