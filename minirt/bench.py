@@ -33,7 +33,7 @@ from functools import partial
 import torch
 from torch.utils.flop_counter import FlopCounterMode
 
-from .provenance import record, write_json
+from .provenance import check_output_file, record, write_json
 from .rl import ppo, sac
 from .rl.common import PRECISIONS
 from .speedup import machine_description, measure_matmul
@@ -109,6 +109,8 @@ def main(args) -> int:
     """Measure the cases ``args`` asks for, print them, and write the JSON record with ``--out``."""
     if args.repeats < 1:
         raise ValueError(f"--repeats must be at least 1; got {args.repeats}")
+    if args.out:
+        check_output_file(args.out)
     if args.ppo_steps < 1024:
         raise ValueError(f"--ppo-steps must be at least 1024 (one PPO iteration); got {args.ppo_steps}")
     if args.sac_steps <= 1000:

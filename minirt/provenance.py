@@ -92,6 +92,36 @@ def atomic_write(path, mode: str = "w", **kwargs):
         tmp.unlink(missing_ok=True)
 
 
+def check_writable(folder, name: str, shown=None) -> Path:
+    """Refuse, before any work is spent, a ``folder`` that cannot be made or written in: a file on the
+    way, a read-only file system, no permission (a ``ValueError`` naming the argument ``name``).
+    Nothing is created; the nearest existing folder on the way is what is checked. ``shown``: the
+    path the message names (default ``folder``)."""
+    folder = Path(folder)
+    shown = folder if shown is None else shown
+    for part in (folder, *folder.parents):
+        if not part.exists():
+            continue
+        if not part.is_dir():
+            raise ValueError(f"{name} {shown} cannot be made: {part} is a file")
+        if not os.access(part, os.W_OK | os.X_OK):
+            if os.statvfs(part).f_flag & os.ST_RDONLY:
+                raise ValueError(f"{name} {shown} cannot be written: {part} is on a read-only file system")
+            raise ValueError(f"{name} {shown} cannot be written: no permission to write in {part}")
+        break
+    return folder
+
+
+def check_output_file(path, name: str = "out") -> Path:
+    """Refuse, before any work is spent, an output file that cannot be written: a folder there, or
+    a folder on the way that cannot be made or written in (:func:`check_writable`)."""
+    path = Path(path)
+    if path.is_dir():
+        raise ValueError(f"{name} {path} is a folder; give the path of a file to write")
+    check_writable(path.parent, name, shown=path)
+    return path
+
+
 def remove_stale_temps(folder) -> list[Path]:
     """Remove the temp files that :func:`atomic_write` left in ``folder`` when its process was killed
     (their process is gone); returns them. A temp file of a live process is left alone."""

@@ -364,8 +364,10 @@ def add_arguments(parser):
 
 def main(args) -> int:
     """``python -m minirt bench-inference``: time, print the summary table, write the JSON record."""
-    from .provenance import command_line
+    from .provenance import check_output_file, command_line
 
+    if args.out:
+        check_output_file(args.out)
     start = time.perf_counter()
     measured = benchmark(layers=args.layers, batches=args.batches, threads=args.threads, hidden=args.hidden,
                          skip=args.skip, device=args.device, repeats=args.repeats, cuda_graph=args.cuda_graph)

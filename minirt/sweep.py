@@ -52,7 +52,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from .provenance import atomic_write
+from .provenance import atomic_write, check_writable
 from .results import read_eval
 from .rl import ppo, sac
 
@@ -293,9 +293,7 @@ def run_sweep(path, executor: str = "local", partition: str | None = None, max_p
     spec = load_sweep(path)
     runs = select(expand(spec), parse_only(only))
     for name, folder in (("runs_dir", runs_dir), ("results_dir", results_dir)):  # before any compute is spent
-        for part in (Path(folder), *Path(folder).parents):
-            if part.exists() and not part.is_dir():
-                raise ValueError(f"{name} {folder} cannot be a folder: {part} is a file")
+        check_writable(folder, name)
     archive = Path(results_dir) / "runs" / spec["name"]
     algo = spec.get("algo", "ppo")
     root = Path(runs_dir) / spec["name"]

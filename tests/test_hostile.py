@@ -2,6 +2,7 @@
 silently wrong). Each case runs under a time limit."""
 
 import math
+from pathlib import Path
 import signal
 from contextlib import contextmanager
 
@@ -249,7 +250,7 @@ def test_the_out_folder_that_cannot_be_made_is_named(tmp_path):
     blocker = tmp_path / "a_file"
     blocker.write_text("")
     refused(lambda: ppo.train(ppo.PPOConfig(**TINY_PPO), out=blocker / "run", progress=False),
-            f"out {blocker / 'run'}: cannot make the folder (Not a directory)")
+            f"out {blocker / 'run'} cannot be made: {blocker} is a file")
     refused(lambda: ppo.train(ppo.PPOConfig(**TINY_PPO), out=blocker, progress=False), "out must be a folder")
 
 
@@ -271,3 +272,43 @@ def test_the_command_line_refuses_in_one_error_line_and_writes_nothing(tmp_path,
         err = capsys.readouterr().err
         assert ended.value.code == 2 and err.startswith("error: ") and err.count("\n") == 1 and word in err, err
     assert sorted(p.name for p in tmp_path.iterdir()) == ["s.yaml"]
+
+
+def test_folders_that_cannot_be_written_are_refused_before_any_work(tmp_path, monkeypatch):
+    import os
+    from types import SimpleNamespace
+
+    from minirt import provenance
+    from minirt.__main__ import main
+
+    locked = tmp_path / "locked"
+    locked.mkdir()
+    real_access, real_statvfs = os.access, os.statvfs
+    monkeypatch.setattr(provenance.os, "access", lambda p, mode: Path(p) != locked and real_access(p, mode))
+    for read_only, word in ((True, "is on a read-only file system"), (False, "no permission to write in")):
+        flag = os.ST_RDONLY if read_only else 0
+        monkeypatch.setattr(provenance.os, "statvfs", lambda p: SimpleNamespace(f_flag=flag)
+                            if Path(p) == locked else real_statvfs(p))
+        refused(lambda: ppo.train(ppo.PPOConfig(**TINY_PPO), out=locked / "run", progress=False),
+                f"out {locked / 'run'} cannot be written: {locked} {word}".replace(f"{locked} no", "no"))
+        refused(lambda: sweep.run_sweep(BASE, runs_dir=locked / "runs", results_dir=tmp_path / "r"),
+                "runs_dir")
+        for command in ("bench-inference", "bench-training"):
+            with within(10), pytest.raises(SystemExit) as ended:
+                main([command, "--out", str(locked / "out.json")])
+            assert ended.value.code == 2
+    assert list(locked.iterdir()) == [] and not (tmp_path / "r").exists()
+
+
+def test_a_real_read_only_mount_is_refused(tmp_path):
+    import subprocess
+
+    ro = tmp_path / "ro"
+    ro.mkdir()
+    if subprocess.run(["mount", "-t", "tmpfs", "-o", "ro", "tmpfs", str(ro)], capture_output=True).returncode:
+        pytest.skip("mounting a read-only tmpfs needs privileges this machine does not give")
+    try:
+        refused(lambda: ppo.train(ppo.PPOConfig(**TINY_PPO), out=ro / "run", progress=False),
+                "is on a read-only file system")
+    finally:
+        subprocess.run(["umount", str(ro)], check=True)

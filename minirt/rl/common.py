@@ -24,7 +24,8 @@ import numpy as np
 import torch
 
 from ..envs import env_family, make_env
-from ..provenance import atomic_write, command_line, git_commit, record, remove_stale_temps, write_json
+from ..provenance import (atomic_write, check_writable, command_line, git_commit, record, remove_stale_temps,
+                          write_json)
 from ..skips import SKIPS, check_skip
 from .agent import AGENTS, agent_kind
 
@@ -308,6 +309,8 @@ class RunFiles:
         self.out = Path(out) if out is not None else None
         if self.out is not None and self.out.exists() and not self.out.is_dir():
             raise ValueError(f"out must be a folder; {self.out} is a file")
+        if self.out is not None:
+            check_writable(self.out, "out")
         if resume and (self.out is None or not self.out.exists()):
             raise ValueError(f"--resume given but there is no run in {self.out} (no such folder)")
         self.cfg, self.algo, self.metric_fields, self.overwrite = cfg, algo, metric_fields, overwrite
