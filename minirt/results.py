@@ -128,6 +128,7 @@ def welch(mean_a: float, se_a: float, n_a: int, mean_b: float, se_b: float, n_b:
 
 EXACT_TEST = (f"a one-sample t-test of the seed mean against the exact value, two-sided, at alpha = {ALPHA}, "
               "with n - 1 degrees of freedom")
+"""The one test every learned-against-exact comparison on the book's pages uses."""
 
 
 def versus_exact(mean: float, se: float, n: int, exact: float, alpha: float = ALPHA) -> tuple[float, str]:
@@ -139,8 +140,8 @@ def versus_exact(mean: float, se: float, n: int, exact: float, alpha: float = AL
 
     if n < 2:
         raise ValueError(f"a t-test needs at least 2 seeds; got {n}")
-    if se == 0:
-        p = 0.0 if mean != exact else 1.0
+    if se == 0:  # every seed the same: equal unless they differ beyond rounding
+        p = 0.0 if abs(mean - exact) > 1e-9 * max(1.0, abs(exact)) else 1.0
     else:
         p = float(2 * stats.t.sf(abs(mean - exact) / se, n - 1))
     return p, ("undecided" if p >= alpha else ("below" if mean < exact else "above"))
@@ -150,6 +151,7 @@ NORMALISATION = ("each variant's return divided by that of the undelayed agent (
                  "'instantaneous') on the same env and delta, as the paper's section 5 normalises its figure 1b; "
                  "the standard error of a ratio by the delta method, and of an average over n tables as "
                  "sqrt(sum of squared SEs) / n")
+"""How :func:`normalised` and :func:`average_by_family` compute the paper's figure-1b score."""
 
 
 def family(cfg) -> str:

@@ -234,6 +234,8 @@ def test_versus_exact_by_hand():
     assert versus_exact(0.99, 0.02, 5, 1.0)[1] == "undecided"
     assert versus_exact(1.2, 0.02, 5, 1.0)[1] == "above"
     assert versus_exact(1.0, 0.0, 3, 1.0) == (1.0, "undecided")
+    assert versus_exact(1.0, 0.0, 3, 1.0 - 1e-13) == (1.0, "undecided")  # rounding of the exact value
+    assert versus_exact(1.0, 0.0, 3, 0.99)[1] == "above"
     with pytest.raises(ValueError, match="2 seeds"):
         versus_exact(1.0, 0.1, 1, 1.0)
 
