@@ -30,7 +30,7 @@ from fractions import Fraction
 import numpy as np
 
 from .dag import PipelineDAG
-from .timing import RandomDelta, as_fraction, env_repeats, layers_per_tick, num_stages, random_delta
+from .timing import RandomDelta, as_fraction, layers_per_tick, num_stages, random_delta, tick_lengths
 from .skips import check_positive_int, check_skip
 
 __all__ = ["TabularMDP", "DelayedMDP", "delayed_num_states", "AverageSolution", "p_minimax", "solve_average", "solve_finite",
@@ -640,14 +640,9 @@ def age_distribution(num_layers: int, delta, skip: str = "none", agent: str = "p
     check_skip(skip)
     if agent not in ("pipelined", "instantaneous"):
         raise ValueError(f"agent must be 'pipelined' or 'instantaneous'; got {agent!r}")
-    ticks = random_delta(delta)
-    if ticks is None:
-        steps, per_tick = env_repeats(delta), layers_per_tick(delta)
-        ticks = RandomDelta({steps: 1})
-    else:
-        per_tick = 1
+    per_tick = 1 if random_delta(delta) is not None else layers_per_tick(delta)
     stages = 0 if agent == "instantaneous" else (1 if skip != "none" and n > 1 else num_stages(n, per_tick))
-    return ticks.age(stages)
+    return tick_lengths(delta).age(stages)
 
 
 def _age_weights(ages) -> dict[int, float]:

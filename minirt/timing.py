@@ -23,7 +23,7 @@ from fractions import Fraction
 from typing import Mapping
 
 __all__ = ["as_fraction", "env_repeats", "layers_per_tick", "num_stages", "allowed_layers", "RandomDelta",
-           "random_delta", "convolve"]
+           "random_delta", "tick_lengths", "convolve"]
 
 _MAX_DECIMAL_DENOMINATOR = 10**6   # floats with at most 6 decimals are read as written
 _MAX_SNAP_DENOMINATOR = 1000       # others must be within rounding of p/q with q <= this
@@ -248,3 +248,11 @@ def random_delta(delta) -> RandomDelta | None:
     if isinstance(delta, str) and ":" in delta:
         return RandomDelta.parse(delta)
     return None
+
+
+def tick_lengths(delta) -> RandomDelta:
+    """How long a tick lasts when a run realises ``delta``, as a :class:`RandomDelta`: an integer
+    delta lasts delta steps (``{delta: 1}``), delta = 1/m one step (m layers share it), a random
+    delta its own distribution."""
+    rd = random_delta(delta)
+    return rd if rd is not None else RandomDelta({env_repeats(delta): 1})

@@ -186,3 +186,13 @@ def test_a_run_with_a_random_delta_resumes_exactly(tmp_path):
         ppo.PPOConfig(**{**cfg, "agent": "sequential"})
     with pytest.raises(ValueError, match="probs must sum to 1"):
         ppo.PPOConfig(**{**cfg, "delta": "1:0.6,3:0.3"})
+
+
+def test_tick_lengths_of_every_runnable_delta():
+    from minirt.timing import tick_lengths
+
+    assert tick_lengths("2") == RandomDelta({2: 1}) and tick_lengths(3) == RandomDelta({3: 1})
+    assert tick_lengths("1/2") == RandomDelta({1: 1})  # two layers share a one-step tick
+    assert tick_lengths("1:1/2,3:1/2") == RandomDelta({1: F(1, 2), 3: F(1, 2)})
+    with pytest.raises(ValueError, match="delta"):
+        tick_lengths("3/2")
