@@ -22,6 +22,8 @@ import math
 from fractions import Fraction
 from typing import Mapping
 
+import numpy as np
+
 __all__ = ["as_fraction", "env_repeats", "layers_per_tick", "num_stages", "allowed_layers", "RandomDelta",
            "random_delta", "tick_lengths", "convolve"]
 
@@ -98,6 +100,8 @@ def allowed_layers(lag: int, delta) -> int:
 # --------------------------------------------------------------------------- random execution time
 MAX_TICK_STEPS = 1000
 """The longest tick a :class:`RandomDelta` may draw, in env steps."""
+MAX_LAG_VALUES = 2000
+"""The most values a lag distribution may take (exact fractions: a convolution costs their square)."""
 
 
 def _probability(value, name: str) -> Fraction:
@@ -114,13 +118,25 @@ def _probability(value, name: str) -> Fraction:
     return p
 
 
+def _integer_weights(dist: Mapping[int, Fraction]):
+    """``dist`` as ``(lowest value, integer weights of lowest .. highest, common denominator)``."""
+    lo, hi = min(dist), max(dist)
+    denominator = math.lcm(*(Fraction(p).denominator for p in dist.values()))
+    weights = np.zeros(hi - lo + 1, dtype=object)  # Python integers: exact, and no gcd at every step
+    for k, p in dist.items():
+        weights[k - lo] = int(Fraction(p) * denominator)
+    return lo, weights, denominator
+
+
+def _from_integer_weights(lo: int, weights, denominator: int) -> dict[int, Fraction]:
+    return {lo + i: Fraction(int(w), denominator) for i, w in enumerate(weights) if w}
+
+
 def convolve(a: Mapping[int, Fraction], b: Mapping[int, Fraction]) -> dict[int, Fraction]:
-    """The distribution of X + Y for independent X ~ ``a`` and Y ~ ``b`` (value -> probability)."""
-    out: dict[int, Fraction] = {}
-    for x, p in a.items():
-        for y, q in b.items():
-            out[x + y] = out.get(x + y, Fraction(0)) + p * q
-    return dict(sorted(out.items()))
+    """The distribution of X + Y for independent X ~ ``a`` and Y ~ ``b`` (value -> probability), exactly."""
+    lo_a, wa, qa = _integer_weights(a)
+    lo_b, wb, qb = _integer_weights(b)
+    return _from_integer_weights(lo_a + lo_b, np.convolve(wa, wb), qa * qb)
 
 
 class RandomDelta:
@@ -207,17 +223,19 @@ class RandomDelta:
         ticks, where that action is applied: the sum of ``ticks`` independent tick lengths."""
         if isinstance(ticks, bool) or not isinstance(ticks, int) or ticks < 0:
             raise ValueError(f"ticks must be an integer >= 0; got {ticks!r}")
-        if ticks * max(self.probs) > 10**6:
-            raise ValueError(f"ticks={ticks} with ticks of up to {max(self.probs)} steps: lags of more than 10^6 "
-                             "steps are not computed")
-        out, power = {0: Fraction(1)}, dict(self.probs)
-        while ticks:  # square and multiply: log2(ticks) convolutions
-            if ticks & 1:
-                out = convolve(out, power)
-            ticks >>= 1
-            if ticks:
-                power = convolve(power, power)
-        return out
+        values = ticks * (max(self.probs) - min(self.probs)) + 1  # at most this many lags
+        if values > MAX_LAG_VALUES:
+            raise ValueError(f"ticks={ticks} of {min(self.probs)} to {max(self.probs)} steps: the lag takes up to "
+                             f"{values:,} values, more than the {MAX_LAG_VALUES:,} computed exactly here")
+        lo, power, denominator = _integer_weights(self.probs)
+        out, n = np.ones(1, dtype=object), ticks
+        while n:  # square and multiply: log2(ticks) convolutions of integer weights
+            if n & 1:
+                out = np.convolve(out, power)
+            n >>= 1
+            if n:
+                power = np.convolve(power, power)
+        return _from_integer_weights(lo * ticks, out, denominator ** ticks)
 
     def hold(self) -> dict[int, Fraction]:
         """Distribution of how many steps ago the action in force at a random env step was applied:

@@ -104,6 +104,8 @@ def test_a_resume_with_another_thread_count_is_refused(tmp_path):
     (lambda: __import__("minirt").PipelineDAG(3, delta=1e-300), "delta"),
     (lambda: regret.action_pattern(10**5), "limit"),
     (lambda: __import__("minirt").PipelinedMLP(11, 6, num_layers=10**6), "num_layers"),
+    (lambda: __import__("minirt").RandomDelta({1: 0.5, 1000: 0.5}).lag(1000), "values"),
+    (lambda: __import__("minirt").RandomDelta({1: 0.5, 2: 0.5}).age(10**6), "values"),
 ])
 def test_huge_requests_are_refused_at_once(make, word):
     refused(make, word, seconds=5)
