@@ -4,13 +4,14 @@
 #               check of the built book (headless Chromium)
 # Also: make book-student (the edition without solutions, in _build/student/_build/html),
 #       make notebooks (re-execute every chapter in quick mode), make assets (the book's JS),
-#       make lab (JupyterLab on notebooks/, with the project's kernel: move the sliders).
+#       make lab (JupyterLab on notebooks/, with the project's kernel: move the sliders),
+#       make assignments (the graded course assignments: _build/assignments/<name>/{student,autograder}).
 PYTHON ?= python3
 VENV   ?= .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.minirt-installed
 
-.PHONY: book book-student check-book assets test unit nbval notebooks venv lab clean
+.PHONY: book book-student check-book assets test unit nbval notebooks venv lab assignments clean
 
 venv: $(STAMP)
 
@@ -61,6 +62,11 @@ notebooks: $(STAMP)
 # LAB_ARGS passes options, e.g. make lab LAB_ARGS="--no-browser --port 8890".
 lab: $(STAMP)
 	$(BIN)/jupyter-lab --notebook-dir=notebooks $(if $(filter 0,$(shell id -u)),--allow-root) $(LAB_ARGS)
+
+# The course assignments (Otter-Grader masters in assignments/): the student notebook and the
+# autograder of each; otter assign checks every test against the solutions while it builds.
+assignments: $(STAMP)
+	$(BIN)/python scripts/build_assignments.py --out _build/assignments
 
 clean:
 	rm -rf _build

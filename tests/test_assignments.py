@@ -1,0 +1,212 @@
+"""The course assignments grade themselves: built by otter assign from the masters in assignments/,
+the reference solution scores full marks, the untouched student notebook scores zero without
+crashing the grader, a plausible wrong answer loses the points of its question only, the student
+notebooks hold no solution and no hidden test, and a class of 20 submissions is graded from the
+command line."""
+import csv
+import json
+import re
+import shutil
+import subprocess
+import sys
+import time
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+
+import nbformat
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "scripts"))
+
+import build_assignments  # noqa: E402
+import grade_submissions  # noqa: E402
+
+# Plausible mistakes, each wrong in one question: (question, text of the solution, replaced by).
+WRONG = {
+    "pipelining": [
+        # the vanilla lag where the skip lags are asked
+        ("q1", "return [depth * delta for depth in range(1, num_layers + 1)]", "return [num_layers * delta]"),
+        # one layer short
+        ("q2", "for depth in range(1, num_layers + 1)}", "for depth in range(1, num_layers)}"),
+    ],
+    "delay_regret": [
+        ("q2", "return max(wind, 1 - wind)", "return min(wind, 1 - wind)"),
+        # off-by-one delay: entry d holds the regret at delay d + 1
+        ("q3", "for d in range(max_delay + 1)]", "for d in range(1, max_delay + 2)]"),
+    ],
+    "learning_under_delay": [
+        # the standard deviation with n in the denominator
+        ("q3", "xs.std(ddof=1)", "xs.std()"),
+        # the vanilla actor's freshest input used for both
+        ("q4", 'regret.age_distribution(3, "1", skip)', 'regret.age_distribution(3, "1", "none")'),
+    ],
+}
+NAMES = sorted(WRONG)
+
+
+@pytest.fixture(scope="module")
+def built(tmp_path_factory):
+    out = tmp_path_factory.mktemp("assignments")
+    found = build_assignments.masters(ROOT / "assignments")
+    assert sorted(found) == NAMES
+    for master in found.values():
+        build_assignments.build(master, out, run_tests=False)  # the solutions are graded below instead
+    return out
+
+
+def wrong_notebook(solution: Path, old: str, new: str, target: Path) -> Path:
+    nb = nbformat.read(solution, as_version=4)
+    hits = 0
+    for cell in nb.cells:
+        if cell.cell_type == "code" and old in cell.source:
+            hits += cell.source.count(old)
+            cell.source = cell.source.replace(old, new)
+    assert hits == 1, f"{old!r} occurs {hits} times in the code of {solution}"
+    nbformat.write(nb, target)
+    return target
+
+
+@pytest.fixture(scope="module")
+def graded(built, tmp_path_factory):
+    """Every notebook to grade, graded two at a time: ``{(name, kind): grade}``."""
+    work = tmp_path_factory.mktemp("submissions")
+    jobs = {}
+    for name in NAMES:
+        solution = built / name / "autograder" / f"{name}.ipynb"
+        jobs[name, "solution"] = solution
+        jobs[name, "student"] = built / name / "student" / f"{name}.ipynb"
+        for question, old, new in WRONG[name]:
+            jobs[name, question] = wrong_notebook(solution, old, new, work / f"{name}-wrong-{question}.ipynb")
+    with ThreadPoolExecutor(max_workers=2) as pool:
+        futures = {key: pool.submit(grade_submissions.grade, built / key[0] / "autograder" / "autograder.zip", nb)
+                   for key, nb in jobs.items()}
+        return {key: f.result() for key, f in futures.items()}
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_the_solution_scores_full_marks(graded, name):
+    result = graded[name, "solution"]
+    assert result["error"] == ""
+    assert len(result["scores"]) >= 4
+    assert all(score == maximum > 0 for score, maximum in result["scores"].values()), result["scores"]
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_the_untouched_student_notebook_scores_zero(graded, name):
+    result = graded[name, "student"]
+    assert result["error"] == "", "the grader crashed on the untouched notebook"
+    assert set(result["scores"]) == set(graded[name, "solution"]["scores"])
+    assert all(score == 0 for score, _ in result["scores"].values()), result["scores"]
+
+
+@pytest.mark.parametrize("name, question", [(n, q) for n in NAMES for q, _, _ in WRONG[n]])
+def test_a_wrong_answer_loses_the_points_of_its_question_only(graded, name, question):
+    right, wrong = graded[name, "solution"]["scores"], graded[name, question]["scores"]
+    assert graded[name, question]["error"] == ""
+    assert wrong[question][0] == 0 < right[question][0], (question, wrong[question])
+    assert {q: s for q, s in wrong.items() if q != question} == {q: s for q, s in right.items() if q != question}
+
+
+def solution_lines(master: Path) -> list[str]:
+    """The lines of the master that only a solution holds (inside BEGIN/END SOLUTION, in cells of
+    solution blocks, and markdown solutions), longer than a keyword."""
+    nb = nbformat.read(master, as_version=4)
+    lines, in_block = [], False
+    for cell in nb.cells:
+        text = cell.source.strip()
+        if cell.cell_type == "raw" and text in ("# BEGIN SOLUTION", "# END SOLUTION"):
+            in_block = text == "# BEGIN SOLUTION"
+            continue
+        if not in_block:
+            continue
+        if cell.cell_type == "markdown":
+            lines += [line.strip() for line in cell.source.splitlines()]
+            continue
+        inside = False
+        for line in cell.source.splitlines():
+            if line.strip() == "# BEGIN SOLUTION":
+                inside = True
+            elif line.strip() == "# END SOLUTION":
+                inside = False
+            elif inside or line.rstrip().endswith("# SOLUTION"):
+                lines.append(line.strip())
+    return [line for line in lines if len(line) > 12]
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_the_student_notebook_holds_no_solution_and_no_hidden_test(built, name):
+    folder = built / name / "student"
+    assert sorted(p.name for p in folder.iterdir()) == [f"{name}.ipynb"]
+    text = (folder / f"{name}.ipynb").read_text()
+    for marker in ("BEGIN SOLUTION", "END SOLUTION", "# HIDDEN", "_check_q", "BEGIN TESTS"):
+        assert marker not in text, marker
+    master = next((ROOT / "assignments").glob(f"*/{name}.ipynb"))
+    secret = solution_lines(master)
+    assert len(secret) >= 5
+    cells = "\n".join(c.source for c in nbformat.read(folder / f"{name}.ipynb", as_version=4).cells)
+    leaked = [line for line in secret if line in cells]
+    assert not leaked, leaked
+    # the public tests ride in the notebook's metadata: none of them is hidden
+    tests = json.loads(text)["metadata"].get("otter", {}).get("tests", {})
+    for question, test in tests.items():
+        assert all(not case.get("hidden", False) for case in test["cases"]), question
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_the_autograder_holds_the_hidden_tests(built, name):
+    import zipfile
+
+    with zipfile.ZipFile(built / name / "autograder" / "autograder.zip") as z:
+        tests = [n for n in z.namelist() if re.fullmatch(r"tests/q\d+\.py", n)]
+        assert any("hidden=True" in z.read(n).decode() for n in tests)
+
+
+def test_a_class_of_twenty_is_graded_from_the_command_line(built, tmp_path):
+    solution = built / "pipelining" / "autograder" / "pipelining.ipynb"
+    submissions = tmp_path / "submissions"
+    submissions.mkdir()
+    for i in range(20):
+        shutil.copy(solution, submissions / f"student{i:02d}.ipynb")
+    out = tmp_path / "scores.csv"
+    command = [sys.executable, str(ROOT / "scripts" / "grade_submissions.py"),
+               str(built / "pipelining" / "autograder" / "autograder.zip"), str(submissions),
+               "--out", str(out), "--jobs", "2"]
+    start = time.perf_counter()
+    done = subprocess.run(command, capture_output=True, text=True)
+    print(f"20 submissions of pipelining graded in {time.perf_counter() - start:.0f} s on 2 jobs")
+    assert done.returncode == 0, done.stderr[-2000:]
+    with out.open() as f:
+        rows = list(csv.DictReader(f))
+    assert len(rows) == 20
+    assert all(float(r["total"]) == float(r["max_total"]) > 0 and r["error"] == "" for r in rows)
+    # an existing scores file is kept unless --overwrite
+    before = out.read_bytes()
+    again = subprocess.run(command, capture_output=True, text=True)
+    assert again.returncode == 2 and again.stderr.strip().splitlines()[-1].startswith("grade_submissions.py: error:")
+    assert "--overwrite" in again.stderr and out.read_bytes() == before
+
+
+@pytest.mark.parametrize("args, says", [
+    (["missing.zip", "."], "is not a .zip file"),
+    (["{zip}", "no-such-folder"], "is not a folder"),
+    (["{zip}", "{empty}"], "holds no .ipynb file"),
+    (["{zip}", "{empty}", "--jobs", "0"], "--jobs must be a positive integer"),
+])
+def test_grading_refuses_bad_input_with_one_error_line(built, tmp_path, args, says):
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    zip_path = built / "pipelining" / "autograder" / "autograder.zip"
+    args = [a.format(zip=zip_path, empty=empty) for a in args]
+    done = subprocess.run([sys.executable, str(ROOT / "scripts" / "grade_submissions.py"), *args,
+                           "--out", str(tmp_path / "scores.csv")], capture_output=True, text=True, cwd=tmp_path)
+    lines = done.stderr.strip().splitlines()
+    assert done.returncode == 2 and says in lines[-1] and "error:" in lines[-1]
+    assert not (tmp_path / "scores.csv").exists()
+
+
+def test_a_submission_that_is_not_a_notebook_scores_zero_with_a_reason(built, tmp_path):
+    broken = tmp_path / "broken.ipynb"
+    broken.write_text("this is not a notebook")
+    result = grade_submissions.grade(built / "pipelining" / "autograder" / "autograder.zip", broken)
+    assert result["scores"] == {} and result["error"]
