@@ -149,8 +149,10 @@ def test_the_student_notebook_holds_no_solution_and_no_hidden_test(built, name):
     assert not leaked, leaked
     # the public tests ride in the notebook's metadata: none of them is hidden
     tests = json.loads(text)["metadata"].get("otter", {}).get("tests", {})
+    assert tests, "no public tests in the student notebook"
     for question, test in tests.items():
-        assert all(not case.get("hidden", False) for case in test["cases"]), question
+        cases = [case for suite in test["suites"] for case in suite["cases"]]
+        assert cases and all(not case["hidden"] for case in cases), question
 
 
 @pytest.mark.parametrize("name", NAMES)
