@@ -12,9 +12,10 @@ parts:
     chapters:
       - file: notebooks/04_architectures
       - file: notebooks/05_experiments
+      - file: notebooks/06_theory_and_learning
   - caption: Hardware
     chapters:
-      - file: notebooks/06_speedup
+      - file: notebooks/07_speedup
   - caption: For readers and teachers
     chapters:
       - file: book/notation
