@@ -29,9 +29,15 @@ WRONG = {
         ("q1", "return [depth * delta for depth in range(1, num_layers + 1)]", "return [num_layers * delta]"),
         # one layer short
         ("q2", "for depth in range(1, num_layers + 1)}", "for depth in range(1, num_layers)}"),
+        # no prediction at all: the library's answer, which the grader switches off
+        ("q2", 'if skip == "none":\n        return {num_layers * delta: (num_layers,)}',
+         "return minirt.PipelineDAG(num_layers, skip=skip, delta=delta).path_depths()"),
     ],
     "delay_regret": [
         ("q2", "return max(wind, 1 - wind)", "return min(wind, 1 - wind)"),
+        # no derivation: the library's function, even under another name
+        ("q2", "return max(wind, 1 - wind)",
+         "from minirt.regret import p_minimax as pm\n    return pm(windy_ring(num_cells, wind))"),
         # off-by-one delay: entry d holds the regret at delay d + 1
         ("q3", "for d in range(max_delay + 1)]", "for d in range(1, max_delay + 2)]"),
     ],
@@ -76,8 +82,8 @@ def graded(built, tmp_path_factory):
         solution = built / name / "autograder" / f"{name}.ipynb"
         jobs[name, "solution"] = solution
         jobs[name, "student"] = built / name / "student" / f"{name}.ipynb"
-        for question, old, new in WRONG[name]:
-            jobs[name, question] = wrong_notebook(solution, old, new, work / f"{name}-wrong-{question}.ipynb")
+        for i, (question, old, new) in enumerate(WRONG[name]):
+            jobs[name, i] = wrong_notebook(solution, old, new, work / f"{name}-wrong{i}-{question}.ipynb")
     with ThreadPoolExecutor(max_workers=2) as pool:
         futures = {key: pool.submit(grade_submissions.grade, built / key[0] / "autograder" / "autograder.zip", nb)
                    for key, nb in jobs.items()}
@@ -100,10 +106,12 @@ def test_the_untouched_student_notebook_scores_zero(graded, name):
     assert all(score == 0 for score, _ in result["scores"].values()), result["scores"]
 
 
-@pytest.mark.parametrize("name, question", [(n, q) for n in NAMES for q, _, _ in WRONG[n]])
-def test_a_wrong_answer_loses_the_points_of_its_question_only(graded, name, question):
-    right, wrong = graded[name, "solution"]["scores"], graded[name, question]["scores"]
-    assert graded[name, question]["error"] == ""
+@pytest.mark.parametrize("name, i", [(n, i) for n in NAMES for i in range(len(WRONG[n]))],
+                         ids=[f"{n}-{q}-{i}" for n in NAMES for i, (q, _, _) in enumerate(WRONG[n])])
+def test_a_wrong_answer_loses_the_points_of_its_question_only(graded, name, i):
+    question = WRONG[name][i][0]
+    right, wrong = graded[name, "solution"]["scores"], graded[name, i]["scores"]
+    assert graded[name, i]["error"] == ""
     assert wrong[question][0] == 0 < right[question][0], (question, wrong[question])
     assert {q: s for q, s in wrong.items() if q != question} == {q: s for q, s in right.items() if q != question}
 
@@ -161,7 +169,7 @@ def test_the_autograder_holds_the_hidden_tests(built, name):
 
     with zipfile.ZipFile(built / name / "autograder" / "autograder.zip") as z:
         tests = [n for n in z.namelist() if re.fullmatch(r"tests/q\d+\.py", n)]
-        assert any("hidden=True" in z.read(n).decode() for n in tests)
+        assert any("'hidden': True" in z.read(n).decode() for n in tests)
 
 
 def test_a_class_of_twenty_is_graded_from_the_command_line(built, tmp_path):
