@@ -88,7 +88,7 @@ class PPOConfig(RunConfig):
 def make_envs(cfg: PPOConfig, repeats: int, num_envs: int | None = None, seed: int | None = None,
               check_finite: bool = False):
     """The vector env the agent acts in, each action repeated ``repeats`` env steps (the agent's timing);
-    ``check_finite`` as in :func:`minirt.make_env`."""
+    ``check_finite`` as in :func:`minirt.envs.make_env`."""
     num_envs = num_envs or cfg.num_envs
     return make_vec_env(cfg.env_id, num_envs, delta=repeats, num_last_actions=env_last_actions(cfg),
                         num_frames=cfg.frames, seed=train_env_seed(cfg, num_envs) if seed is None else seed,
