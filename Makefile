@@ -46,8 +46,10 @@ check-book: book book-student
 
 test: unit nbval check-book
 
+# The unit tests run on every core (pytest-xdist), a test file per worker: one file's module
+# fixtures (the assignments' grading, the archives' re-runs) are built once.
 unit: $(STAMP)
-	$(BIN)/python -m pytest -q tests
+	$(BIN)/python -m pytest -q -n auto --dist loadfile tests
 
 nbval: $(STAMP)
 	$(BIN)/python -m pytest -q --nbval --nbval-current-env \

@@ -1,7 +1,9 @@
 # MinAtar at small scale (500k agent steps per run; the paper trains 10M), v0 as the paper,
 # sticky actions 0.1 (MinAtar's default). Run: python -m minirt sweep configs/minatar_small.yaml
 # bf16 autocast (precision: bf16) for speed: about 1.7x on a CPU with AMX, about 40 min per run on one
-# core of the 2-core CI machine. The runs do not fit one machine session: run a part at a time
+# core of the 2-core CI machine. A CPU without bf16 instructions (AVX2 only) emulates bf16, many times
+# slower than fp32: a run warns there, and at these settings takes many hours.
+# The runs do not fit one machine session: run a part at a time
 # (--only env_id=MinAtar/Breakout-v0); finished runs are archived in results/runs/minatar_small/.
 # Evaluation every 100k steps: 16 episodes with the greedy action, in the delayed setting.
 # "& aug" appends the last action to the observation; "& exact aug" feeds the agent's own last action

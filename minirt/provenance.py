@@ -70,11 +70,33 @@ def versions() -> dict:
             "numpy": numpy.__version__, "gymnasium": gymnasium.__version__}
 
 
+def cpu_model() -> str:
+    """The CPU's model name (from ``/proc/cpuinfo`` where there is one, else :func:`platform.processor`)."""
+    try:
+        with open("/proc/cpuinfo") as f:
+            for line in f:
+                if line.startswith("model name"):
+                    return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine()
+
+
+def cpu() -> str:
+    """The CPU a result was computed on, as far as its numbers depend on it: the model and the vector
+    instructions torch's kernels use (e.g. ``"AMD EPYC (AVX2)"``). Float results agree to the last digit
+    only between runs with the same value here (and the same thread count)."""
+    import torch
+
+    return f"{cpu_model()} ({torch.backends.cpu.get_cpu_capability()})"
+
+
 def record(command: str | None = None, **fields) -> dict:
     """The provenance a stored result starts from: the command (default: the one running), the
-    minirt commit, the machine and :func:`versions`; ``fields`` are added (and may replace these)."""
+    minirt commit, the machine, its CPU (:func:`cpu`) and :func:`versions`; ``fields`` are added (and
+    may replace these)."""
     return {"command": command or command_line(), "minirt_commit": git_commit(), "machine": platform.platform(),
-            "versions": versions(), **fields}
+            "cpu": cpu(), "versions": versions(), **fields}
 
 
 @contextmanager

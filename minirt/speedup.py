@@ -211,17 +211,10 @@ def run_method(w: PipelineWeights, method: str, latches: torch.Tensor, prepared=
 # ----------------------------------------------------------------------------- timing
 def machine_description() -> dict:
     """CPU model, cores, torch version, GPU name (if any)."""
-    cpu = platform.processor() or platform.machine()
-    try:
-        with open("/proc/cpuinfo") as f:
-            for line in f:
-                if line.startswith("model name"):
-                    cpu = line.split(":", 1)[1].strip()
-                    break
-    except OSError:
-        pass
+    from .provenance import cpu_model
+
     gpu = torch.cuda.get_device_name(0) if torch.cuda.is_available() else None
-    return {"cpu": cpu, "cores": os.cpu_count(), "torch": torch.__version__, "gpu": gpu,
+    return {"cpu": cpu_model(), "cores": os.cpu_count(), "torch": torch.__version__, "gpu": gpu,
             "platform": platform.platform(), "python": platform.python_version()}
 
 

@@ -1,19 +1,29 @@
 """Today's code re-runs archived runs: one run of each family (MiniGrid, MinAtar, MuJoCo), trained again
-from its stored config for a short budget, gives the metrics rows its archive holds, row by row, to
-the last digit (steps/s aside). A change to the training code that alters what a stored result means
-fails here."""
+from its stored config for a short budget, gives the metrics rows its archive holds, row by row. A
+change to the training code that alters what a stored result means fails here.
+
+Float results agree to the last digit only on the CPU they were computed on (its model and the vector
+instructions torch uses: ``minirt.provenance.cpu()``, recorded in every provenance since it existed):
+there the rows must match exactly (steps/s aside). An archive from another CPU, or from before the CPU
+was recorded, is held to what another CPU can keep: the counts and the episode returns exactly, the
+losses within a tolerance: relative 1e-4 in fp32 (a convolution's sums run in another order), and
+2e-2 plus 2e-4 absolute in bf16, which a CPU without bf16 instructions emulates with other roundings
+(on an AVX2-only CPU the MinAtar run's losses differ from its AMX archive by up to 2e-4)."""
 
 import csv
 import json
+import math
 from pathlib import Path
 
 import pytest
 import torch
 
+from minirt import provenance
 from minirt.rl import ppo, sac
 
 ROOT = Path(__file__).resolve().parents[1]
 RUNS = ROOT / "results" / "runs"
+EXACT = {"recent_return", "return_mean", "episode_return"}  # what the envs and the actions decide, exactly
 CASES = [  # (archived run, algorithm, how far to re-run: PPO iterations or SAC agent steps)
     ("minigrid_small/minigrid-empty-random-5x5-v0-cnn-w-skip-exact-aug-d1_s1", "ppo", 3),
     ("minatar_small/minatar-breakout-v0-cnn-w-skip-exact-aug-d1_s0", "ppo", 2),
@@ -40,7 +50,14 @@ def test_an_archived_run_trains_again_to_the_same_metrics(name, algo, budget):
     with (run / "metrics.csv").open() as f:
         stored = list(csv.DictReader(f))[:len(rows)]
     assert len(rows) >= 2 and len(stored) == len(rows)
+    same_cpu = json.loads((run / "provenance.json").read_text()).get("cpu") == provenance.cpu()
+    rtol, atol = (0.0, 0.0) if same_cpu else (1e-4, 1e-7) if cfg.precision == "fp32" else (2e-2, 2e-4)
     for ours, theirs in zip(rows, stored):
         for key, value in theirs.items():
-            if key != "steps_per_sec":
-                assert repr(float(ours[key])) == repr(float(value)) or ours[key] == value == "nan", (key, ours, theirs)
+            if key == "steps_per_sec":
+                continue
+            a, b = float(ours[key]), float(value)
+            if same_cpu or key in EXACT or not math.isfinite(b) or b == int(b):
+                assert repr(a) == repr(b), (key, ours, theirs)
+            else:
+                assert abs(a - b) <= atol + rtol * abs(b), (key, a, b, rtol, atol)

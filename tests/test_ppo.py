@@ -70,6 +70,23 @@ def test_bf16_is_deterministic_and_close_to_fp32():
     assert all(abs(r["approx_kl"]) < 1e-3 for r in a)
 
 
+def test_bf16_on_a_cpu_without_bf16_instructions_warns(monkeypatch):
+    # such a CPU emulates bfloat16, many times slower than fp32
+    import warnings
+
+    from minirt.rl import common
+
+    monkeypatch.setattr(common, "native_bf16", lambda: False)
+    with pytest.warns(RuntimeWarning, match="without bf16 instructions"):
+        ppo.train(cfg(precision="bf16", total_steps=32), progress=False)
+    monkeypatch.setattr(common, "native_bf16", lambda: True)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", RuntimeWarning)
+        ppo.train(cfg(precision="bf16", total_steps=32), progress=False)
+        monkeypatch.setattr(common, "native_bf16", lambda: False)
+        ppo.train(cfg(total_steps=32), progress=False)  # fp32: no warning
+
+
 def test_bf16_resume_matches(tmp_path):
     config = cfg(skip="proj-to-action-res", precision="bf16", total_steps=3 * 32, checkpoint_every=1)
     ppo.train(config, out=tmp_path / "full", progress=False)

@@ -15,7 +15,9 @@ import hashlib
 import io
 import json
 import os
+import re
 import time
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import ClassVar
@@ -74,8 +76,10 @@ class RunConfig:
                 "on one CPU; more can be faster, and change the last digits"})
     precision: str = field(default="fp32", metadata={"help": f"{PRECISIONS}: bf16 runs the networks' matrix products "
                                                               "and convolutions in bfloat16 (torch.autocast), faster "
-                                                              "on CPUs with AMX (python -m minirt bench-training); "
-                                                              "losses, weights and optimiser state stay float32"})
+                                                              "on CPUs with AMX, many times slower on CPUs without "
+                                                              "bf16 instructions, where a run warns (python -m minirt "
+                                                              "bench-training measures both); losses, weights and "
+                                                              "optimiser state stay float32"})
 
     #: fields that must be >= 1 (each algorithm adds its own)
     POSITIVE: ClassVar[tuple] = ()
@@ -153,6 +157,16 @@ def train_env_seed(cfg: RunConfig, num_envs: int) -> int:
     """The seed of a run's first training env; env i gets this + i. Runs of different seeds with
     the same number of envs never share an env seed (seed s owns ``s * num_envs`` ... + num_envs - 1)."""
     return cfg.seed * num_envs
+
+
+def native_bf16() -> bool | None:
+    """Whether this CPU has bfloat16 matrix instructions (AVX512-BF16 or AMX), read from
+    ``/proc/cpuinfo``; ``None`` where that file cannot be read (not Linux)."""
+    try:
+        flags = Path("/proc/cpuinfo").read_text()
+    except OSError:
+        return None
+    return re.search(r"\b(avx512_bf16|amx_bf16)\b", flags) is not None
 
 
 def autocast(cfg: RunConfig):
@@ -461,6 +475,10 @@ class RunLoop:
     def __init__(self, cfg: RunConfig, algo: str, metric_fields, total_steps: int, out=None, resume=False,
                  progress=True, stop_after=None, callback=None, tensorboard=False, overwrite=False):
         cfg.check()
+        if cfg.precision == "bf16" and native_bf16() is False:
+            warnings.warn("precision='bf16' on a CPU without bf16 instructions (no avx512_bf16 or amx_bf16 in "
+                          "/proc/cpuinfo): torch emulates bfloat16 here, which can be many times slower than "
+                          "fp32 (python -m minirt bench-training measures both)", RuntimeWarning, stacklevel=3)
         self._threads = torch.get_num_threads()
         torch.set_num_threads(cfg.threads)  # before anything computes: the numbers depend on it
         self.cfg, self.total_steps, self.resume = cfg, total_steps, resume
