@@ -71,7 +71,7 @@ def versions() -> dict:
 
 
 def cpu_model() -> str:
-    """The CPU's model name (from ``/proc/cpuinfo`` where there is one, else :func:`platform.processor`)."""
+    """The CPU's model name (from ``/proc/cpuinfo`` where there is one, else ``platform.processor()``)."""
     try:
         with open("/proc/cpuinfo") as f:
             for line in f:
