@@ -2,7 +2,7 @@
 # delta = 1/2, 1, 2, 3: the vanilla pipelined MLP, the MLP with the skip to the action (proj-to-action), and
 # the instantaneous actor (N = 3) as the ceiling; the same grid as configs/depth_delay_toy.yaml. The
 # hyperparameters are chapter 5's live CartPole run's (64 hidden units, 16 envs, learning rate 1e-3).
-# 100,352 agent steps per run (49 updates of 2048), 5 seeds; evaluated at the end on 16 episodes with the
+# 100,352 agent steps per run (196 updates of 16 envs x 32 steps), 5 seeds; evaluated at the end on 16 episodes with the
 # greedy action and the same 16 with sampled actions, on evaluation seeds no run of another seed shares.
 # CartPole has no tabular model, so the chapter sets each learned return beside the ages that minirt
 # computes exactly (regret.age_distribution: the freshest and the deepest path, waiting included).
