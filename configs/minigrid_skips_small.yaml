@@ -1,0 +1,21 @@
+# The paper's table 1 (which skip connection) on MiniGrid, at small scale: the two skip variants that
+# configs/minigrid_small.yaml does not hold (proj-from-obs, proj-to-action), with its settings and seeds, so
+# that its rows PPO (undelayed), CNN and CNN w/ skip (proj-to-action-res) complete the comparison: 50k agent
+# steps per run, delta = 1, 3 seeds (the paper's table 1 uses 3), evaluation at the end on 16 episodes with
+# the greedy action and the same 16 with sampled actions, on evaluation seeds no run of another seed shares.
+# Compute: 12 runs of about 4 to 6 min on one core (measured on an AMD EPYC core): about 1 core-hour.
+# Run: python -m minirt sweep configs/minigrid_skips_small.yaml --max-parallel 2
+name: minigrid_skips_small
+algo: ppo
+base:
+  total_steps: 50000
+  checkpoint_every: 10
+  eval_episodes: 16
+  eval_sampled: true
+grid:
+  env_id: [MiniGrid-Empty-Random-5x5-v0, MiniGrid-DoorKey-5x5-v0]
+  variant:
+    CNN w/ proj-from-obs: {skip: proj-from-obs}
+    CNN w/ proj-to-action: {skip: proj-to-action}
+  delta: ["1"]
+  seed: [0, 1, 2]
