@@ -1,11 +1,12 @@
 """The paper's published results, to be shown beside minirt's small-scale ones.
 
-Copied from the appendix tables of "Handling Delay in Real-Time Reinforcement Learning"
+Copied from the tables of "Handling Delay in Real-Time Reinforcement Learning"
 (ICLR 2025; LaTeX source labels in ``source``): mean and standard error over ``n_seeds`` seeds,
 at the paper's scale (``scale``). The seed counts are the tables' captions: 3 everywhere but
 table 8 (``table:mujoco_mean``), whose agents without augmentation (three layers, w/
 proj-from-obs) have 10. Tables: ``minigrid`` is the paper's table 11, ``minatari`` table 10,
-``mujoco_mean`` table 8, ``mujoco-sticky`` table 6. Only the rows that minirt's sweep files also run are kept.
+``mujoco_mean`` table 8, ``mujoco-sticky`` table 6 (appendices); :data:`SKIP_ABLATION` is table 1 (section 5).
+Only the rows that minirt's sweep files also run are kept.
 Variant names are those of the sweep files (``configs/*.yaml``). At delta = 2 the paper's
 undelayed SAC row is "SAC-repeat-2" (each action repeated twice), which is what minirt's
 instantaneous agent does at delta = 2. Table 10's "CNN w/ skip & aug" is the public code's PPO with
@@ -28,6 +29,8 @@ table:minigrid,MiniGrid-Empty-Random-5x5-v0,CNN,1,0.812,0.0137,10M states,3
 table:minigrid,MiniGrid-Empty-Random-5x5-v0,CNN w/ aug,1,0.894,0.0036,10M states,3
 table:minigrid,MiniGrid-Empty-Random-5x5-v0,CNN w/ skip,1,0.924,0.0025,10M states,3
 table:minigrid,MiniGrid-Empty-Random-5x5-v0,CNN w/ skip & aug,1,0.932,0.0031,10M states,3
+table:minigrid,MiniGrid-Empty-Random-5x5-v0,LSTM,1,0.922,0.0038,10M states,3
+table:minigrid,MiniGrid-Empty-Random-5x5-v0,CNN w/ skip & lstm,1,0.926,0.0055,10M states,3
 table:minigrid,MiniGrid-DoorKey-5x5-v0,PPO,1,0.961,0.0015,10M states,3
 table:minigrid,MiniGrid-DoorKey-5x5-v0,CNN,1,0.613,0.0053,10M states,3
 table:minigrid,MiniGrid-DoorKey-5x5-v0,CNN w/ aug,1,0.859,0.0064,10M states,3
@@ -61,6 +64,19 @@ table:mujoco_mean,Walker2d-v4,three layers,1,4459,176,1M states,10
 table:mujoco_mean,Walker2d-v4,three layers w/ proj-from-obs,1,4497,140,1M states,10
 table:mujoco_mean,Walker2d-v4,three layers w/ proj-from-obs & aug,1,3561,682,1M states,3
 """
+
+
+#: The paper's table 1 (``table:skip-ablation-results``): each skip connection's normalised averaged
+#: performance per domain, mean and SE over 3 seeds (its caption), with the names of :data:`minirt.SKIPS`;
+#: "all" (every forward skip between layers) was run on MuJoCo only. The paper does not say how it
+#: averaged the SE over a domain's tasks, nor which MuJoCo and MinAtar tasks and execution times enter.
+SKIP_ABLATION = {
+    "MuJoCo": {"proj-from-obs": (0.79, 0.04), "proj-to-action": (0.78, 0.04), "proj-to-action-res": (0.77, 0.05),
+               "all": (0.75, 0.05)},
+    "MinAtar": {"proj-from-obs": (0.45, 0.05), "proj-to-action": (0.46, 0.04), "proj-to-action-res": (0.52, 0.06)},
+    "MiniGrid": {"proj-from-obs": (0.91, 0.006), "proj-to-action": (0.95, 0.002), "proj-to-action-res": (0.96, 0.002)},
+}
+SKIP_ABLATION_SEEDS = 3
 
 
 #: Training throughput of the paper's public code (github.com/avecplezir/realtime-agent, commit

@@ -158,10 +158,13 @@ def family(cfg) -> str:
     """The kind of agent a run config is, by its settings (not its name in a sweep file):
     ``"undelayed"``, ``"vanilla"``, ``"skip"``, and ``" & aug"`` (last actions or frames appended to
     the observation) or ``" & exact aug"`` (the agent's own last actions fed to the actor) after
-    either; ``"sequential"`` for the sequential agent."""
+    either, ``" & lstm"`` before those for an actor with an LSTM stage; ``"sequential"`` for the
+    sequential agent."""
     if cfg.agent == "instantaneous":
         return "undelayed"
     base = "sequential" if cfg.agent == "sequential" else ("vanilla" if cfg.skip == "none" else "skip")
+    if cfg.lstm:
+        base += " & lstm"
     if cfg.last_actions and cfg.last_actions_input == "actor":
         return base + " & exact aug"
     if cfg.last_actions or cfg.frames > 1:
@@ -205,11 +208,18 @@ def average_by_family(items: list[dict]) -> dict[str, dict]:
     return out
 
 
-def _order(mean_a, se_a, n_a, mean_b, se_b, n_b, alpha) -> int:
-    """+1 if a is above b by the test, -1 if below, 0 if the test cannot tell them apart."""
-    if welch(mean_a, se_a, n_a, mean_b, se_b, n_b) >= alpha:
+def order(a: tuple, b: tuple, alpha: float = ALPHA) -> int:
+    """+1 if ``a`` is above ``b`` by :data:`ORDERING_TEST`, -1 if below, 0 if the test cannot tell
+    them apart; each is ``(mean, se, n_seeds)``."""
+    if welch(*a, *b) >= alpha:
         return 0
-    return 1 if mean_a > mean_b else -1
+    return 1 if a[0] > b[0] else -1
+
+
+def agreement(paper: int, here: int) -> str:
+    """``"agree"`` when two orders of :func:`order` are decided the same way, ``"disagree"`` when
+    both are decided and opposite, else ``"undecided"``."""
+    return "undecided" if paper == 0 or here == 0 else ("agree" if paper == here else "disagree")
 
 
 def ordering_verdicts(rows: list[dict], alpha: float = ALPHA) -> list[dict]:
@@ -217,9 +227,8 @@ def ordering_verdicts(rows: list[dict], alpha: float = ALPHA) -> list[dict]:
 
     ``rows`` come from :func:`with_paper`. For each pair, the paper's order and ours are each
     decided by :data:`ORDERING_TEST` on the metric of :func:`metric` (ours: that column's mean and
-    SE over ``n_seeds``; the paper's: its mean, SE and seed count). ``verdict`` is ``"agree"``
-    when both are decided the same way, ``"disagree"`` when both are decided and opposite, else
-    ``"undecided"``. Each item: ``env, delta, a, b, metric, paper, here`` (+1: a above b, -1: below,
+    SE over ``n_seeds``; the paper's: its mean, SE and seed count); ``verdict`` is their
+    :func:`agreement`. Each item: ``env, delta, a, b, metric, paper, here`` (+1: a above b, -1: below,
     0: undecided), ``p_paper, p_here`` and ``verdict``.
     """
     out = []
@@ -232,10 +241,9 @@ def ordering_verdicts(rows: list[dict], alpha: float = ALPHA) -> list[dict]:
             here = (a[f"{key}_mean"], a[f"{key}_se"], a["n_seeds"], b[f"{key}_mean"], b[f"{key}_se"], b["n_seeds"])
             there = (a["paper_mean"], a["paper_se"], a["paper_n_seeds"], b["paper_mean"], b["paper_se"],
                      b["paper_n_seeds"])
-            paper, ours = _order(*there, alpha), _order(*here, alpha)
-            verdict = "undecided" if paper == 0 or ours == 0 else ("agree" if paper == ours else "disagree")
+            paper, ours = order(there[:3], there[3:], alpha), order(here[:3], here[3:], alpha)
             out.append(dict(env=env, delta=delta, a=a["variant"], b=b["variant"], metric=key, paper=paper, here=ours,
-                            p_paper=welch(*there), p_here=welch(*here), verdict=verdict))
+                            p_paper=welch(*there), p_here=welch(*here), verdict=agreement(paper, ours)))
     return out
 
 

@@ -28,6 +28,11 @@ def test_paper_rows_use_the_names_of_the_sweep_files():
     assert paper.paper_result("Hopper-v4", "three layers", "1")["n_seeds"] == 10       # table 8's caption
     assert paper.paper_result("Hopper-v4", "three layers w/ proj-from-obs & aug", "1")["n_seeds"] == 3
     assert paper.paper_result("Hopper-v4", "no such variant") is None
+    assert paper.paper_result("MiniGrid-Empty-Random-5x5-v0", "LSTM")["mean"] == 0.922    # table 11
+    from minirt.skips import SKIPS
+    assert set(paper.SKIP_ABLATION) == {"MuJoCo", "MinAtar", "MiniGrid"}                 # table 1
+    assert all(set(v) <= set(SKIPS) - {"none"} for v in paper.SKIP_ABLATION.values())
+    assert paper.SKIP_ABLATION["MiniGrid"]["proj-to-action-res"] == (0.96, 0.002)
 
 
 def test_with_paper_and_the_ordering_test():
@@ -42,6 +47,10 @@ def test_with_paper_and_the_ordering_test():
     # Welch's test by hand: t = 0.1 / sqrt(2) / 0.01, df = 4 for two rows of 3 seeds and equal SEs
     from scipy import stats
     assert results.welch(0.7, 0.01, 3, 0.6, 0.01, 3) == pytest.approx(2 * stats.t.sf(0.1 / (0.01 * 2 ** 0.5), 4))
+    assert results.order((0.7, 0.01, 3), (0.6, 0.01, 3)) == 1 and results.order((0.6, 0.01, 3), (0.7, 0.01, 3)) == -1
+    assert results.order((0.70, 0.05, 3), (0.72, 0.05, 3)) == 0
+    assert [results.agreement(p, h) for p, h in [(1, 1), (-1, 1), (0, 1), (1, 0)]] == [
+        "agree", "disagree", "undecided", "undecided"]
     close = results.with_paper([row("CNN", 0.70, se=0.05), row("CNN w/ skip", 0.72, se=0.05)])
     assert [v["verdict"] for v in results.ordering_verdicts(close)] == ["undecided"]  # too close to tell
     # "mine" (0.99) is highest here but has no paper number: the leader is PPO, as in the paper
@@ -246,14 +255,17 @@ def test_normalised_scores_by_hand():
     from minirt.results import average_by_family, family, normalised
 
     def cfg(**kw):
-        base = dict(agent="pipelined", skip="none", last_actions=0, last_actions_input="observation", frames=1)
+        base = dict(agent="pipelined", skip="none", last_actions=0, last_actions_input="observation", frames=1,
+                    lstm=False)
         return Cfg(**{**base, **kw})
 
     configs = {("PPO", "1"): cfg(agent="instantaneous"), ("CNN", "1"): cfg(),
                ("CNN w/ skip", "1"): cfg(skip="proj-to-action-res"),
                ("CNN w/ skip & aug", "1"): cfg(skip="proj-to-action-res", frames=4),
-               ("exact", "1"): cfg(last_actions=5, last_actions_input="actor")}
-    assert [family(c) for c in configs.values()] == ["undelayed", "vanilla", "skip", "skip & aug", "vanilla & exact aug"]
+               ("exact", "1"): cfg(last_actions=5, last_actions_input="actor"),
+               ("LSTM w/ aug", "1"): cfg(lstm=True, frames=4)}
+    assert [family(c) for c in configs.values()] == ["undelayed", "vanilla", "skip", "skip & aug", "vanilla & exact aug",
+                                                    "vanilla & lstm & aug"]
 
     def row(env, variant, mean, se):
         return {"env_id": env, "variant": variant, "delta": "1", "final_return_mean": mean, "final_return_se": se}
