@@ -180,6 +180,33 @@ class _PipelinedNet(nn.Module):
                     residual_layers=self.residual_layers, recurrent_layers=self.recurrent_layers,
                     action_layers=self.action_layers, num_last_actions=self.num_last_actions)
 
+    @torch.no_grad()
+    def zero_source(self, layer: int, source: int) -> None:
+        """Cut one connection, in place: zero the weights by which layer ``layer`` (1..N) reads
+        ``source`` (0: the observation, j: layer j's output; one of ``self.sources[layer - 1]``). The
+        paper's figure 5 removes the connections of a trained skip-connected actor this way. Only fully
+        connected layers whose sources are vectors (an MLP's) are supported.
+
+        >>> net = PipelinedMLP(4, 2, hidden=8, num_layers=3, skip="proj-to-action")
+        >>> net.sources[2]          # the output layer reads layer 2, the observation and layer 1
+        (2, 0, 1)
+        >>> net.zero_source(3, 0)   # ...and now no longer the observation
+        >>> bool(net.layers[2].op.weight[:, 8:12].abs().sum() == 0)
+        True
+        """
+        if not isinstance(layer, int) or not 1 <= layer <= self.num_layers:
+            raise ValueError(f"layer must be an integer from 1 to {self.num_layers}; got {layer!r}")
+        reads = self.sources[layer - 1]
+        if source not in reads:
+            raise ValueError(f"source must be one that layer {layer} reads, one of {reads}; got {source!r}")
+        op = getattr(self.layers[layer - 1], "op", None)
+        if not isinstance(op, nn.Linear) or any(len(self.shapes[i]) != 1 for i in reads):
+            raise ValueError(f"zero_source supports fully connected layers with vector sources; layer {layer} "
+                             f"is {type(self.layers[layer - 1]).__name__} reading shapes "
+                             f"{[self.shapes[i] for i in reads]}")
+        start = sum(self.shapes[i][0] for i in reads[:reads.index(source)])
+        op.weight[:, start:start + self.shapes[source][0]] = 0
+
     # ------------------------------------------------------------------ state
     def _dtype(self) -> torch.dtype:
         return next(self.parameters()).dtype

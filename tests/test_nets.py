@@ -251,3 +251,19 @@ def test_bad_call_arguments():
     plain = small_mlp()
     with pytest.raises(ValueError, match="last_action_dim=0"):
         plain(x, plain.initial_state(2), last_action=torch.zeros(2, 2))
+
+
+def test_zero_source_cuts_one_connection_of_the_output_layer():
+    torch.manual_seed(0)
+    net = PipelinedMLP(4, 2, hidden=8, num_layers=3, skip="proj-to-action")
+    assert net.sources[2] == (2, 0, 1)  # columns 0:8 layer 2, 8:12 the observation, 12:20 layer 1
+    before = net.layers[2].op.weight.clone()
+    net.zero_source(3, 1)
+    after = net.layers[2].op.weight
+    assert (after[:, 12:20] == 0).all() and torch.equal(after[:, :12], before[:, :12])
+    for layer, source, word in [(4, 0, "layer"), (0, 0, "layer"), (3, 3, "source"), (2, 0, "source")]:
+        with pytest.raises(ValueError, match=word):
+            net.zero_source(layer, source)
+    cnn = PipelinedCNN((10, 10, 3), 4, skip="proj-to-action", channels=(4, 4), strides=(1, 1), hidden=8)
+    with pytest.raises(ValueError, match="fully connected"):
+        cnn.zero_source(1, 0)

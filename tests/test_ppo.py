@@ -366,3 +366,42 @@ def test_train_command_runs_the_same_config(monkeypatch):
     monkeypatch.setattr(ppo, "train", lambda c, **kw: seen.update(cfg=c, **kw) or [])
     assert main(command.split()[3:]) == 0
     assert seen["cfg"] == config and str(seen["out"]) == "runs/x"
+
+
+@pytest.mark.parametrize("kwargs", [
+    dict(env_id="CartPole-v1", mlp_layers=3, skip="proj-to-action", delta="2"),
+    dict(skip="proj-to-action-res", last_actions=2, last_actions_input="actor"),
+])
+def test_evaluate_actor_replays_the_runs_last_evaluation(tmp_path, kwargs):
+    from minirt.rl.common import evaluation_seed, read_checkpoint
+
+    config = cfg(total_steps=2 * 32, eval_episodes=3, seed=2, **kwargs)
+    ppo.train(config, out=tmp_path, progress=False)
+    stored = read_csv(tmp_path / "eval.csv")[-1]  # the one evaluation, at the end
+    actor = read_checkpoint(tmp_path / "checkpoint.pt")["actor"]
+    row = ppo.evaluate_actor(config, actor, evaluation_seed(config.seed, 0, config.eval_episodes))
+    assert {k: str(v) for k, v in row.items()} == {k: stored[k] for k in row}
+    with pytest.raises(ValueError, match="episodes"):
+        ppo.evaluate_actor(config, actor, 0, episodes=0)
+
+
+def test_evaluate_actor_with_a_connection_cut():
+    """The edit reaches the evaluated net: with every input of the output layer cut, the logits are the
+    bias alone, one action always, as a net whose output weights are zero by construction plays."""
+    import torch
+
+    config = cfg(env_id="CartPole-v1", mlp_layers=3, skip="proj-to-action", eval_episodes=2)
+    agent, _, _, _ = ppo.make_agent(config)
+    state = agent.actor.state_dict()
+
+    def cut_all(net):
+        for source in net.sources[2]:
+            net.zero_source(3, source)
+
+    def zero_weights(net):
+        with torch.no_grad():
+            net.layers[2].op.weight.zero_()
+
+    kept = {k: v.clone() for k, v in state.items()}
+    assert ppo.evaluate_actor(config, state, 5, edit=cut_all) == ppo.evaluate_actor(config, state, 5, edit=zero_weights)
+    assert all(torch.equal(state[k], kept[k]) for k in state)  # the caller's weights are left as they were

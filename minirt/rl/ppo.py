@@ -35,9 +35,10 @@ from torch import nn
 
 from ..envs import env_snapshot, make_vec_env, restore_env
 from ..nets import PipelinedCNN, PipelinedMLP
+from ..skips import check_positive_int
 from .agent import agent_kind
-from .common import (RunConfig, RunLoop, actor_last_actions, autocast, clear_ended, env_last_actions, probe_spaces,
-                     push_action, train_env_seed)
+from .common import (RunConfig, RunLoop, actor_last_actions, autocast, clear_ended, env_last_actions, evaluate,
+                     probe_spaces, push_action, train_env_seed)
 
 NETS = ("auto", "cnn", "mlp")
 
@@ -118,6 +119,81 @@ def make_net(cfg: PPOConfig, obs_space, out_dim: int, layers_per_tick: int = 1, 
                         lstm=lstm, layers_per_tick=layers_per_tick, **actions)
 
 
+def make_agent(cfg: PPOConfig):
+    """The agent of a run (its actor freshly initialised) and its timing: ``(agent, repeats, n_actions,
+    obs_space)``, ``repeats`` being the env steps each action is held (the agent kind's ``timing``)."""
+    obs_space, act_space = probe_spaces(cfg)
+    if not isinstance(act_space, spaces.Discrete):
+        raise ValueError(f"PPO here needs discrete actions; {cfg.env_id} has {act_space}")
+    n_actions = int(act_space.n)
+    image = (len(obs_space.shape) == 3) if cfg.net == "auto" else cfg.net == "cnn"
+    num_layers = len(cfg.channels) + 2 if image else cfg.mlp_layers  # convs + fc + output, or the MLP's
+    kind = agent_kind(cfg.agent)
+    repeats, layers_per_tick = kind.timing(cfg.delta, num_layers)
+    agent = kind(make_net(cfg, obs_space, n_actions, layers_per_tick=layers_per_tick))
+    assert agent.actor.num_layers == num_layers, (agent.actor.num_layers, num_layers)
+    return agent, repeats, n_actions, obs_space
+
+
+def history_after(actor, n_actions: int, history, action, done):
+    """The next tick's last actions ``(B, K * n_actions)``: ``action (B,)`` pushed in front (one-hot),
+    all cleared where an episode ended (``done (B,)``); unchanged for an actor without them."""
+    if not actor.last_action_dim:
+        return history
+    return clear_ended(push_action(history, nn.functional.one_hot(action, n_actions).float()), done)
+
+
+def acting_policy(cfg: PPOConfig, agent, n_actions: int, generator=None):
+    """The actor stepped one tick, as :func:`minirt.rl.common.evaluate` calls it: the most likely
+    action, or with a ``generator`` an action drawn from the actor's distribution (the policy it trains).
+    Its state is ``(actor state, last actions)``; :func:`evaluation_start` gives the first."""
+    def policy(obs, policy_state, reset):
+        actor_state, history = policy_state
+        history = clear_ended(history, reset)
+        with autocast(cfg):
+            logits, actor_state = agent.unroll(obs[None], actor_state, reset[None], history[None])
+        logits = logits.float()
+        if generator is None:
+            action = logits[0].argmax(-1)
+        else:
+            action = torch.multinomial(torch.softmax(logits[0], -1), 1, generator=generator).squeeze(1)
+        done = np.zeros(len(action), bool)
+        return action.numpy(), (actor_state, history_after(agent.actor, n_actions, history, action, done))
+
+    return policy
+
+
+def evaluation_start(agent):
+    """The policy state at the start of an evaluation, from its first observations ``(B, ...)``."""
+    return lambda obs: (agent.initial_state(obs.shape[0], obs=obs),
+                        torch.zeros(obs.shape[0], agent.actor.last_action_dim))
+
+
+def evaluate_actor(cfg: PPOConfig, actor_state: dict, seed: int, episodes: int | None = None, edit=None) -> dict:
+    """Evaluate a trained actor with its greedy action, in the delayed setting, as a run does.
+
+    Args:
+        cfg: the run's config (its env, net and timing).
+        actor_state: the actor's weights, e.g. ``read_checkpoint(path)["actor"]``.
+        seed: the env seed of the first episode (the others follow it); a run's own evaluation ``k``
+            used :func:`minirt.rl.common.evaluation_seed` ``(cfg.seed, k, cfg.eval_episodes)``.
+        episodes: how many (default ``cfg.eval_episodes``), one env each.
+        edit: ``edit(actor)`` changes the loaded actor in place before the evaluation, e.g.
+            ``lambda net: net.zero_source(3, 0)`` to cut a connection (the paper's figure 5).
+
+    Returns a row of :data:`minirt.rl.common.EVAL_FIELDS` (without ``agent_steps``).
+    """
+    cfg.check()
+    episodes = check_positive_int("episodes", cfg.eval_episodes if episodes is None else episodes)
+    agent, repeats, n_actions, _ = make_agent(cfg)
+    agent.actor.load_state_dict(actor_state)
+    if edit is not None:
+        edit(agent.actor)
+    with autocast(cfg):
+        return evaluate(make_envs(cfg, repeats, episodes, seed), acting_policy(cfg, agent, n_actions),
+                        evaluation_start(agent), seed)
+
+
 METRIC_FIELDS = ["iteration", "agent_steps", "env_steps", "episodes", "recent_return", "policy_loss",
                  "value_loss", "entropy", "approx_kl", "learning_rate", "steps_per_sec"]
 
@@ -145,17 +221,8 @@ def train(cfg: PPOConfig, out: str | os.PathLike | None = None, resume: bool = F
               stop_after=stop_after, callback=callback, tensorboard=tensorboard, overwrite=overwrite)
 
     # ----- environments and networks
-    obs_space, act_space = probe_spaces(cfg)
-    if not isinstance(act_space, spaces.Discrete):
-        raise ValueError(f"PPO here needs discrete actions; {cfg.env_id} has {act_space}")
-    n_actions = int(act_space.n)
-    image = (len(obs_space.shape) == 3) if cfg.net == "auto" else cfg.net == "cnn"
-    num_layers = len(cfg.channels) + 2 if image else cfg.mlp_layers  # convs + fc + output, or the MLP's
-    kind = agent_kind(cfg.agent)
-    repeats, layers_per_tick = kind.timing(cfg.delta, num_layers)
-    agent = kind(make_net(cfg, obs_space, n_actions, layers_per_tick=layers_per_tick))
+    agent, repeats, n_actions, obs_space = make_agent(cfg)
     actor, critic = agent.actor, make_net(cfg, obs_space, 1, actor=False)
-    assert actor.num_layers == num_layers, (actor.num_layers, num_layers)
     envs = make_envs(cfg, repeats, check_finite=check_finite)
     burn_in = agent.burn_in(cfg.burn_in)
     if burn_in >= T:
@@ -187,10 +254,7 @@ def train(cfg: PPOConfig, out: str | os.PathLike | None = None, resume: bool = F
             return logits.float(), end_state
 
     def after_step(history, action, done):
-        """The next tick's last actions: ``action`` pushed in front, all cleared where an episode ended."""
-        if not actor.last_action_dim:
-            return history
-        return clear_ended(push_action(history, nn.functional.one_hot(action, n_actions).float()), done)
+        return history_after(actor, n_actions, history, action, done)
 
     def value(obs):
         """The undelayed critic's value (float32) of a batch of observations."""
@@ -198,23 +262,9 @@ def train(cfg: PPOConfig, out: str | os.PathLike | None = None, resume: bool = F
             return critic.instantaneous(obs).float().squeeze(-1)
 
     def evaluation_policy(generator=None):
-        """The actor stepped one tick: the most likely action, or with a ``generator`` an action drawn
-        from the actor's distribution (the policy it trains)."""
-        def policy(obs, policy_state, reset):
-            actor_state, history = policy_state
-            history = clear_ended(history, reset)
-            logits, actor_state = logits_over(obs[None], actor_state, reset[None], history[None])
-            if generator is None:
-                action = logits[0].argmax(-1)
-            else:
-                action = torch.multinomial(torch.softmax(logits[0], -1), 1, generator=generator).squeeze(1)
-            return action.numpy(), (actor_state, after_step(history, action, np.zeros(len(action), bool)))
+        return acting_policy(cfg, agent, n_actions, generator)
 
-        return policy
-
-    def start_of_evaluation(obs):
-        return agent.initial_state(obs.shape[0], obs=obs), torch.zeros(obs.shape[0], actor.last_action_dim)
-
+    start_of_evaluation = evaluation_start(agent)
     while loop["iteration"] < iterations and not run.stopped(loop["iteration"]):
         it_start = time.perf_counter()
         if cfg.anneal_lr:
