@@ -187,8 +187,9 @@ class _PipelinedNet(nn.Module):
         paper's figure 5 removes the connections of a trained skip-connected actor this way. Only fully
         connected layers whose sources are vectors (an MLP's) are supported.
 
-        >>> net = PipelinedMLP(4, 2, hidden=8, num_layers=3, skip="proj-to-action")
-        >>> net.sources[2]          # the output layer reads layer 2, the observation and layer 1
+        >>> net = PipelinedMLP(4, 2, hidden=8, num_layers=3,
+        ...                    skip="proj-to-action")
+        >>> net.sources[2]          # layer 3 reads layer 2, the observation, layer 1
         (2, 0, 1)
         >>> net.zero_source(3, 0)   # ...and now no longer the observation
         >>> bool(net.layers[2].op.weight[:, 8:12].abs().sum() == 0)
