@@ -134,10 +134,13 @@ def check_writable(folder, name: str, shown=None) -> Path:
     return folder
 
 
-def check_output_file(path, name: str = "out") -> Path:
+def check_output_file(path, name: str = "out", overwrite: bool = True) -> Path:
     """Refuse, before any work is spent, an output file that cannot be written: a folder there, or
-    a folder on the way that cannot be made or written in (:func:`check_writable`)."""
+    a folder on the way that cannot be made or written in (:func:`check_writable`); with
+    ``overwrite=False`` also a file that is already there (a command's ``--overwrite`` flag)."""
     path = Path(path)
+    if not overwrite and path.exists():
+        raise ValueError(f"{name} {path} exists; pass --overwrite to replace it")
     if path.is_dir():
         raise ValueError(f"{name} {path} is a folder; give the path of a file to write")
     check_writable(path.parent, name, shown=path)

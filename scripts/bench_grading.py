@@ -33,10 +33,8 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     if args.copies < 1 or args.jobs < 1:
         parser.error(f"--copies and --jobs must be positive integers; got {args.copies} and {args.jobs}")
-    if args.out.exists() and not args.overwrite:
-        parser.error(f"--out {args.out} exists; pass --overwrite to replace it")
     try:
-        provenance.check_output_file(args.out, "--out")
+        provenance.check_output_file(args.out, "--out", overwrite=args.overwrite)
     except ValueError as e:
         parser.error(str(e))
     start = time.perf_counter()

@@ -84,12 +84,10 @@ def main(argv=None) -> int:
         parser.error(f"submissions {args.submissions} is not a folder")
     if args.jobs < 1:
         parser.error(f"--jobs must be a positive integer; got {args.jobs}")
-    if args.out.exists() and not args.overwrite:
-        parser.error(f"--out {args.out} exists; pass --overwrite to replace it")
     from minirt.provenance import check_output_file
 
     try:
-        check_output_file(args.out, "--out")
+        check_output_file(args.out, "--out", overwrite=args.overwrite)
     except ValueError as e:
         parser.error(str(e))
     notebooks = sorted(args.submissions.glob("*.ipynb"))

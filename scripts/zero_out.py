@@ -24,7 +24,7 @@ sys.path.insert(0, str(ROOT))
 import torch  # noqa: E402
 from tqdm import tqdm  # noqa: E402
 
-from minirt import provenance, results, sweep  # noqa: E402
+from minirt import layer_sources, provenance, results, sweep  # noqa: E402
 from minirt.rl import ppo  # noqa: E402
 from minirt.rl.common import evaluation_seed, read_checkpoint  # noqa: E402
 
@@ -44,7 +44,7 @@ def zero_out_run(cfg, archived_eval: dict | None) -> dict:
         actor = read_checkpoint(Path(tmp) / "checkpoint.pt")["actor"]
     seed = evaluation_seed(cfg.seed, len(evals) - 1, cfg.eval_episodes)  # the last evaluation's episodes
     n = cfg.mlp_layers
-    sources = ppo.make_agent(cfg)[0].actor.sources[n - 1]
+    sources = layer_sources(n, cfg.skip)[n - 1]
     rows = [dict(cut="none", **ppo.evaluate_actor(cfg, actor, seed))]
     for source in sources:
         row = ppo.evaluate_actor(cfg, actor, seed, edit=lambda net, s=source: net.zero_source(n, s))
@@ -79,10 +79,8 @@ def main(argv=None) -> int:
     if spec["algo"] != "ppo" or any(r.config.skip == "none" or r.config.lstm or r.config.net == "cnn"
                                     for r in chosen):
         parser.error("--variant must be a PPO MLP with a skip connection and no LSTM")
-    if args.out.exists() and not args.overwrite:
-        parser.error(f"--out {args.out} exists; pass --overwrite to replace it")
     try:
-        provenance.check_output_file(args.out, "--out")
+        provenance.check_output_file(args.out, "--out", overwrite=args.overwrite)
     except ValueError as e:
         parser.error(str(e))
     archive = results.RESULTS_DIR / "runs" / spec["name"] if results.RESULTS_DIR else None

@@ -302,6 +302,18 @@ def test_folders_that_cannot_be_written_are_refused_before_any_work(tmp_path, mo
     assert list(locked.iterdir()) == [] and not (tmp_path / "r").exists()
 
 
+def test_an_existing_output_file_is_kept_unless_overwrite(tmp_path):
+    from minirt.provenance import check_output_file
+
+    out = tmp_path / "out.json"
+    assert check_output_file(out, "--out", overwrite=False) == out  # not there yet
+    out.write_text("{}")
+    with pytest.raises(ValueError, match=r"--out .*out.json exists; pass --overwrite to replace it"):
+        check_output_file(out, "--out", overwrite=False)
+    assert check_output_file(out, "--out", overwrite=True) == out and out.read_text() == "{}"
+    assert check_output_file(out, "--out") == out  # the default: the caller decides
+
+
 def test_a_real_read_only_mount_is_refused(tmp_path):
     import subprocess
 
