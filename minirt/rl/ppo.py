@@ -253,18 +253,11 @@ def train(cfg: PPOConfig, out: str | os.PathLike | None = None, resume: bool = F
             logits, end_state = agent.unroll(obs_seq, start_state, resets, histories)
             return logits.float(), end_state
 
-    def after_step(history, action, done):
-        return history_after(actor, n_actions, history, action, done)
-
     def value(obs):
         """The undelayed critic's value (float32) of a batch of observations."""
         with autocast(cfg):
             return critic.instantaneous(obs).float().squeeze(-1)
 
-    def evaluation_policy(generator=None):
-        return acting_policy(cfg, agent, n_actions, generator)
-
-    start_of_evaluation = evaluation_start(agent)
     while loop["iteration"] < iterations and not run.stopped(loop["iteration"]):
         it_start = time.perf_counter()
         if cfg.anneal_lr:
@@ -287,7 +280,7 @@ def train(cfg: PPOConfig, out: str | os.PathLike | None = None, resume: bool = F
                 actions[t], logprobs[t] = action, dist.log_prob(action)
                 obs_np, reward, term, trunc, info = envs.step(action.numpy())
                 done = np.logical_or(term, trunc)
-                next_history = after_step(next_history, action, done)
+                next_history = history_after(actor, n_actions, next_history, action, done)
                 rewards[t] = torch.as_tensor(reward, dtype=torch.float32)
                 dones[t] = torch.as_tensor(done, dtype=torch.float32)
                 next_obs, next_reset = torch.as_tensor(obs_np), torch.as_tensor(done)
@@ -356,8 +349,9 @@ def train(cfg: PPOConfig, out: str | os.PathLike | None = None, resume: bool = F
         run.log(row)
         if run.due_for_eval(run.agent_steps - T * B, run.agent_steps):
             with autocast(cfg):  # one autocast region: the weights are cast once, not at every step
-                run.evaluate(lambda n, seed: make_envs(cfg, repeats, n, seed, check_finite), evaluation_policy(),
-                             start_of_evaluation, sampled=evaluation_policy)
+                run.evaluate(lambda n, seed: make_envs(cfg, repeats, n, seed, check_finite),
+                             acting_policy(cfg, agent, n_actions), evaluation_start(agent),
+                             sampled=lambda generator: acting_policy(cfg, agent, n_actions, generator))
         if loop["iteration"] == iterations or (cfg.checkpoint_every and loop["iteration"] % cfg.checkpoint_every == 0):
             run.save(modules, **loop, envs=env_snapshot(envs))
         run.advance(T * B, steps_per_s=f"{row['steps_per_sec']:.0f}", ret=f"{row['recent_return']:.2f}")
