@@ -387,7 +387,9 @@ def _short(commit: str) -> str:
     return commit[:12] + ("-dirty" if commit.endswith("-dirty") else "")
 
 
-def _mean_se(values) -> tuple[float, float, int]:
+def mean_se(values) -> tuple[float, float, int]:
+    """``(mean, standard error, n)`` of the finite ``values`` (e.g. one number per seed), as the
+    summaries give them and :func:`minirt.results.order` takes them; the SE is nan for one value."""
     values = np.asarray(values, dtype=float)
     values = values[np.isfinite(values)]
     if values.size == 0:
@@ -452,10 +454,10 @@ def aggregate(path, runs_dir="runs", results_dir="results") -> Path:
     rows, curves = [], []
     for (env_id, variant, delta), items in groups.items():
         finals = [final_return(d) for _, d, _ in items]
-        final_mean, final_se, n = _mean_se(finals)
+        final_mean, final_se, n = mean_se(finals)
         evals = [final_eval(d) for _, d, _ in items]
-        eval_mean, eval_se, _ = _mean_se([e for e, _, _ in evals])
-        sampled_mean, sampled_se, _ = _mean_se([final_eval(d, "sampled")[0] for _, d, _ in items])
+        eval_mean, eval_se, _ = mean_se([e for e, _, _ in evals])
+        sampled_mean, sampled_se, _ = mean_se([final_eval(d, "sampled")[0] for _, d, _ in items])
         env_steps = max(int(p.get("env_steps") or 0) for _, _, p in items)
         rows.append(dict(env_id=env_id, variant=variant, delta=delta, n_seeds=len(items),
                          seeds=" ".join(str(r.seed) for r, _, _ in items), steps=items[0][2].get("steps"),
@@ -463,14 +465,14 @@ def aggregate(path, runs_dir="runs", results_dir="results") -> Path:
                          final_returns=" ".join(f"{v:.6g}" for v in finals),
                          eval_return_mean=eval_mean, eval_return_se=eval_se,
                          eval_episodes=" ".join(str(k) for _, k, _ in evals),
-                         eval_length_mean=_mean_se([length for _, _, length in evals])[0],
+                         eval_length_mean=mean_se([length for _, _, length in evals])[0],
                          sampled_eval_return_mean=sampled_mean, sampled_eval_return_se=sampled_se,
                          wall_time_s=round(sum(p.get("wall_time_s", 0.0) for _, _, p in items), 1),
                          minirt_commit=" ".join(sorted({_short(c) for _, _, p in items for c in run_commits(p)})),
                          command=command))
         per_run = np.array([binned_returns(d, env_steps) for _, d, _ in items])  # (seeds, bins)
         for b in range(CURVE_BINS):
-            mean, se, k = _mean_se(per_run[:, b])
+            mean, se, k = mean_se(per_run[:, b])
             curves.append(dict(env_id=env_id, variant=variant, delta=delta,
                                env_steps=int(round((b + 1) * env_steps / CURVE_BINS)), n_seeds=k,
                                return_mean=mean, return_se=se, seeds=rows[-1]["seeds"], steps=rows[-1]["steps"],

@@ -131,7 +131,7 @@ def test_binned_returns_and_mean_se(tmp_path):
     (tmp_path / "episodes.csv").write_text("env_steps,return,length\n5,1.0,5\n9,3.0,4\n95,10.0,8\n100,20.0,5\n")
     curve = sweep.binned_returns(tmp_path, total_env_steps=100, bins=10)
     assert curve[0] == 2.0 and curve[9] == 15.0 and all(curve[1:9] != curve[1:9])  # nan in between
-    mean, se, n = sweep._mean_se([1.0, 3.0, float("nan")])
+    mean, se, n = sweep.mean_se([1.0, 3.0, float("nan")])
     assert (mean, n) == (2.0, 2) and abs(se - 1.0) < 1e-12
 
 
