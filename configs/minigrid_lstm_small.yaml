@@ -1,4 +1,4 @@
-# The LSTM rows of the paper's MiniGrid table (its table 10: "LSTM" and "CNN w/ skip & lstm") at small
+# The LSTM rows of the paper's MiniGrid table (its table 11: "LSTM" and "CNN w/ skip & lstm") at small
 # scale, on MiniGrid-Empty-Random-5x5-v0 only: the actor's second-last layer is an LSTM stage (lstm: true),
 # with configs/minigrid_small.yaml's settings and seeds, so that its rows PPO, CNN and CNN w/ skip are the
 # comparison: 50k agent steps per run, delta = 1, 3 seeds, evaluation at the end on 16 episodes with the
