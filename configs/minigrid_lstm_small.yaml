@@ -4,8 +4,9 @@
 # comparison: 50k agent steps per run, delta = 1, 3 seeds, evaluation at the end on 16 episodes with the
 # greedy action and the same 16 with sampled actions, on evaluation seeds no run of another seed shares.
 # Compute: 6 runs of about 15 min on one core (estimated from 2 iterations of 25 s each on an AMD EPYC core
-# with another job on the other; the LSTM stage loops over ticks): about 1.5 core-hours. DoorKey-5x5 would double it and is left for a later sweep.
-# Not run yet (no results/minigrid_lstm_small.csv): it did not fit the session that wrote it.
+# with another job on the other; the LSTM stage loops over ticks): about 1.5 core-hours. Measured: 63 min
+# for the 6 runs, 2 at a time, sharing the AMD EPYC's 2 cores with a third process (about 20 min a run).
+# DoorKey-5x5 would double it and is left for a later sweep.
 # Run: python -m minirt sweep configs/minigrid_lstm_small.yaml --max-parallel 2
 name: minigrid_lstm_small
 algo: ppo
