@@ -9,8 +9,8 @@
 # observation (as the paper's SAC code does).
 # Compute: 24 runs of about 5 min on one core (the delta = 3 runs took 4.8 to 5.5 min each on an AMD EPYC
 # core): about 2 core-hours, 1 h with 2 runs at a time.
-# Measured: 11 runs one at a time beside a 2-process sweep (about 5.5 min each), the other 13 two at a time
-# (about 4.5 min each): 73 min in all on the AMD EPYC's 2 cores.
+# Measured: 11 runs one at a time beside a 2-process sweep (60 min), the other 13 two at a time (29 min):
+# 89 min in all on the AMD EPYC's 2 cores, 4 to 6.5 min of wall time per run.
 # Run: python -m minirt sweep configs/hopper_delta4_small.yaml --max-parallel 2
 name: hopper_delta4_small
 algo: sac
