@@ -281,15 +281,22 @@ def pm(mean, se, digits: int = 3) -> str:
 class Table:
     """A results table: aligned text when printed, an HTML table in a notebook and in the book.
 
-    ``header`` names the columns, ``body`` holds rows of strings; columns listed in ``numeric`` are
-    right-aligned. The HTML (a pandas ``Styler`` with an id hashed from the content, so that the
+    ``header`` names the columns, ``body`` holds rows of strings; the columns in ``numeric`` (by
+    name, or by index into ``header``) are right-aligned and never wrapped. The HTML (a pandas ``Styler`` with an id hashed from the content, so that the
     output is the same on every run; class ``minirt-table``, styled by the book's
     ``_assets/minirt.css``) wraps long cells, so that the table fits the text column;
     ``caption`` says what every row shares (units, seeds, steps)."""
 
     def __init__(self, header, body, caption: str = "", numeric=()):
         self.header, self.body, self.caption = tuple(header), [tuple(r) for r in body], caption
-        self.numeric = set(numeric)
+        self.numeric = set()
+        for column in numeric:
+            if isinstance(column, int) and not isinstance(column, bool) and 0 <= column < len(self.header):
+                column = self.header[column]
+            if column not in self.header:
+                raise ValueError(f"numeric must name columns of header {self.header!r} or give their "
+                                 f"indices 0..{len(self.header) - 1}; got {column!r}")
+            self.numeric.add(column)
 
     def __str__(self) -> str:
         text = _format_table(self.header, self.body)
@@ -342,8 +349,8 @@ def comparison_table(rows: list[dict], digits: int = 3) -> Table:
         [f"{steps} agent steps per run"] if steps is not None else [])
     caption = "minirt: mean ± SE over seeds" + (f" ({', '.join(parts)})" if parts else "") + \
         "; the paper: its table's mean ± SE, at its own scale"
-    return Table(header, body, caption, numeric=("seeds", "agent steps", "minirt final-10% return",
-                                                 "minirt eval return", "paper"))
+    numeric = ("seeds", "agent steps", "minirt final-10% return", "minirt eval return", "paper")
+    return Table(header, body, caption, numeric=[name for name in numeric if name in header])
 
 
 def _format_table(header: tuple[str, ...], body: list[tuple[str, ...]]) -> str:

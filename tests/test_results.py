@@ -62,6 +62,13 @@ def test_with_paper_and_the_ordering_test():
     assert "0.963 ± 0.001" in text and "mine" in text and text.count("\n") == len(rows) + 2  # caption, header, rule
     assert "3 seeds per row, 1,000 agent steps per run" in text and "agent steps" not in table.header
     assert 'class="minirt-table"' in html and "0.963 ± 0.001" in html and html == table._repr_html_()
+    assert table.numeric == {"minirt final-10% return", "minirt eval return", "paper"}
+    assert "text-align: right" in html
+    # numeric columns by name or by index; anything else is refused, naming the columns
+    assert results.Table(("a", "b"), [("x", "1")], numeric=(1,)).numeric == {"b"}
+    for bad in (2, "c", True):
+        with pytest.raises(ValueError, match="numeric must name columns"):
+            results.Table(("a", "b"), [("x", "1")], numeric=(bad,))
     mixed = results.comparison_table(results.with_paper([row("PPO", 0.9), dict(row("CNN", 0.7), steps=2000)]))
     assert "agent steps" in mixed.header and "2,000" in str(mixed)
     # MuJoCo tables are ranked by the evaluation of the mean action, as the paper's table 8
