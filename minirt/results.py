@@ -282,10 +282,10 @@ class Table:
     """A results table: aligned text when printed, an HTML table in a notebook and in the book.
 
     ``header`` names the columns, ``body`` holds rows of strings; the columns in ``numeric`` (by
-    name, or by index into ``header``) are right-aligned and never wrapped. The HTML (a pandas ``Styler`` with an id hashed from the content, so that the
-    output is the same on every run; class ``minirt-table``, styled by the book's
-    ``_assets/minirt.css``) wraps long cells, so that the table fits the text column;
-    ``caption`` says what every row shares (units, seeds, steps)."""
+    name, or by index into ``header``) are right-aligned and never wrapped. The HTML (a pandas
+    ``Styler`` with an id hashed from the content, so that the output is the same on every run;
+    class ``minirt-table``, styled by the book's ``_assets/minirt.css``) wraps long cells, so that
+    the table fits the text column; ``caption`` says what every row shares (units, seeds, steps)."""
 
     def __init__(self, header, body, caption: str = "", numeric=()):
         self.header, self.body, self.caption = tuple(header), [tuple(r) for r in body], caption
