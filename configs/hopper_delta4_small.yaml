@@ -11,6 +11,8 @@
 # core): about 2 core-hours, 1 h with 2 runs at a time.
 # Measured: 11 runs one at a time beside a 2-process sweep (60 min), the other 13 two at a time (29 min):
 # 89 min in all on the AMD EPYC's 2 cores, 4 to 6.5 min of wall time per run.
+# Seeds 3 and 4 were added later (the vanilla rows' standard error over 3 seeds kept most orders
+# undecided): 16 more runs, about 1.3 core-hours, 40 min with 2 at a time.
 # Run: python -m minirt sweep configs/hopper_delta4_small.yaml --max-parallel 2
 name: hopper_delta4_small
 algo: sac
@@ -33,4 +35,4 @@ grid:
     four layers w/ proj-from-obs & aug: {num_layers: 4, skip: proj-from-obs, last_actions: 2}
     six layers w/ proj-from-obs & aug: {num_layers: 6, skip: proj-from-obs, last_actions: 2}
   delta: ["4"]
-  seed: [0, 1, 2]
+  seed: [0, 1, 2, 3, 4]

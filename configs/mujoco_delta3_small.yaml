@@ -4,7 +4,8 @@
 # action and the same 8 with sampled actions, on evaluation seeds no run of another
 # seed shares (the runs of one seed play the same episodes in every variant). "& aug" appends
 # the last 2 actions to the observation (as the paper's SAC code does).
-# Compute: 12 runs of about 4 to 6 min on one core: about 1 core-hour.
+# Compute: 12 runs of about 4 to 6 min on one core: about 1 core-hour. Seeds 3 and 4 were added later
+# (issue 23 asks for 5 seeds where the cost allows): 8 more runs, about 40 core-minutes, 20 min with 2 at a time.
 # Run: python -m minirt sweep configs/mujoco_delta3_small.yaml --max-parallel 2
 name: mujoco_delta3_small
 algo: sac
@@ -23,4 +24,4 @@ grid:
     three layers w/ proj-from-obs: {skip: proj-from-obs}
     three layers w/ proj-from-obs & aug: {skip: proj-from-obs, last_actions: 2}
   delta: ["3"]
-  seed: [0, 1, 2]
+  seed: [0, 1, 2, 3, 4]
