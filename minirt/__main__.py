@@ -129,6 +129,8 @@ def main(argv=None) -> int:
         return commands[args.command](args)
     except (ValueError, OSError) as err:
         parser.exit(2, f"error: {err}\n")
+    except KeyboardInterrupt:  # Ctrl-C, or SIGTERM to a sweep: one line, not a traceback
+        parser.exit(130, "interrupted\n")
 
 
 def default_out(algo: str, cfg) -> Path:

@@ -18,7 +18,8 @@ The same content as a dict works wherever a file does (``run_sweep(spec)``, ``ex
 submitit: its local executor on this machine (at most ``--max-parallel`` runs at once,
 default: all cores), or SLURM with ``--executor slurm --partition NAME``. Each run writes to
 ``runs/<name>/<run>/`` and resumes from its checkpoint if it was cut off; finished runs are
-skipped. Runs start seed by seed (seed 0 of every variant first), so a sweep that is cut off
+skipped. Ctrl-C or SIGTERM stops the sweep and its local jobs with it, and a run folder is
+refused to a second process while one trains in it. Runs start seed by seed (seed 0 of every variant first), so a sweep that is cut off
 leaves every variant with the same number of seeds; ``--only env_id=MinAtar/Breakout-v0``
 (or ``variant=``, ``delta=``, ``seed=``) runs part of the grid, and ``--status`` lists where
 each run stands (archived, finished, partial, not started) without running anything.
@@ -36,6 +37,7 @@ with the learning curves. It refuses to write a summary with fewer seeds than th
 
 from __future__ import annotations
 
+import contextlib
 import copy
 import csv
 import dataclasses
@@ -325,27 +327,59 @@ def run_sweep(path, executor: str = "local", partition: str | None = None, max_p
         sys.stdout.flush()
 
     os.environ.setdefault("OMP_NUM_THREADS", "1")  # one core per run
-    while pending or running:
-        while pending and (executor == "slurm" or len(running) < limit):
-            run = pending.pop(0)
-            job = ex.submit(_run_one, algo, run.config, str(root / run.name))
-            running.append((run, job))
-            say(f"submitted {run.name} ({job.job_id})")
-        still = []
-        for run, job in running:
-            if job.done():
-                job.result()  # raises if the run failed
-                archive_run(root / run.name, archive / run.name)
-                say(f"finished {run.name}")
-                bar.update(1)
-            else:
-                still.append((run, job))
-        running = still
-        bar.set_postfix(running=len(running), refresh=False)
-        if running:
-            time.sleep(2)
-    bar.close()
+    with contextlib.closing(bar), _stop_jobs_on_interrupt(running, executor, say):
+        while pending or running:
+            while pending and (executor == "slurm" or len(running) < limit):
+                run = pending.pop(0)
+                job = ex.submit(_run_one, algo, run.config, str(root / run.name))
+                running.append((run, job))
+                say(f"submitted {run.name} ({job.job_id})")
+            still = []
+            for run, job in running:
+                if job.done():
+                    job.result()  # raises if the run failed
+                    archive_run(root / run.name, archive / run.name)
+                    say(f"finished {run.name}")
+                    bar.update(1)
+                else:
+                    still.append((run, job))
+            running[:] = still  # in place: the interrupt handler stops what is running
+            bar.set_postfix(running=len(running), refresh=False)
+            if running:
+                time.sleep(2)
     return aggregate(path, runs_dir=runs_dir, results_dir=results_dir)
+
+
+@contextlib.contextmanager
+def _stop_jobs_on_interrupt(running: list, executor: str, say):
+    """On Ctrl-C or SIGTERM, stop the local jobs in ``running`` (``(run, job)`` pairs) before the
+    sweep ends: submitit's local jobs ignore SIGTERM and would go on writing their runs, beside
+    the same runs resumed by the next sweep. Each resumes from its last checkpoint. SLURM jobs
+    are left to the cluster (``scancel``)."""
+    import signal
+    import threading
+
+    def stop(signum, frame):
+        raise KeyboardInterrupt
+
+    main = threading.current_thread() is threading.main_thread()  # signal handlers: main thread only
+    previous = signal.signal(signal.SIGTERM, stop) if main else None
+    try:
+        yield
+    except KeyboardInterrupt:
+        if executor == "local":
+            for _, job in running:
+                job.cancel()  # SIGINT, then SIGKILL a second later
+            deadline = time.monotonic() + 30
+            while any(not job.done() for _, job in running) and time.monotonic() < deadline:
+                time.sleep(0.2)
+        names = ", ".join(run.name for run, _ in running) or "none"
+        left = "runs stopped" if executor == "local" else "SLURM jobs left running (scancel stops them)"
+        say(f"interrupted; {left}: {names}; the sweep resumes them when run again")
+        raise
+    finally:
+        if main:
+            signal.signal(signal.SIGTERM, previous)
 
 
 def final_return(run_dir: Path, fraction: float = 0.1) -> float:

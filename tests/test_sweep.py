@@ -249,3 +249,41 @@ def test_a_sweep_from_a_dict_is_the_sweep_from_its_file(tmp_path):
     assert [(r.name, r.config) for r in from_dict] == [(r.name, r.config) for r in from_file]
     with pytest.raises(ValueError, match="the sweep: a sweep file needs"):
         sweep.load_sweep({"name": "x"})
+
+
+def test_a_killed_sweep_stops_its_runs(tmp_path):
+    """SIGTERM to a sweep stops its jobs too (submitit's local jobs ignore SIGTERM): nothing is
+    left writing the run, which the next sweep resumes; while a job runs, its folder is refused
+    to any other process."""
+    import signal
+    import subprocess
+    import sys
+    import time
+    from pathlib import Path
+
+    from minirt.rl import common
+
+    path = tmp_path / "long.yaml"
+    path.write_text(SPEC.replace("total_steps: 64", "total_steps: 10000000").replace("[0, 1]", "[0]"))
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "minirt", "sweep", str(path), "--max-parallel", "1",
+         "--runs-dir", str(tmp_path / "runs"), "--results-dir", str(tmp_path / "results")],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=Path(__file__).resolve().parents[1])
+    run_dir = tmp_path / "runs" / "tiny" / "minatar-breakout-v0-ppo-d1_s0"
+    try:
+        deadline = time.monotonic() + 120
+        while not (run_dir / "metrics.csv").exists():
+            assert proc.poll() is None and time.monotonic() < deadline, proc.stderr.read() if proc.poll() else ""
+            time.sleep(0.2)
+        with pytest.raises(ValueError, match=r"in use by another process \(pid \d+\)"):
+            common.hold_folder(run_dir)
+        proc.send_signal(signal.SIGTERM)
+        out, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 130 and err.splitlines()[-1] == "interrupted"
+    assert "interrupted; runs stopped: minatar-breakout-v0-ppo-d1_s0" in out
+    common.hold_folder(run_dir)  # free now: the job is gone
+    common.hold_folder(run_dir)  # and this process may take again what it holds
+    common.release_folder(run_dir)

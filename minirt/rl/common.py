@@ -4,7 +4,9 @@ A run folder holds ``metrics.csv``, ``episodes.csv`` and ``eval.csv`` (appended 
 with ``tensorboard=True`` also TensorBoard event files in ``tensorboard/``),
 ``provenance.json`` (command, config, seed, minirt commit, versions; steps and wall time
 when finished), ``checkpoint.pt`` (everything needed to resume exactly, with its checksum) and
-``checkpoint.prev.pt`` (the one before, kept in case the last one is damaged).
+``checkpoint.prev.pt`` (the one before, kept in case the last one is damaged). While a run
+trains, its process holds ``.lock`` in the folder (see :func:`hold_folder`): a second process
+that tries to write the same run is refused.
 """
 
 from __future__ import annotations
@@ -24,6 +26,11 @@ from typing import ClassVar
 
 import numpy as np
 import torch
+
+try:
+    import fcntl
+except ImportError:  # Windows: no advisory locks, and no check
+    fcntl = None
 
 from ..envs import env_family, make_env
 from ..provenance import (atomic_write, check_writable, command_line, git_commit, record, remove_stale_temps,
@@ -315,6 +322,44 @@ def append_csv(path: Path, fields, rows) -> None:
         f.flush()
 
 
+_HELD: dict[str, object] = {}  # run folders this process holds: resolved path -> open lock file
+
+
+def hold_folder(out: Path) -> None:
+    """Take the run folder ``out`` for this process: an exclusive lock on ``out/.lock`` (with the
+    process id in it), which the system frees when the process ends, however it ends.
+
+    Raises ``ValueError`` if another process holds it: two processes writing one run would
+    interleave its files (as a sweep job left running after its sweep was killed would, beside
+    the same run resumed by a new sweep). A folder this process already holds, from an earlier
+    run that stopped with an error, is taken again. Does nothing where ``fcntl`` is missing."""
+    if fcntl is None:
+        return
+    key = str(out.resolve())
+    release_folder(out)
+    f = open(out / ".lock", "a+")
+    try:
+        fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+        f.seek(0)
+        pid = f.read().strip()
+        f.close()
+        by = f"another process (pid {pid})" if pid else "another process"
+        raise ValueError(f"out {out} is in use by {by}: let it end or stop it, then resume") from None
+    f.seek(0)
+    f.truncate()
+    f.write(f"{os.getpid()}\n")
+    f.flush()
+    _HELD[key] = f
+
+
+def release_folder(out: Path) -> None:
+    """Free a run folder :func:`hold_folder` took in this process (nothing if it holds none)."""
+    f = _HELD.pop(str(Path(out).resolve()), None)
+    if f is not None:
+        f.close()
+
+
 class RunFiles:
     """The files of one run in ``out`` (or nothing at all when ``out`` is None)."""
 
@@ -335,6 +380,7 @@ class RunFiles:
                 self.out.mkdir(parents=True, exist_ok=True)
             except OSError as err:
                 raise ValueError(f"out {self.out}: cannot make the folder ({err.strerror or err})") from None
+            hold_folder(self.out)
         if tensorboard:
             if self.out is None:
                 raise ValueError("tensorboard=True needs an output folder (out / --out)")
@@ -445,6 +491,8 @@ class RunFiles:
     def close(self) -> None:
         if self.writer is not None:
             self.writer.close()
+        if self.out is not None:
+            release_folder(self.out)
 
 
 def probe_spaces(cfg: RunConfig):
