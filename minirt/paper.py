@@ -36,6 +36,8 @@ table:minigrid,MiniGrid-DoorKey-5x5-v0,CNN,1,0.613,0.0053,10M states,3
 table:minigrid,MiniGrid-DoorKey-5x5-v0,CNN w/ aug,1,0.859,0.0064,10M states,3
 table:minigrid,MiniGrid-DoorKey-5x5-v0,CNN w/ skip,1,0.930,0.0020,10M states,3
 table:minigrid,MiniGrid-DoorKey-5x5-v0,CNN w/ skip & aug,1,0.922,0.0047,10M states,3
+table:minigrid,MiniGrid-DoorKey-5x5-v0,LSTM,1,0.904,0.0074,10M states,3
+table:minigrid,MiniGrid-DoorKey-5x5-v0,CNN w/ skip & lstm,1,0.920,0.0097,10M states,3
 table:minatari,MinAtar/Breakout-v0,PPO,1,20.81,0.15,10M samples,3
 table:minatari,MinAtar/Breakout-v0,CNN,1,7.92,0.84,10M samples,3
 table:minatari,MinAtar/Breakout-v0,CNN w/ skip,1,14.46,1.81,10M samples,3

@@ -208,12 +208,30 @@ def average_by_family(items: list[dict]) -> dict[str, dict]:
     return out
 
 
+def tested_order(a: tuple, b: tuple, alpha: float = ALPHA) -> tuple[int, float]:
+    """:func:`order` of ``a`` and ``b`` and the p-value of :data:`ORDERING_TEST` that decided it;
+    each is ``(mean, se, n_seeds)``."""
+    p = welch(*a, *b)
+    if p >= alpha:
+        return 0, p
+    return (1 if a[0] > b[0] else -1), p
+
+
 def order(a: tuple, b: tuple, alpha: float = ALPHA) -> int:
     """+1 if ``a`` is above ``b`` by :data:`ORDERING_TEST`, -1 if below, 0 if the test cannot tell
     them apart; each is ``(mean, se, n_seeds)``."""
-    if welch(*a, *b) >= alpha:
-        return 0
-    return 1 if a[0] > b[0] else -1
+    return tested_order(a, b, alpha)[0]
+
+
+ORDER_WORDS = {1: "above", -1: "below", 0: "undecided"}
+"""How the pages name an order of :func:`order`: ``a`` is above ``b``, below it, or undecided."""
+
+
+def order_text(a: tuple, b: tuple, alpha: float = ALPHA) -> str:
+    """``a`` against ``b`` in words, with the p-value: e.g. ``"above (p = 0.011)"``, ``"undecided
+    (p = 0.47)"``; each is ``(mean, se, n_seeds)``."""
+    sign, p = tested_order(a, b, alpha)
+    return f"{ORDER_WORDS[sign]} (p = {p:.2g})"
 
 
 def agreement(paper: int, here: int) -> str:
@@ -241,9 +259,10 @@ def ordering_verdicts(rows: list[dict], alpha: float = ALPHA) -> list[dict]:
             here = (a[f"{key}_mean"], a[f"{key}_se"], a["n_seeds"], b[f"{key}_mean"], b[f"{key}_se"], b["n_seeds"])
             there = (a["paper_mean"], a["paper_se"], a["paper_n_seeds"], b["paper_mean"], b["paper_se"],
                      b["paper_n_seeds"])
-            paper, ours = order(there[:3], there[3:], alpha), order(here[:3], here[3:], alpha)
+            (paper, p_paper), (ours, p_here) = tested_order(there[:3], there[3:], alpha), tested_order(
+                here[:3], here[3:], alpha)
             out.append(dict(env=env, delta=delta, a=a["variant"], b=b["variant"], metric=key, paper=paper, here=ours,
-                            p_paper=welch(*there), p_here=welch(*here), verdict=agreement(paper, ours)))
+                            p_paper=p_paper, p_here=p_here, verdict=agreement(paper, ours)))
     return out
 
 

@@ -29,6 +29,7 @@ def test_paper_rows_use_the_names_of_the_sweep_files():
     assert paper.paper_result("Hopper-v4", "three layers w/ proj-from-obs & aug", "1")["n_seeds"] == 3
     assert paper.paper_result("Hopper-v4", "no such variant") is None
     assert paper.paper_result("MiniGrid-Empty-Random-5x5-v0", "LSTM")["mean"] == 0.922    # table 11
+    assert paper.paper_result("MiniGrid-DoorKey-5x5-v0", "CNN w/ skip & lstm")["se"] == 0.0097
     from minirt.skips import SKIPS
     assert set(paper.SKIP_ABLATION) == {"MuJoCo", "MinAtar", "MiniGrid"}                 # table 1
     assert all(set(v) <= set(SKIPS) - {"none"} for v in paper.SKIP_ABLATION.values())
@@ -49,6 +50,11 @@ def test_with_paper_and_the_ordering_test():
     assert results.welch(0.7, 0.01, 3, 0.6, 0.01, 3) == pytest.approx(2 * stats.t.sf(0.1 / (0.01 * 2 ** 0.5), 4))
     assert results.order((0.7, 0.01, 3), (0.6, 0.01, 3)) == 1 and results.order((0.6, 0.01, 3), (0.7, 0.01, 3)) == -1
     assert results.order((0.70, 0.05, 3), (0.72, 0.05, 3)) == 0
+    sign, p = results.tested_order((0.6, 0.01, 3), (0.7, 0.01, 3))
+    assert sign == -1 and p == results.welch(0.6, 0.01, 3, 0.7, 0.01, 3) < results.ALPHA
+    p_close = results.welch(0.70, 0.05, 3, 0.72, 0.05, 3)
+    assert results.order_text((0.70, 0.05, 3), (0.72, 0.05, 3)) == f"undecided (p = {p_close:.2g})"
+    assert results.order_text((0.7, 0.01, 3), (0.6, 0.01, 3)).startswith("above (p = ")
     assert [results.agreement(p, h) for p, h in [(1, 1), (-1, 1), (0, 1), (1, 0)]] == [
         "agree", "disagree", "undecided", "undecided"]
     close = results.with_paper([row("CNN", 0.70, se=0.05), row("CNN w/ skip", 0.72, se=0.05)])
