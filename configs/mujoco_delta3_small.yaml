@@ -5,7 +5,7 @@
 # seed shares (the runs of one seed play the same episodes in every variant). "& aug" appends
 # the last 2 actions to the observation (as the paper's SAC code does).
 # Compute: 12 runs of about 4 to 6 min on one core: about 1 core-hour. Seeds 3 and 4 were added later
-# (issue 23 asks for 5 seeds where the cost allows): 8 more runs, about 40 core-minutes, 20 min with 2 at a time.
+# (5 seeds where the cost allows): 8 more runs, about 40 core-minutes, 20 min with 2 at a time.
 # Measured: 25 min for the 8, 2 at a time, beside another sweep of 2 runs on the same AMD EPYC's 2 cores.
 # Run: python -m minirt sweep configs/mujoco_delta3_small.yaml --max-parallel 2
 name: mujoco_delta3_small
