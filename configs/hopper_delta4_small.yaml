@@ -13,6 +13,7 @@
 # 89 min in all on the AMD EPYC's 2 cores, 4 to 6.5 min of wall time per run.
 # Seeds 3 and 4 were added later (the vanilla rows' standard error over 3 seeds kept most orders
 # undecided): 16 more runs, about 1.3 core-hours, 40 min with 2 at a time.
+# Measured: 77 min for the 16, 2 at a time, beside another sweep of 2 runs on the same 2 cores.
 # Run: python -m minirt sweep configs/hopper_delta4_small.yaml --max-parallel 2
 name: hopper_delta4_small
 algo: sac
