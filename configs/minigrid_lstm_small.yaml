@@ -7,7 +7,8 @@
 # with another job on the other; the LSTM stage loops over ticks): about 1.5 core-hours. Measured: 63 min
 # for the 6 runs, 2 at a time, sharing the AMD EPYC's 2 cores with a third process (about 20 min a run).
 # MiniGrid-DoorKey-5x5-v0 was added later: 6 more runs, about 2 core-hours planned (20 min a run),
-# beside another sweep on the same 2 cores.
+# beside another sweep on the same 2 cores. Measured: 91 min for the 6, 2 at a time, most of it beside
+# that sweep's 2 runs (about 30 min a run, wall time).
 # Run: python -m minirt sweep configs/minigrid_lstm_small.yaml --max-parallel 2
 name: minigrid_lstm_small
 algo: ppo
