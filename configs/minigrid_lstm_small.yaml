@@ -1,7 +1,7 @@
 # The LSTM rows of the paper's MiniGrid table (its table 11: "LSTM" and "CNN w/ skip & lstm") at small
 # scale, on MiniGrid-Empty-Random-5x5-v0 and DoorKey-5x5: the actor's second-last layer is an LSTM stage
-# (lstm: true), with configs/minigrid_small.yaml's settings and seeds, so that its rows PPO, CNN and CNN w/ skip are the
-# comparison: 50k agent steps per run, delta = 1, 3 seeds, evaluation at the end on 16 episodes with the
+# (lstm: true), with configs/minigrid_small.yaml's settings and seeds, so that its rows PPO, CNN and
+# CNN w/ skip are the comparison: 50k agent steps per run, delta = 1, 3 seeds, evaluation at the end on 16 episodes with the
 # greedy action and the same 16 with sampled actions, on evaluation seeds no run of another seed shares.
 # Compute: 6 runs of about 15 min on one core (estimated from 2 iterations of 25 s each on an AMD EPYC core
 # with another job on the other; the LSTM stage loops over ticks): about 1.5 core-hours. Measured: 63 min

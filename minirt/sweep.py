@@ -19,10 +19,11 @@ submitit: its local executor on this machine (at most ``--max-parallel`` runs at
 default: all cores), or SLURM with ``--executor slurm --partition NAME``. Each run writes to
 ``runs/<name>/<run>/`` and resumes from its checkpoint if it was cut off; finished runs are
 skipped. Ctrl-C or SIGTERM stops the sweep and its local jobs with it, and a run folder is
-refused to a second process while one trains in it. Runs start seed by seed (seed 0 of every variant first), so a sweep that is cut off
-leaves every variant with the same number of seeds; ``--only env_id=MinAtar/Breakout-v0``
-(or ``variant=``, ``delta=``, ``seed=``) runs part of the grid, and ``--status`` lists where
-each run stands (archived, finished, partial, not started) without running anything.
+refused to a second process while one trains in it. Runs start seed by seed (seed 0 of every
+variant first), so a sweep that is cut off leaves every variant with the same number of seeds;
+``--only env_id=MinAtar/Breakout-v0`` (or ``variant=``, ``delta=``, ``seed=``) runs part of the
+grid, and ``--status`` lists where each run stands (archived, finished, partial, not started)
+without running anything.
 
 Each finished run's record (``provenance.json``, ``metrics.csv``, ``episodes.csv``,
 ``eval.csv``; not its checkpoint) is copied to ``results/runs/<name>/<run>/``, the archive
@@ -378,7 +379,7 @@ def _stop_jobs_on_interrupt(running: list, executor: str, say):
         say(f"interrupted; {left}: {names}; the sweep resumes them when run again")
         raise
     finally:
-        if main:
+        if main and previous is not None:  # None: a handler not set from Python, left as it was
             signal.signal(signal.SIGTERM, previous)
 
 

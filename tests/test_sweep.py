@@ -253,8 +253,8 @@ def test_a_sweep_from_a_dict_is_the_sweep_from_its_file(tmp_path):
 
 def test_a_killed_sweep_stops_its_runs(tmp_path):
     """SIGTERM to a sweep stops its jobs too (submitit's local jobs ignore SIGTERM): nothing is
-    left writing the run, which the next sweep resumes; while a job runs, its folder is refused
-    to any other process."""
+    left writing the run, so that the next sweep resumes it alone; while a job runs, its folder
+    is refused to any other process."""
     import signal
     import subprocess
     import sys
@@ -273,7 +273,7 @@ def test_a_killed_sweep_stops_its_runs(tmp_path):
     try:
         deadline = time.monotonic() + 120
         while not (run_dir / "metrics.csv").exists():
-            assert proc.poll() is None and time.monotonic() < deadline, proc.stderr.read() if proc.poll() else ""
+            assert proc.poll() is None and time.monotonic() < deadline, proc.stderr.read() if proc.poll() is not None else ""
             time.sleep(0.2)
         with pytest.raises(ValueError, match=r"in use by another process \(pid \d+\)"):
             common.hold_folder(run_dir)
