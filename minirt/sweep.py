@@ -261,12 +261,22 @@ def status(path, runs_dir="runs", results_dir="results", only=()) -> list[dict]:
     return rows
 
 
+STOP_MARK = "_stopped"  # in a sweep's runs folder: written when the sweep is interrupted
+
+
 def _run_one(algo: str, config, out: str) -> str:
-    """The job submitit runs: train, resuming from a checkpoint if one exists."""
+    """The job submitit runs: train, resuming from a checkpoint if one exists. It takes the run
+    folder first, and does not start if its sweep was interrupted meanwhile."""
+    from .rl.common import hold_folder
+
     _, train = ALGOS[algo]
     out_path = Path(out)
     if is_finished(out_path):
         return out
+    out_path.mkdir(parents=True, exist_ok=True)
+    hold_folder(out_path)
+    if (out_path.parent / STOP_MARK).exists():
+        raise RuntimeError(f"{out}: the sweep was interrupted before this run started")
     resume = any((out_path / n).exists() for n in ("checkpoint.pt", "checkpoint.prev.pt"))
     train(config, out=out_path, resume=resume, progress=False, overwrite=True)  # the sweep's own run folder
     return out
@@ -328,7 +338,8 @@ def run_sweep(path, executor: str = "local", partition: str | None = None, max_p
         sys.stdout.flush()
 
     os.environ.setdefault("OMP_NUM_THREADS", "1")  # one core per run
-    with contextlib.closing(bar), _stop_jobs_on_interrupt(running, executor, say):
+    (root / STOP_MARK).unlink(missing_ok=True)
+    with contextlib.closing(bar), _stop_jobs_on_interrupt(running, executor, root, say):
         while pending or running:
             while pending and (executor == "slurm" or len(running) < limit):
                 run = pending.pop(0)
@@ -352,13 +363,17 @@ def run_sweep(path, executor: str = "local", partition: str | None = None, max_p
 
 
 @contextlib.contextmanager
-def _stop_jobs_on_interrupt(running: list, executor: str, say):
+def _stop_jobs_on_interrupt(running: list, executor: str, root: Path, say):
     """On Ctrl-C or SIGTERM, stop the local jobs in ``running`` (``(run, job)`` pairs) before the
-    sweep ends: submitit's local jobs ignore SIGTERM and would go on writing their runs, beside
-    the same runs resumed by the next sweep. Each resumes from its last checkpoint. SLURM jobs
-    are left to the cluster (``scancel``)."""
+    sweep ends: submitit's local jobs ignore SIGTERM (and SIGINT too where the sweep was started
+    in the background) and would go on writing their runs, beside the same runs resumed by the
+    next sweep. A job not yet training sees the stop mark and does not start; one that trains is
+    killed through the process id in its run folder's lock (a run killed at any moment resumes
+    exactly, from its last checkpoint). SLURM jobs are left to the cluster (``scancel``)."""
     import signal
     import threading
+
+    from .rl.common import folder_holder
 
     def stop(signum, frame):
         raise KeyboardInterrupt
@@ -369,11 +384,24 @@ def _stop_jobs_on_interrupt(running: list, executor: str, say):
         yield
     except KeyboardInterrupt:
         if executor == "local":
+            with atomic_write(root / STOP_MARK) as f:  # before the kills: no job starts after them
+                f.write("stopped\n")
             for _, job in running:
-                job.cancel()  # SIGINT, then SIGKILL a second later
-            deadline = time.monotonic() + 30
-            while any(not job.done() for _, job in running) and time.monotonic() < deadline:
-                time.sleep(0.2)
+                job.cancel()  # SIGINT to submitit's job, which passes it on
+            for attempt in range(2):  # kill what still trains, then wait for it to end
+                deadline = time.monotonic() + 5
+                while True:
+                    held = [pid for run, _ in running if (pid := folder_holder(root / run.name))]
+                    if not held or time.monotonic() > deadline:
+                        break
+                    time.sleep(0.2)
+                for pid in held:
+                    with contextlib.suppress(ProcessLookupError):
+                        os.kill(pid, signal.SIGKILL)
+            for _, job in running:
+                process = getattr(job, "_process", None)  # submitit's controller of the job
+                if process is not None and process.poll() is None:
+                    process.kill()
         names = ", ".join(run.name for run, _ in running) or "none"
         left = "runs stopped" if executor == "local" else "SLURM jobs left running (scancel stops them)"
         say(f"interrupted; {left}: {names}; the sweep resumes them when run again")

@@ -331,12 +331,14 @@ def hold_folder(out: Path) -> None:
 
     Raises ``ValueError`` if another process holds it: two processes writing one run would
     interleave its files (as a sweep job left running after its sweep was killed would, beside
-    the same run resumed by a new sweep). A folder this process already holds, from an earlier
-    run that stopped with an error, is taken again. Does nothing where ``fcntl`` is missing."""
+    the same run resumed by a new sweep). A folder this process already holds (a sweep's job
+    takes it before it trains; an earlier run stopped with an error) stays held. Does nothing
+    where ``fcntl`` is missing."""
     if fcntl is None:
         return
     key = str(out.resolve())
-    release_folder(out)
+    if key in _HELD:
+        return
     f = open(out / ".lock", "a+")
     try:
         fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
@@ -351,6 +353,22 @@ def hold_folder(out: Path) -> None:
     f.write(f"{os.getpid()}\n")
     f.flush()
     _HELD[key] = f
+
+
+def folder_holder(out: Path) -> int | None:
+    """The process id holding the run folder ``out`` (:func:`hold_folder`), or None if none does
+    (or ``fcntl`` is missing)."""
+    if fcntl is None or not (out / ".lock").exists():
+        return None
+    with open(out / ".lock", "a+") as f:
+        try:
+            fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            f.seek(0)
+            text = f.read().strip()
+            return int(text) if text.isdigit() else None
+        fcntl.flock(f, fcntl.LOCK_UN)
+        return None
 
 
 def release_folder(out: Path) -> None:
