@@ -259,8 +259,8 @@ def ordering_verdicts(rows: list[dict], alpha: float = ALPHA) -> list[dict]:
             here = (a[f"{key}_mean"], a[f"{key}_se"], a["n_seeds"], b[f"{key}_mean"], b[f"{key}_se"], b["n_seeds"])
             there = (a["paper_mean"], a["paper_se"], a["paper_n_seeds"], b["paper_mean"], b["paper_se"],
                      b["paper_n_seeds"])
-            (paper, p_paper), (ours, p_here) = tested_order(there[:3], there[3:], alpha), tested_order(
-                here[:3], here[3:], alpha)
+            paper, p_paper = tested_order(there[:3], there[3:], alpha)
+            ours, p_here = tested_order(here[:3], here[3:], alpha)
             out.append(dict(env=env, delta=delta, a=a["variant"], b=b["variant"], metric=key, paper=paper, here=ours,
                             p_paper=p_paper, p_here=p_here, verdict=agreement(paper, ours)))
     return out

@@ -388,16 +388,18 @@ def _stop_jobs_on_interrupt(running: list, executor: str, root: Path, say):
                 f.write("stopped\n")
             for _, job in running:
                 job.cancel()  # SIGINT to submitit's job, which passes it on
-            for attempt in range(2):  # kill what still trains, then wait for it to end
-                deadline = time.monotonic() + 5
-                while True:
-                    held = [pid for run, _ in running if (pid := folder_holder(root / run.name))]
-                    if not held or time.monotonic() > deadline:
-                        break
+            def holders(wait_s: float) -> list[int]:
+                """The pids still training a run, after waiting up to ``wait_s`` for none to."""
+                deadline = time.monotonic() + wait_s
+                while (held := [pid for run, _ in running if (pid := folder_holder(root / run.name))]) \
+                        and time.monotonic() < deadline:
                     time.sleep(0.2)
-                for pid in held:
-                    with contextlib.suppress(ProcessLookupError):
-                        os.kill(pid, signal.SIGKILL)
+                return held
+
+            for pid in holders(5):  # what the SIGINT did not stop
+                with contextlib.suppress(ProcessLookupError):
+                    os.kill(pid, signal.SIGKILL)
+            holders(5)  # until the killed have let go of their folders
             for _, job in running:
                 process = getattr(job, "_process", None)  # submitit's controller of the job
                 if process is not None and process.poll() is None:

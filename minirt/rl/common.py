@@ -340,14 +340,11 @@ def hold_folder(out: Path) -> None:
     if key in _HELD:
         return
     f = open(out / ".lock", "a+")
-    try:
-        fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
-    except OSError:
-        f.seek(0)
-        pid = f.read().strip()
+    if not _locked(f):
+        pid = _holder_pid(f)
         f.close()
         by = f"another process (pid {pid})" if pid else "another process"
-        raise ValueError(f"out {out} is in use by {by}: let it end or stop it, then resume") from None
+        raise ValueError(f"out {out} is in use by {by}: let it end or stop it, then resume")
     f.seek(0)
     f.truncate()
     f.write(f"{os.getpid()}\n")
@@ -361,14 +358,26 @@ def folder_holder(out: Path) -> int | None:
     if fcntl is None or not (out / ".lock").exists():
         return None
     with open(out / ".lock", "a+") as f:
-        try:
-            fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
-            f.seek(0)
-            text = f.read().strip()
-            return int(text) if text.isdigit() else None
+        if not _locked(f):
+            return _holder_pid(f)
         fcntl.flock(f, fcntl.LOCK_UN)
         return None
+
+
+def _locked(f) -> bool:
+    """Take the lock on the open file ``f`` without waiting; False if another process has it."""
+    try:
+        fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+        return False
+    return True
+
+
+def _holder_pid(f) -> int | None:
+    """The process id :func:`hold_folder` wrote into the lock file ``f`` (None if unreadable)."""
+    f.seek(0)
+    text = f.read().strip()
+    return int(text) if text.isdigit() else None
 
 
 def release_folder(out: Path) -> None:
