@@ -227,11 +227,27 @@ ORDER_WORDS = {1: "above", -1: "below", 0: "undecided"}
 """How the pages name an order of :func:`order`: ``a`` is above ``b``, below it, or undecided."""
 
 
+def tested_text(sign: int, p: float, words: dict = ORDER_WORDS) -> str:
+    """An order of :func:`tested_order` and its p-value in words: ``"above (p = 0.011)"``;
+    ``words`` names the three orders (keys 1, -1, 0), e.g. ``{1: "ahead", -1: "behind", 0:
+    "undecided"}``."""
+    if set(words) != {1, -1, 0}:
+        raise ValueError(f"words must name the orders 1, -1 and 0, got the keys {sorted(words)}")
+    return f"{words[sign]} (p = {p:.2g})"
+
+
 def order_text(a: tuple, b: tuple, alpha: float = ALPHA) -> str:
     """``a`` against ``b`` in words, with the p-value: e.g. ``"above (p = 0.011)"``, ``"undecided
     (p = 0.47)"``; each is ``(mean, se, n_seeds)``."""
-    sign, p = tested_order(a, b, alpha)
-    return f"{ORDER_WORDS[sign]} (p = {p:.2g})"
+    return tested_text(*tested_order(a, b, alpha))
+
+
+def stats(row: dict, key: str = "final_return") -> tuple[float, float, int]:
+    """A summary row's ``(mean, se, n_seeds)`` on the metric ``key`` (``"final_return"`` or
+    ``"eval_return"``), the argument that :func:`order` and :func:`tested_order` take."""
+    if key not in ("final_return", "eval_return"):
+        raise ValueError(f"key must be 'final_return' or 'eval_return', got {key!r}")
+    return row[f"{key}_mean"], row[f"{key}_se"], row["n_seeds"]
 
 
 def agreement(paper: int, here: int) -> str:

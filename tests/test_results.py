@@ -55,6 +55,14 @@ def test_with_paper_and_the_ordering_test():
     p_close = results.welch(0.70, 0.05, 3, 0.72, 0.05, 3)
     assert results.order_text((0.70, 0.05, 3), (0.72, 0.05, 3)) == f"undecided (p = {p_close:.2g})"
     assert results.order_text((0.7, 0.01, 3), (0.6, 0.01, 3)).startswith("above (p = ")
+    assert results.tested_text(-1, 0.0123) == "below (p = 0.012)"
+    assert results.tested_text(1, 0.5, {1: "ahead", -1: "behind", 0: "undecided"}) == "ahead (p = 0.5)"
+    with pytest.raises(ValueError, match="words must name the orders 1, -1 and 0"):
+        results.tested_text(1, 0.5, {1: "ahead", -1: "behind"})
+    r = row("CNN", 0.7, se=0.02)
+    assert results.stats(r) == (0.7, 0.02, 3) and math.isnan(results.stats(r, "eval_return")[0])
+    with pytest.raises(ValueError, match="key must be 'final_return' or 'eval_return'"):
+        results.stats(r, "return")
     assert [results.agreement(p, h) for p, h in [(1, 1), (-1, 1), (0, 1), (1, 0)]] == [
         "agree", "disagree", "undecided", "undecided"]
     close = results.with_paper([row("CNN", 0.70, se=0.05), row("CNN w/ skip", 0.72, se=0.05)])
