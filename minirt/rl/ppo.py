@@ -47,7 +47,9 @@ NETS = ("auto", "cnn", "mlp")
 class PPOConfig(RunConfig):
     """Every setting of a run (the shared ones in :class:`minirt.rl.common.RunConfig`); one flag per field."""
     env_id: str = field(default="MinAtar/Breakout-v0", metadata={"help": "environment id (see minirt.make_env)"})
-    total_steps: int = field(default=2_000_000, metadata={"help": "agent steps summed over all envs"})
+    total_steps: int = field(default=2_000_000, metadata={
+        "help": "agent steps summed over all envs, a budget: the run takes the whole iterations of num_envs x "
+                "num_steps that fit in it"})
     net: str = field(default="auto", metadata={"help": f"{NETS}: CNN for images, MLP for vectors"})
     channels: tuple = field(default=(32, 64, 64), metadata={"help": "CNN channels"})
     strides: tuple = field(default=(), metadata={"help": "CNN strides; default (4,2,1) for MiniGrid, else 1s"})
