@@ -12,7 +12,8 @@ undelayed SAC row is "SAC-repeat-2" (each action repeated twice), which is what 
 instantaneous agent does at delta = 2. Table 10's "CNN w/ skip & aug" is the public code's PPO with
 ``add_last_action``: the previous action fed into the actor's fully connected layers, undelayed, which
 is minirt's ``last_actions_input="actor"`` with one action; its rows are kept under minirt's name for
-that variant, "CNN w/ skip & exact aug" (minirt's "& aug" appends the action to the observation,
+that variant, "CNN w/ skip & exact aug", and its "CNN w/ skip & aug & lstm" under
+"CNN w/ skip & exact aug & lstm" (minirt's "& aug" appends the action to the observation,
 which the paper's MinAtar runs did not do). MuJoCo's "& aug" rows are what their name says: the
 public code's SAC appends the last actions to the observation. MuJoCo rows are the evaluation
 return of the mean action (table 8's caption); MinAtar and MiniGrid rows are average returns.
@@ -53,6 +54,8 @@ table:minatari,MinAtar/SpaceInvaders-v0,CNN,1,35.39,1.52,10M samples,3
 table:minatari,MinAtar/SpaceInvaders-v0,CNN w/ skip,1,69.80,1.42,10M samples,3
 table:minatari,MinAtar/SpaceInvaders-v0,CNN w/ skip & exact aug,1,73.58,3.72,10M samples,3
 table:minatari,MinAtar/SpaceInvaders-v0,Sequential CNN w/ aug,1,14.29,0.93,10M samples,3
+table:minatari,MinAtar/SpaceInvaders-v0,LSTM,1,34.31,1.26,10M samples,3
+table:minatari,MinAtar/SpaceInvaders-v0,CNN w/ skip & exact aug & lstm,1,52.37,1.41,10M samples,3
 table:mujoco_mean,Hopper-v4,SAC,1,2672,463,1M states,3
 table:mujoco_mean,Hopper-v4,three layers,1,3115,173,1M states,10
 table:mujoco_mean,Hopper-v4,three layers w/ proj-from-obs,1,3187,195,1M states,10

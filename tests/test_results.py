@@ -30,6 +30,8 @@ def test_paper_rows_use_the_names_of_the_sweep_files():
     assert paper.paper_result("Hopper-v4", "no such variant") is None
     assert paper.paper_result("MiniGrid-Empty-Random-5x5-v0", "LSTM")["mean"] == 0.922    # table 11
     assert paper.paper_result("MiniGrid-DoorKey-5x5-v0", "CNN w/ skip & lstm")["se"] == 0.0097
+    assert paper.paper_result("MinAtar/SpaceInvaders-v0", "LSTM")["mean"] == 34.31             # table 10
+    assert paper.paper_result("MinAtar/SpaceInvaders-v0", "CNN w/ skip & exact aug & lstm")["se"] == 1.41
     from minirt.skips import SKIPS
     assert set(paper.SKIP_ABLATION) == {"MuJoCo", "MinAtar", "MiniGrid"}                 # table 1
     assert all(set(v) <= set(SKIPS) - {"none"} for v in paper.SKIP_ABLATION.values())

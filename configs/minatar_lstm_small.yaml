@@ -1,0 +1,27 @@
+# The LSTM rows of the paper's MinAtar table (its table 10: "LSTM" and "CNN w/ skip & aug & lstm") on
+# MinAtar/SpaceInvaders-v0 at small scale, with configs/minatar_skips_small.yaml's settings and seeds
+# (100,352 agent steps, delta = 1, float32, v0 with sticky actions 0.1, evaluation at the end on 16 episodes
+# with the greedy action and the same 16 with sampled actions), so that its CNN row is the comparison for
+# "LSTM". The paper's "& aug" on MinAtar is the previous action fed undelayed into the actor's fully
+# connected layers (minirt.paper's docstring), minirt's "& exact aug"; its LSTM row's comparison,
+# "CNN w/ skip & exact aug", is run here too, as minatar_skips_small does not have it. The actor's
+# second-last layer is an LSTM stage (lstm: true).
+# Compute, planned: the LSTM stage is about 3.5 times slower than the CNN (measured on 2 iterations each,
+# 3 processes on the AMD EPYC's 2 cores: 8 against 28 agent steps/s), so about 45 min a run on one core for
+# the 6 LSTM runs and 13 min for the 3 others: about 5.2 core-hours, 2.6 hours with 2 at a time.
+# Run: python -m minirt sweep configs/minatar_lstm_small.yaml --max-parallel 2
+name: minatar_lstm_small
+algo: ppo
+base:
+  total_steps: 100352
+  checkpoint_every: 10
+  eval_episodes: 16
+  eval_sampled: true
+grid:
+  env_id: [MinAtar/SpaceInvaders-v0]
+  variant:
+    LSTM: {lstm: true}
+    CNN w/ skip & exact aug: {skip: proj-to-action-res, last_actions: 1, last_actions_input: actor}
+    CNN w/ skip & exact aug & lstm: {skip: proj-to-action-res, last_actions: 1, last_actions_input: actor, lstm: true}
+  delta: ["1"]
+  seed: [0, 1, 2]
