@@ -149,8 +149,8 @@ def versus_exact(mean: float, se: float, n: int, exact: float, alpha: float = AL
 
 NORMALISATION = ("each variant's return divided by that of the undelayed agent (PPO or SAC, agent "
                  "'instantaneous') on the same env and delta, as the paper's section 5 normalises its figure 1b; "
-                 "the standard error of a ratio by the delta method, and of an average over n tables as "
-                 "sqrt(sum of squared SEs) / n")
+                 "the standard error of a ratio by the delta method; a kind's score the average over its n entries (one "
+                 "per variant of that kind in each env and delta), with SE sqrt(sum of squared SEs) / n")
 """How :func:`normalised` and :func:`average_by_family` compute the paper's figure-1b score."""
 
 
@@ -197,14 +197,18 @@ def normalised(rows: list[dict], configs: dict) -> list[dict]:
 
 
 def average_by_family(items: list[dict]) -> dict[str, dict]:
-    """``{family: {"mean", "se", "tables"}}``: the normalised scores of :func:`normalised` averaged
-    over the (env, delta) tables each family appears in (:data:`NORMALISATION`)."""
+    """``{family: {"mean", "se", "entries", "tables"}}``: the normalised scores of :func:`normalised`
+    averaged over each family's entries (:data:`NORMALISATION`). An entry is one item, a variant on
+    one (env, delta): a table where several variants share a family (the skips of the paper's
+    table 1) gives that family several entries, so ``entries`` (the n of the average) can exceed
+    ``tables``, the distinct (env, delta) among them."""
     out = {}
     for name in sorted({i["family"] for i in items}):
         group = [i for i in items if i["family"] == name]
         n = len(group)
         out[name] = dict(mean=sum(i["mean"] for i in group) / n,
-                         se=math.sqrt(sum(i["se"] ** 2 for i in group)) / n, tables=n)
+                         se=math.sqrt(sum(i["se"] ** 2 for i in group)) / n, entries=n,
+                         tables=len({(i["env_id"], i["delta"]) for i in group}))
     return out
 
 

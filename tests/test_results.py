@@ -299,4 +299,8 @@ def test_normalised_scores_by_hand():
     assert [(i["env_id"], i["mean"]) for i in items] == [("A-v0", 0.5), ("B-v0", 0.5)]
     assert abs(items[0]["se"] - 0.05) < 1e-12 and abs(items[1]["se"] - 0.05) < 1e-12  # 0.5 * 0.1, 0.5 * 0.1
     avg = average_by_family(items)["vanilla"]
-    assert avg["tables"] == 2 and avg["mean"] == 0.5 and abs(avg["se"] - math.sqrt(2) * 0.05 / 2) < 1e-12
+    assert avg["tables"] == avg["entries"] == 2 and avg["mean"] == 0.5
+    assert abs(avg["se"] - math.sqrt(2) * 0.05 / 2) < 1e-12
+    # two vanilla variants on one table: two entries of one table
+    twice = average_by_family(items + [{**items[0], "variant": "CNN again", "mean": 0.8}])["vanilla"]
+    assert (twice["entries"], twice["tables"]) == (3, 2) and abs(twice["mean"] - 0.6) < 1e-12
