@@ -5,7 +5,9 @@ Measured on the real torch module, independent of how it was built. The method i
 1. copy the module to float64 and make it linear: ReLU-like activations become identity,
    max-pooling becomes average pooling over the same windows, an LSTM cell keeps its
    input-to-cell path ``c' = (c + W_g [x, h]) / 2, h' = c' / 2`` (every gate is fed by the
-   same inputs as ``g``, so this keeps the dependence structure);
+   same inputs as ``g``, so this keeps the dependence structure; the net's LSTM stage calls such
+   a stand-in cell tick by tick, where for an ``nn.LSTMCell`` it computes the same equations with
+   the input's projection batched over the ticks, tested equal in ``tests/test_nets.py``);
 2. give every sample a *depth axis*: the batch holds D+1 copies, copy d carrying the part
    of each activation that crossed exactly d weight layers. A forward hook on every
    ``Linear``, ``Conv`` and LSTM cell moves its output one copy up;

@@ -31,6 +31,7 @@ from __future__ import annotations
 from typing import Sequence
 
 import torch
+import torch.nn.functional as F
 from torch import nn
 
 from .skips import SKIPS, check_positive_int, check_skip, layer_sources
@@ -451,13 +452,29 @@ class _PipelinedNet(nn.Module):
 
     @staticmethod
     def _unroll_lstm(layer, srcs, act, h, c, keep):
+        """``nn.LSTMCell``'s equations over T ticks, with the input's projection for all ticks in one
+        product: the input weights (4 hidden x in_features, e.g. 2048 x 6400 after a conv stage)
+        are read once instead of once a tick. Outputs, states and gradients are ``LSTMCell``'s to
+        rounding (a product over T x B rows may round otherwise than T products over B), in the
+        same dtype, inside ``torch.autocast`` too. Another cell module in its place (the
+        dependence audit's linearised one) is called tick by tick."""
         T, B = srcs[0].shape[:2]
-        inputs = layer.inputs([s.flatten(0, 1) for s in srcs], act).unflatten(0, (T, B))
+        cell = layer.cell
+        inputs = layer.inputs([s.flatten(0, 1) for s in srcs], act)
+        if isinstance(cell, nn.LSTMCell):
+            gates_in = F.linear(inputs, cell.weight_ih, cell.bias_ih).unflatten(0, (T, B))
+        else:
+            inputs = inputs.unflatten(0, (T, B))
         hs = []
         for t in range(T):
             if keep is not None:
                 h, c = h * keep[t].unsqueeze(-1), c * keep[t].unsqueeze(-1)
-            h, c = layer.cell(inputs[t], (h, c))
+            if isinstance(cell, nn.LSTMCell):
+                i, f, g, o = (gates_in[t] + F.linear(h, cell.weight_hh, cell.bias_hh)).chunk(4, dim=1)
+                c = torch.sigmoid(f) * c + torch.sigmoid(i) * torch.tanh(g)
+                h = torch.sigmoid(o) * torch.tanh(c)
+            else:
+                h, c = cell(inputs[t], (h, c))
             hs.append(h)
         return torch.stack(hs), c
 

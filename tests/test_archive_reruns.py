@@ -8,7 +8,8 @@ there the rows must match exactly (steps/s aside). An archive from another CPU, 
 was recorded, is held to what another CPU can keep: the counts and the episode returns exactly, the
 losses within a tolerance: relative 1e-4 in fp32 (a convolution's sums run in another order), and
 2e-2 plus 2e-4 absolute in bf16, which a CPU without bf16 instructions emulates with other roundings
-(on an AVX2-only CPU the MinAtar run's losses differ from its AMX archive by up to 2e-4)."""
+(on an AVX2-only CPU the MinAtar run's losses differ from its AMX archive by up to 2e-4). So is an
+archive made before a change that rounds otherwise by design (``ROUNDED``)."""
 
 import csv
 import json
@@ -28,7 +29,13 @@ CASES = [  # (archived run, algorithm, how far to re-run: PPO iterations or SAC 
     ("minigrid_small/minigrid-empty-random-5x5-v0-cnn-w-skip-exact-aug-d1_s1", "ppo", 3),
     ("minatar_small/minatar-breakout-v0-cnn-w-skip-exact-aug-d1_s0", "ppo", 2),
     ("mujoco_aug_small/hopper-v4-three-layers-w-proj-from-obs-exact-aug-d2_s0", "sac", 5600),
+    ("minigrid_lstm_small/minigrid-empty-random-5x5-v0-lstm-d1_s0", "ppo", 2),
 ]
+# Runs made before a change that rounds otherwise by design: held to the other-CPU tolerance on any CPU
+ROUNDED = {
+    "minigrid_lstm_small/minigrid-empty-random-5x5-v0-lstm-d1_s0":
+        "the LSTM stage projects all ticks' inputs in one product since, where it had LSTMCell do it tick by tick",
+}
 
 
 def stored_config(run: Path, algo: str):
@@ -50,7 +57,7 @@ def test_an_archived_run_trains_again_to_the_same_metrics(name, algo, budget):
     with (run / "metrics.csv").open() as f:
         stored = list(csv.DictReader(f))[:len(rows)]
     assert len(rows) >= 2 and len(stored) == len(rows)
-    same_cpu = json.loads((run / "provenance.json").read_text()).get("cpu") == provenance.cpu()
+    same_cpu = json.loads((run / "provenance.json").read_text()).get("cpu") == provenance.cpu() and name not in ROUNDED
     rtol, atol = (1e-4, 1e-7) if cfg.precision == "fp32" else (2e-2, 2e-4)  # used on another CPU only
     for ours, theirs in zip(rows, stored):
         for key, value in theirs.items():

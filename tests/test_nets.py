@@ -200,9 +200,35 @@ def test_unroll_calls_each_layer_once(skip):
 
 def test_unroll_loops_only_over_the_lstm_stage():
     net = small_mlp(lstm=True, num_layers=4)
-    counter = CallCounter(net)
+    counter = CallCounter(net)  # hooks the LSTM stage's cell, which the unroll never calls as a module
     net.unroll(torch.randn(20, 2, 3, dtype=torch.float64), net.initial_state(2))
-    assert counter.calls == 3 + 20
+    assert counter.calls == 3  # the other 3 layers once each for T = 20 ticks
+
+
+@pytest.mark.parametrize("precision", ["float64", "bf16 autocast"])
+def test_lstm_stage_is_lstm_cell(precision):
+    # _unroll_lstm projects every tick's input at once; the outputs and the last cell state must be
+    # nn.LSTMCell's, tick by tick (resets included), to the rounding of a product over more rows
+    torch.manual_seed(0)
+    net = small_mlp(lstm=True, num_layers=4)
+    if precision != "float64":
+        net = net.float()
+    (j,) = net.recurrent_layers
+    layer, T, B = net.layers[j - 1], 7, 3
+    src = torch.randn(T, B, layer.cell.input_size, dtype=next(net.parameters()).dtype)
+    h0, c0 = torch.randn(B, layer.cell.hidden_size), torch.randn(B, layer.cell.hidden_size)
+    keep = (torch.rand(T, B) > 0.3).to(src.dtype)
+    with torch.autocast("cpu", dtype=torch.bfloat16, enabled=precision != "float64"):
+        cast = (lambda x: x.bfloat16()) if precision != "float64" else (lambda x: x.to(src.dtype))
+        src, h0, c0, keep = cast(src), cast(h0), cast(c0), cast(keep)
+        hs, c = net._unroll_lstm(layer, [src], None, h0, c0, keep)
+        h, ref_c, ref = h0, c0, []
+        for t in range(T):
+            h, ref_c = layer.cell(src[t], (h * keep[t].unsqueeze(-1), ref_c * keep[t].unsqueeze(-1)))
+            ref.append(h)
+    assert hs.dtype == c.dtype == src.dtype
+    torch.testing.assert_close(hs, torch.stack(ref))  # the dtype's default tolerance
+    torch.testing.assert_close(c, ref_c)
 
 
 @pytest.mark.parametrize("kwargs,word", [
