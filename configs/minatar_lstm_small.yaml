@@ -6,11 +6,13 @@
 # connected layers (minirt.paper's docstring), minirt's "& exact aug"; its LSTM row's comparison,
 # "CNN w/ skip & exact aug", is run here too, as minatar_skips_small does not have it. The actor's
 # second-last layer is an LSTM stage (lstm: true).
-# Compute, planned: the LSTM stage is about 3.5 times slower than the CNN (measured on 2 iterations each,
-# 3 processes on the AMD EPYC's 2 cores: 8 against 28 agent steps/s). At the CNN's 130 agent steps/s a core
-# of earlier sessions, about 45 min a run on one core for the 6 LSTM runs and 13 min for the 3 others: about
-# 5.2 core-hours, 2.6 hours with 2 at a time. On 2026-12-21 the same core ran the CNN at 40 agent steps/s
-# alone (36 to 54 over 3 iterations; 24 GFLOP/s on a 1024 x 1024 float32 matmul): three times that.
+# Compute, planned: with the LSTM stage's input projection batched over the ticks (commit 979644f), an LSTM
+# run is about 1.7 times slower than the CNN's (2 iterations each of CNN w/ skip & exact aug with and without
+# lstm, beside 2 other runs on the AMD EPYC's 2 cores: 16 to 19 against 28 agent steps/s; before that commit
+# 3.5 times). At the CNN's 130 agent steps/s a core of earlier sessions: about 22 min a run on one core for the
+# 6 LSTM runs and 13 min for the 3 others, about 2.9 core-hours, 1.5 hours with 2 at a time. On 2026-12-21
+# the same core ran the CNN at 40 agent steps/s alone (36 to 54 over 3 iterations; 24 GFLOP/s on a
+# 1024 x 1024 float32 matmul): three times that.
 # Run: python -m minirt sweep configs/minatar_lstm_small.yaml --max-parallel 2
 name: minatar_lstm_small
 algo: ppo
