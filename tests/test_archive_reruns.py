@@ -34,7 +34,7 @@ CASES = [  # (archived run, algorithm, how far to re-run: PPO iterations or SAC 
 # Runs made before a change that rounds otherwise by design: held to the other-CPU tolerance on any CPU
 ROUNDED = {
     "minigrid_lstm_small/minigrid-empty-random-5x5-v0-lstm-d1_s0":
-        "the LSTM stage projects all ticks' inputs in one product since, where it had LSTMCell do it tick by tick",
+        "made before 979644f, since which the LSTM stage projects all ticks' inputs in one product",
 }
 
 
