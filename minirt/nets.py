@@ -460,8 +460,9 @@ class _PipelinedNet(nn.Module):
         dependence audit's linearised one) is called tick by tick."""
         T, B = srcs[0].shape[:2]
         cell = layer.cell
+        batched = isinstance(cell, nn.LSTMCell)
         inputs = layer.inputs([s.flatten(0, 1) for s in srcs], act)
-        if isinstance(cell, nn.LSTMCell):
+        if batched:
             gates_in = F.linear(inputs, cell.weight_ih, cell.bias_ih).unflatten(0, (T, B))
         else:
             inputs = inputs.unflatten(0, (T, B))
@@ -469,7 +470,7 @@ class _PipelinedNet(nn.Module):
         for t in range(T):
             if keep is not None:
                 h, c = h * keep[t].unsqueeze(-1), c * keep[t].unsqueeze(-1)
-            if isinstance(cell, nn.LSTMCell):
+            if batched:
                 i, f, g, o = (gates_in[t] + F.linear(h, cell.weight_hh, cell.bias_hh)).chunk(4, dim=1)
                 c = torch.sigmoid(f) * c + torch.sigmoid(i) * torch.tanh(g)
                 h = torch.sigmoid(o) * torch.tanh(c)

@@ -15,21 +15,21 @@ import statistics
 import time
 
 import torch
+from torch import nn
 
-from minirt import PipelinedCNN, nets
+from minirt import PipelinedCNN
 
 
-def per_tick(layer, srcs, act, h, c, keep):
-    """The baseline: ``nn.LSTMCell`` once a tick, its input weights read at every tick."""
-    T, B = srcs[0].shape[:2]
-    inputs = layer.inputs([s.flatten(0, 1) for s in srcs], act).unflatten(0, (T, B))
-    hs = []
-    for t in range(T):
-        if keep is not None:
-            h, c = h * keep[t].unsqueeze(-1), c * keep[t].unsqueeze(-1)
-        h, c = layer.cell(inputs[t], (h, c))
-        hs.append(h)
-    return torch.stack(hs), c
+class TickByTick(nn.Module):
+    """The baseline: an ``nn.LSTMCell`` behind a module of another type, which minirt's LSTM stage
+    calls once a tick (as it does the audit's stand-in cell), its input weights read at every tick."""
+
+    def __init__(self, cell: nn.LSTMCell):
+        super().__init__()
+        self.cell = cell
+
+    def forward(self, x, hc):
+        return self.cell(x, hc)
 
 
 def seconds(net, obs, repeats):
@@ -53,12 +53,12 @@ def main():
     torch.manual_seed(0)
     obs = torch.rand(32, 8, 10, 10, 6) > 0.9
     net = PipelinedCNN((10, 10, 6), 6, skip="proj-to-action-res", lstm=True)
-    ours = nets._PipelinedNet._unroll_lstm
-    try:
-        nets._PipelinedNet._unroll_lstm = staticmethod(per_tick)
-        baseline = seconds(net, obs, args.repeats)
-    finally:
-        nets._PipelinedNet._unroll_lstm = staticmethod(ours)
+    (j,) = net.recurrent_layers
+    stage = net.layers[j - 1]
+    cell = stage.cell
+    stage.cell = TickByTick(cell)
+    baseline = seconds(net, obs, args.repeats)
+    stage.cell = cell
     mine = seconds(net, obs, args.repeats)
     plain = seconds(PipelinedCNN((10, 10, 6), 6, skip="proj-to-action-res"), obs, args.repeats)
     print(f"unroll + backward, 32 ticks x 8 envs, 1 thread, median of {args.repeats}:")
