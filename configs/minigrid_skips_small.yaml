@@ -8,6 +8,8 @@
 # core): about 1 core-hour. Planned for the 6 runs of "all", added later: about 19 min each at the 45 agent
 # steps/s that the same core gave a CNN with skip all on 2026-12-21 (2 iterations of Empty-Random, alone),
 # about 1.9 core-hours; a third of that at the speed of the earlier runs.
+# Measured for the 6 runs of "all" (2026-12-21, 2 at a time on the 2 cores): 20 to 23 min each (wall_time_s in
+# their provenance), 66 min in all, about 2.2 core-hours.
 # Run: python -m minirt sweep configs/minigrid_skips_small.yaml --max-parallel 2
 name: minigrid_skips_small
 algo: ppo
