@@ -48,8 +48,9 @@ test: unit nbval check-book
 
 # The unit tests run on every core (pytest-xdist), a test file per worker: one file's module
 # fixtures (the assignments' grading, the archives' re-runs) are built once.
+# The 20 slowest tests are listed at the end, to show where the suite spends its time.
 unit: $(STAMP)
-	$(BIN)/python -m pytest -q -n auto --dist loadfile tests
+	$(BIN)/python -m pytest -q -n auto --dist loadfile --durations=20 tests
 
 nbval: $(STAMP)
 	$(BIN)/python -m pytest -q --nbval --nbval-current-env \
