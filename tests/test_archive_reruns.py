@@ -1,6 +1,8 @@
 """Today's code re-runs archived runs: one run of each family (MiniGrid, MinAtar, MuJoCo), trained again
 from its stored config for a short budget, gives the metrics rows its archive holds, row by row. A
-change to the training code that alters what a stored result means fails here.
+change to the training code that alters what a stored result means fails here. MinAtar has two: an
+fp32 run and chapter 5's bf16 run, which is re-run only on a CPU with bf16 instructions (elsewhere
+torch emulates bf16, many times slower, and it is skipped with that reason).
 
 Float results agree to the last digit only on the CPU they were computed on (its model and the vector
 instructions torch uses: ``minirt.provenance.cpu()``, recorded in every provenance since it existed):
@@ -20,14 +22,15 @@ import pytest
 import torch
 
 from minirt import provenance
-from minirt.rl import ppo, sac
+from minirt.rl import common, ppo, sac
 
 ROOT = Path(__file__).resolve().parents[1]
 RUNS = ROOT / "results" / "runs"
 EXACT = {"recent_return"}  # what the envs and the actions decide: exact on any CPU
 CASES = [  # (archived run, algorithm, how far to re-run: PPO iterations or SAC agent steps)
     ("minigrid_small/minigrid-empty-random-5x5-v0-cnn-w-skip-exact-aug-d1_s1", "ppo", 3),
-    ("minatar_small/minatar-breakout-v0-cnn-w-skip-exact-aug-d1_s0", "ppo", 2),
+    ("minatar_skips_small/minatar-spaceinvaders-v0-cnn-w-skip-d1_s0", "ppo", 2),  # fp32
+    ("minatar_small/minatar-breakout-v0-cnn-w-skip-exact-aug-d1_s0", "ppo", 2),  # bf16
     ("mujoco_aug_small/hopper-v4-three-layers-w-proj-from-obs-exact-aug-d2_s0", "sac", 5600),
     ("minigrid_lstm_small/minigrid-empty-random-5x5-v0-lstm-d1_s0", "ppo", 2),
 ]
@@ -48,6 +51,10 @@ def stored_config(run: Path, algo: str):
 def test_an_archived_run_trains_again_to_the_same_metrics(name, algo, budget):
     run = RUNS / name
     cfg = stored_config(run, algo)
+    if cfg.precision == "bf16" and common.native_bf16() is False:
+        # emulated bf16 took 550 s for these 2 iterations on the 2-core CI machine, and is held to a
+        # tolerance only; the fp32 MinAtar case above re-runs the same CNN code exactly there
+        pytest.skip("this CPU has no bf16 instructions: bf16 is emulated, many times slower")
     threads = torch.get_num_threads()
     torch.set_num_threads(1)  # as the sweeps ran
     try:
