@@ -9,10 +9,14 @@ row per submission (one column per question, the total and the maximum), written
 existing file is kept unless ``--overwrite``. A submission that cannot be graded (not a notebook,
 a kernel that dies) scores 0 with the reason in the ``error`` column; the others are still graded.
 Manually graded questions (written answers) are not in the scores: grade them from the notebooks.
+Each grading runs numpy's OpenBLAS on one thread (unless OPENBLAS_NUM_THREADS is set): with
+several gradings at once, a thread per core each made the exact regret answers several times
+slower.
 """
 import argparse
 import csv
 import json
+import os
 import subprocess
 import sys
 import tempfile
@@ -27,10 +31,11 @@ sys.path.insert(0, str(ROOT))
 def grade(autograder: Path, notebook: Path, timeout: float = 900) -> dict:
     """Grade one notebook: ``{"scores": {question: (score, max)}, "error": str}``."""
     otter = str(Path(sys.executable).with_name("otter"))
+    env = {**os.environ, "OPENBLAS_NUM_THREADS": os.environ.get("OPENBLAS_NUM_THREADS", "1")}
     with tempfile.TemporaryDirectory(prefix="minirt-grade-") as tmp:
         try:
             done = subprocess.run([otter, "run", "-a", str(autograder), "-o", tmp, str(notebook)],
-                                  capture_output=True, text=True, timeout=timeout)
+                                  capture_output=True, text=True, timeout=timeout, env=env)
         except subprocess.TimeoutExpired:
             return {"scores": {}, "error": f"grading took over {timeout:.0f} s"}
         results = Path(tmp) / "results.json"
