@@ -220,3 +220,19 @@ def test_a_submission_that_is_not_a_notebook_scores_zero_with_a_reason(built, tm
     broken.write_text("this is not a notebook")
     result = grade_submissions.grade(built / "pipelining" / "autograder" / "autograder.zip", broken)
     assert result["scores"] == {} and result["error"]
+
+
+def test_each_grading_runs_openblas_on_one_thread_unless_told(monkeypatch):
+    # several gradings at once, each with a BLAS thread per core, made the regret answers slow
+    seen = []
+
+    def fake_run(command, **kwargs):
+        seen.append(kwargs["env"].get("OPENBLAS_NUM_THREADS"))
+        return subprocess.CompletedProcess(command, 1, "", "otter is not run here")
+
+    monkeypatch.setattr(grade_submissions.subprocess, "run", fake_run)
+    monkeypatch.delenv("OPENBLAS_NUM_THREADS", raising=False)
+    assert "otter is not run here" in grade_submissions.grade(Path("a.zip"), Path("b.ipynb"))["error"]
+    monkeypatch.setenv("OPENBLAS_NUM_THREADS", "3")
+    grade_submissions.grade(Path("a.zip"), Path("b.ipynb"))
+    assert seen == ["1", "3"]
