@@ -12,8 +12,8 @@ BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.minirt-installed
 # numpy's OpenBLAS starts a thread per core and spins them while waiting. Beside a second test worker
 # (or grader, or sweep run) on a 2-core machine that made the exact regret searches about 10 times
-# slower: one grading of the delay_regret assignment took 97 s with it and 26 s without. The small
-# matrices of minirt.regret gain nothing from more threads. Set it in the environment to override.
+# slower: one grading of the delay_regret assignment took 97 s with it and 26 s without (beside two
+# sweep runs). Set OPENBLAS_NUM_THREADS in the environment to override.
 export OPENBLAS_NUM_THREADS ?= 1
 
 .PHONY: book book-student check-book assets test unit nbval notebooks venv lab assignments clean
