@@ -201,14 +201,16 @@ def average_by_family(items: list[dict]) -> dict[str, dict]:
     averaged over each family's entries (:data:`NORMALISATION`). An entry is one item, a variant on
     one (env, delta): a table where several variants share a family (the skips of the paper's
     table 1) gives that family several entries, so ``entries`` (the n of the average) can exceed
-    ``tables``, the distinct (env, delta) among them."""
+    ``tables``, the distinct tables among them. An item's table is its ``table`` key where it has
+    one (two sweeps that run the same env and delta, each with its own undelayed agent, are two
+    tables), else its ``(env_id, delta)``."""
     out = {}
     for name in sorted({i["family"] for i in items}):
         group = [i for i in items if i["family"] == name]
         n = len(group)
         out[name] = dict(mean=sum(i["mean"] for i in group) / n,
                          se=math.sqrt(sum(i["se"] ** 2 for i in group)) / n, entries=n,
-                         tables=len({(i["env_id"], i["delta"]) for i in group}))
+                         tables=len({i.get("table", (i["env_id"], i["delta"])) for i in group}))
     return out
 
 

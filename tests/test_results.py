@@ -304,3 +304,6 @@ def test_normalised_scores_by_hand():
     # two vanilla variants on one table: two entries of one table
     twice = average_by_family(items + [{**items[0], "variant": "CNN again", "mean": 0.8}])["vanilla"]
     assert (twice["entries"], twice["tables"]) == (3, 2) and abs(twice["mean"] - 0.6) < 1e-12
+    # the same env and delta from a second sweep, named as its own table: a third table
+    other = [{**i, "table": ("second sweep", i["env_id"], i["delta"])} for i in items[:1]]
+    assert average_by_family(items + other)["vanilla"]["tables"] == 3
