@@ -12,6 +12,8 @@
 # for the CNN at fp32): about 3.3 core-hours. The 3 runs of "all", added later: about 42 min each at the 40
 # agent steps/s a run of this sweep gave on 2026-12-21 (2 beside each other on the 2 cores), about 2.1
 # core-hours; a third of that at the earlier speed.
+# Measured (wall_time_s in each run's provenance.json): the 18 runs took 13.4 run-hours in all, 12 to 84 min
+# each as the machine's speed varied from day to day, 2 at a time on the 2 cores.
 # Run: python -m minirt sweep configs/minatar_skips_small.yaml --max-parallel 2
 name: minatar_skips_small
 algo: ppo
