@@ -13,6 +13,9 @@
 # 6 LSTM runs and 13 min for the 3 others, about 2.9 core-hours, 1.5 hours with 2 at a time. On 2026-12-21
 # the same core ran the CNN at 40 agent steps/s alone (36 to 54 over 3 iterations; 24 GFLOP/s on a
 # 1024 x 1024 float32 matmul): three times that.
+# Provenance: a run whose minirt_commit reads 7d64850e311a-dirty was trained from a checkout of 7d64850 whose
+# only changed tracked files were results/minatar_skips_small.csv and its _curves CSV (rewritten by that
+# sweep's aggregation in the same checkout): the code was 7d64850's.
 # Run: python -m minirt sweep configs/minatar_lstm_small.yaml --max-parallel 2
 name: minatar_lstm_small
 algo: ppo
