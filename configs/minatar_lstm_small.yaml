@@ -16,6 +16,8 @@
 # Provenance: a run whose minirt_commit reads 7d64850e311a-dirty was trained from a checkout of 7d64850 whose
 # only changed tracked files were results/minatar_skips_small.csv and its _curves CSV (rewritten by that
 # sweep's aggregation in the same checkout): the code was 7d64850's.
+# Measured (wall_time_s in each run's provenance.json): the 9 runs took 4.2 run-hours in all, 10 to 57 min
+# each as the machine's speed varied from day to day, 2 at a time on the 2 cores.
 # Run: python -m minirt sweep configs/minatar_lstm_small.yaml --max-parallel 2
 name: minatar_lstm_small
 algo: ppo
