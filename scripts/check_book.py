@@ -8,7 +8,8 @@ does not load (HTTP error), a resource that fails to load (image, script, font..
 image, a JavaScript exception, an error output of a notebook cell, maths that MathJax did not
 typeset, a chapter (``notebooks/*``) without figures, a kernel-free slider that does not
 switch its figure, a code block, output or table wider than its column at a 1280 px window
-(notes only with ``--allow-wide``), a figure whose smallest text is shown smaller than the
+(notes only with ``--allow-wide``), a word of a table cell broken across two lines (other than at
+a space, a hyphen, a slash or a comma), a figure whose smallest text is shown smaller than the
 page's smallest body text (from the PNG's dpi, the width it is shown at and
 ``minirt.plotting.SMALLEST_FONT_PT``), one cell's printout split over several boxes, and the
 same figure twice on a page. A screenshot of every whole page is saved for review.
@@ -68,8 +69,9 @@ GALLERY_CHECK = r"""
 """
 
 
-# What a reader notices at a 1280 px window: blocks that scroll sideways, figures whose text is shrunk
-# below a readable size, one cell's printout split into several boxes, the same figure twice on a page.
+# What a reader notices at a 1280 px window: blocks that scroll sideways, table words broken mid-word,
+# figures whose text is shrunk below a readable size, one cell's printout split into several boxes, the
+# same figure twice on a page.
 LAYOUT_CHECKS = r"""
 (async () => {
   const text = el => (el.innerText || el.getAttribute('alt') || '').trim().split('\n')[0].slice(0, 70);
@@ -77,6 +79,20 @@ LAYOUT_CHECKS = r"""
   for (const el of document.querySelectorAll('article pre, article table, article .cell_output .output')) {
     if (el.closest('.minirt-slider-gallery') || el.offsetParent === null) continue;  // hidden: a folded solution
     if (el.scrollWidth > el.clientWidth + 2) wide.push(`${el.tagName.toLowerCase()} ${el.scrollWidth} > ${el.clientWidth} px: "${text(el)}"`);
+  }
+  const broken = [];  // a word of a table cell split over two lines: "SpaceInvade / rs"
+  for (const cell of document.querySelectorAll('article table td')) {
+    if (cell.offsetParent === null) continue;
+    const walker = document.createTreeWalker(cell, NodeFilter.SHOW_TEXT);
+    for (let n = walker.nextNode(); n; n = walker.nextNode()) {
+      for (const m of n.textContent.matchAll(/[^\s\-\u2013\u2014\/,]+/g)) {  // breaks at these are fine
+        const range = document.createRange();
+        range.setStart(n, m.index);
+        range.setEnd(n, m.index + m[0].length);
+        const lines = new Set([...range.getClientRects()].filter(r => r.width > 0).map(r => Math.round(r.top)));
+        if (lines.size > 1) broken.push(m[0]);
+      }
+    }
   }
   const split = [...document.querySelectorAll('article .cell_output')]
       .filter(o => o.querySelectorAll(':scope > .output.stream').length > 1).map(o => text(o));
@@ -107,7 +123,7 @@ LAYOUT_CHECKS = r"""
     images.push({key: src.length + ':' + src.slice(-200), name: text(img) || src.slice(-40), natural: img.naturalWidth,
                  shown: img.clientWidth, dpi: src.includes('image/png') || src.endsWith('.png') ? await dpi(src) : null});
   }
-  return JSON.stringify({wide, split, images, bodyPx: Number.isFinite(bodyPx) ? bodyPx : null});
+  return JSON.stringify({wide, broken, split, images, bodyPx: Number.isFinite(bodyPx) ? bodyPx : null});
 })()
 """
 
@@ -121,6 +137,10 @@ def layout_problems(rel: str, info: dict, allow_wide: bool = False) -> list[str]
             print(f"  note: {line}", file=sys.stderr)
         wide = []
     problems = wide + [f"{rel}: one cell's output split over several boxes: \"{s}\"" for s in info["split"]]
+    if info.get("broken"):
+        words = sorted(set(info["broken"]))
+        problems.append(f"{rel}: {len(info['broken'])} word(s) of a table broken across two lines: "
+                        + ", ".join(f'"{w}"' for w in words[:8]) + (", ..." if len(words) > 8 else ""))
     seen = {}
     min_px = info.get("bodyPx") or 12.0
     for img in info["images"]:

@@ -1,6 +1,6 @@
 """The browser check of the book fails on what a reader would notice: here a printout too wide for the
-column, a figure shrunk until its text is smaller than the page's smallest text (12 px code), and the
-same figure twice."""
+column, a table word broken mid-word, a figure shrunk until its text is smaller than the page's smallest
+text (12 px code), and the same figure twice."""
 
 import base64
 import importlib.util
@@ -49,9 +49,13 @@ def test_check_book_fails_on_a_wide_output_a_shrunk_figure_and_a_repeated_one(tm
     book = tmp_path / "book"
     book.mkdir()
     small, big = png(5), png(20)
-    (book / "good.html").write_text(page(f'<div class="cell_output"><pre>{"x" * 40}</pre></div><img src="{small}">'))
+    narrow = '<table style="width: 90px; table-layout: fixed"><tr><td style="overflow-wrap: anywhere">{}</td></tr></table>'
+    (book / "good.html").write_text(page(
+        f'<div class="cell_output"><pre>{"x" * 40}</pre></div><img src="{small}">'
+        + narrow.format("short words, a-b-c-d-e-f-g/h/i/j/k/l wrap")))  # at spaces, hyphens, slashes
     (book / "bad.html").write_text(page(
         f'<div class="cell_output"><pre>{"a wide printout " * 20}</pre></div>'
+        + narrow.format("SpaceInvadersSpaceInvaders") +
         f'<img src="{big}" style="max-width:100%"><img src="{small}"><img src="{small}">'))
     # the same figure fails where the page's smallest text is larger than its 12.5 px
     (book / "large_text.html").write_text(page(f'<pre style="font-size:16px">only 16 px text</pre><img src="{small}">'))
@@ -59,6 +63,8 @@ def test_check_book_fails_on_a_wide_output_a_shrunk_figure_and_a_repeated_one(tm
     err = capsys.readouterr().err
     bad = [line for line in err.splitlines() if "bad.html" in line]
     assert any("wider than its column" in line and "a wide printout" in line for line in bad), err
+    assert any('1 word(s) of a table broken across two lines: "SpaceInvadersSpaceInvaders"' in line
+               for line in bad), err
     assert any("figure text shown at" in line for line in bad), err
     assert any("the same figure twice" in line for line in bad), err
     assert any("large_text.html" in line and "smaller than the page's 16 px" in line for line in err.splitlines())
