@@ -278,11 +278,9 @@ def ordering_verdicts(rows: list[dict], alpha: float = ALPHA) -> list[dict]:
         group = [r for r in group if r["paper_mean"] is not None and r[f"{key}_mean"] == r[f"{key}_mean"]
                  and r["n_seeds"] >= 2]
         for a, b in itertools.combinations(group, 2):
-            here = (a[f"{key}_mean"], a[f"{key}_se"], a["n_seeds"], b[f"{key}_mean"], b[f"{key}_se"], b["n_seeds"])
-            there = (a["paper_mean"], a["paper_se"], a["paper_n_seeds"], b["paper_mean"], b["paper_se"],
-                     b["paper_n_seeds"])
-            paper, p_paper = tested_order(there[:3], there[3:], alpha)
-            ours, p_here = tested_order(here[:3], here[3:], alpha)
+            there = [(r["paper_mean"], r["paper_se"], r["paper_n_seeds"]) for r in (a, b)]
+            paper, p_paper = tested_order(*there, alpha)
+            ours, p_here = tested_order(stats(a, key), stats(b, key), alpha)
             out.append(dict(env=env, delta=delta, a=a["variant"], b=b["variant"], metric=key, paper=paper, here=ours,
                             p_paper=p_paper, p_here=p_here, verdict=agreement(paper, ours)))
     return out
