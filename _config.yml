@@ -5,7 +5,7 @@ copyright: "2026"
 logo: ""
 only_build_toc_files: true
 exclude_patterns: [".venv/*", "_build/*", ".pytest_cache/*", "**/.ipynb_checkpoints/*", "README.md", "tests/*",
-                   "scripts/*", "results/*", ".ci/*", "_assets/*", "book/_ext/*", "_config_student.yml", "runs/*", "configs/*"]
+                   "scripts/*", "results/*", ".ci/*", "_assets/*", "book/_ext/*", "_config_student.yml", "_toc_student.yml", "runs/*", "configs/*"]
 
 execute:
   execute_notebooks: 'off'   # the book shows the stored outputs; `make notebooks` refreshes them

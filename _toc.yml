@@ -24,4 +24,19 @@ parts:
   - caption: Reference
     chapters:
       - file: book/api
+        sections:
+          - file: book/api/timing
+          - file: book/api/nets
+          - file: book/api/dag
+          - file: book/api/audit
+          - file: book/api/envs
+          - file: book/api/regret
+          - file: book/api/agent
+          - file: book/api/common
+          - file: book/api/ppo
+          - file: book/api/sac
+          - file: book/api/sweep
+          - file: book/api/results
+          - file: book/api/paper
+          - file: book/api/provenance
       - file: book/references

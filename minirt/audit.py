@@ -43,7 +43,7 @@ from .timing import allowed_layers, as_fraction
 __all__ = ["observation_lags", "measure_paths", "audit", "AuditReport", "INPUTS"]
 
 INPUTS = ("observation", "action")
-"""What :func:`measure_paths` traces to the output: the observations, or the agent's last actions."""
+"""What :func:`measure_paths` traces to the output, the observations or the agent's last actions."""
 
 _ACTIVATIONS = (nn.ReLU, nn.ReLU6, nn.LeakyReLU, nn.ELU, nn.SELU, nn.GELU, nn.SiLU, nn.Mish,
                 nn.Tanh, nn.Sigmoid, nn.Softplus, nn.Hardtanh, nn.Dropout)

@@ -102,6 +102,7 @@ def add_arguments(parser):
     parser.add_argument("--anatomy", action="store_true",
                         help="also say where a float32 SAC step's time goes (needs --algos sac and fp32)")
     parser.add_argument("--out", help="also write the results to this JSON file")
+    parser.add_argument("--overwrite", action="store_true", help="replace the file --out names if it exists")
     return main
 
 
@@ -110,7 +111,7 @@ def main(args) -> int:
     if args.repeats < 1:
         raise ValueError(f"--repeats must be at least 1; got {args.repeats}")
     if args.out:
-        check_output_file(args.out)
+        check_output_file(args.out, overwrite=args.overwrite)
     if args.ppo_steps < 1024:
         raise ValueError(f"--ppo-steps must be at least 1024 (one PPO iteration); got {args.ppo_steps}")
     if args.sac_steps <= 1000:

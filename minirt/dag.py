@@ -44,7 +44,7 @@ __all__ = ["PipelineDAG", "StepTiming", "DelayConstraintError", "MODES", "READS"
 
 MODES = ("parallel", "sequential")
 MAX_NODES = 250_000
-"""The largest DAG built ((layers + 1) x ticks nodes; a few seconds at this size): larger ones are
+"""The largest DAG built ((layers + 1) x ticks nodes; a few seconds at this size). Larger ones are
 refused at once."""
 READS = ("previous-tick", "same-tick", "both")
 

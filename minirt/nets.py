@@ -38,7 +38,7 @@ from .skips import SKIPS, check_positive_int, check_skip, layer_sources
 from .timing import num_stages
 
 MAX_WEIGHTS = 10**9
-"""The largest network minirt builds (weights of its main path): larger ones are refused at once
+"""The largest network minirt builds (weights of its main path). Larger ones are refused at once
 instead of allocating until memory runs out."""
 
 __all__ = ["PipelinedMLP", "PipelinedCNN", "PipelineLayer", "PipelineLSTMLayer", "SKIPS"]

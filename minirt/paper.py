@@ -71,7 +71,7 @@ table:mujoco_mean,Walker2d-v4,three layers w/ proj-from-obs & aug,1,3561,682,1M 
 """
 
 
-#: The paper's table 1 (``table:skip-ablation-results``): each skip connection's normalised averaged
+#: The paper's table 1 (``table:skip-ablation-results``), each skip connection's normalised averaged
 #: performance per domain, mean and SE over 3 seeds (its caption), with the names of :data:`minirt.skips.SKIPS`;
 #: "all" (every forward skip between layers) was run on MuJoCo only. The paper does not say how it
 #: averaged the SE over a domain's tasks, nor which MuJoCo and MinAtar tasks and execution times enter.

@@ -230,7 +230,7 @@ def order(a: tuple, b: tuple, alpha: float = ALPHA) -> int:
 
 
 ORDER_WORDS = {1: "above", -1: "below", 0: "undecided"}
-"""How the pages name an order of :func:`order`: ``a`` is above ``b``, below it, or undecided."""
+"""How the pages name an order of :func:`order`, ``a`` above ``b``, below it, or undecided."""
 
 
 def tested_text(sign: int, p: float, words: dict = ORDER_WORDS) -> str:

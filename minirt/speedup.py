@@ -352,6 +352,7 @@ def add_arguments(parser):
     parser.add_argument("--cuda-graph", action="store_true", help="replay CUDA graphs (both sides)")
     parser.add_argument("--repeats", type=int, default=default["repeats"])
     parser.add_argument("--out", default=None, help="JSON file to write (atomically)")
+    parser.add_argument("--overwrite", action="store_true", help="replace the file --out names if it exists")
     return main
 
 
@@ -360,7 +361,7 @@ def main(args) -> int:
     from .provenance import check_output_file, command_line
 
     if args.out:
-        check_output_file(args.out)
+        check_output_file(args.out, overwrite=args.overwrite)
     start = time.perf_counter()
     measured = benchmark(layers=args.layers, batches=args.batches, threads=args.threads, hidden=args.hidden,
                          skip=args.skip, device=args.device, repeats=args.repeats, cuda_graph=args.cuda_graph)

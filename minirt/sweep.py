@@ -66,7 +66,7 @@ RESULT_FIELDS = ["env_id", "variant", "delta", "n_seeds", "seeds", "steps", "env
 CURVE_FIELDS = ["env_id", "variant", "delta", "env_steps", "n_seeds", "return_mean", "return_se", "seeds",
                 "steps", "minirt_commit", "command"]
 CURVE_BINS = 20
-#: What the archive (``results/runs/<name>/<run>/``) keeps of a finished run: all but the checkpoint.
+#: What the archive (``results/runs/<name>/<run>/``) keeps of a finished run, all but the checkpoint.
 RECORD_FILES = ("provenance.json", "metrics.csv", "episodes.csv", "eval.csv")
 FILTER_KEYS = ("env_id", "variant", "delta", "seed")
 

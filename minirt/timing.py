@@ -101,7 +101,7 @@ def allowed_layers(lag: int, delta) -> int:
 MAX_TICK_STEPS = 1000
 """The longest tick a :class:`RandomDelta` may draw, in env steps."""
 MAX_LAG_VALUES = 2000
-"""The most values a lag distribution may take (exact fractions: a convolution costs their square)."""
+"""The most values a lag distribution may take (exact fractions, and a convolution costs their square)."""
 
 
 def _probability(value, name: str) -> Fraction:

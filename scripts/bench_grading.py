@@ -4,6 +4,7 @@ wall times with their provenance in results/assignment_grading.json.
 
     python scripts/bench_grading.py                    # 20 copies, 2 jobs
     python scripts/bench_grading.py --copies 5 --out /tmp/grading.json
+    python scripts/bench_grading.py --copies 1 --only pipelining --out /tmp/grading.json
 
 An existing --out is kept unless --overwrite.
 """
@@ -30,7 +31,13 @@ def main(argv=None) -> int:
     parser.add_argument("--jobs", type=int, default=2, help="notebooks graded at once (default 2)")
     parser.add_argument("--out", type=Path, default=ROOT / "results" / "assignment_grading.json")
     parser.add_argument("--overwrite", action="store_true", help="replace an existing --out")
+    parser.add_argument("--only", action="append", default=[], metavar="NAME",
+                        help="measure this assignment only (repeatable; default: every assignment)")
     args = parser.parse_args(argv)
+    found = build_assignments.masters(ROOT / "assignments")
+    unknown = [n for n in args.only if n not in found]
+    if unknown:
+        parser.error(f"--only {unknown[0]!r} is not an assignment; allowed: {', '.join(found)}")
     if args.copies < 1 or args.jobs < 1:
         parser.error(f"--copies and --jobs must be positive integers; got {args.copies} and {args.jobs}")
     try:
@@ -41,7 +48,9 @@ def main(argv=None) -> int:
     timings = {}
     with tempfile.TemporaryDirectory(prefix="minirt-bench-grading-") as tmp:
         tmp = Path(tmp)
-        for name, master in build_assignments.masters(ROOT / "assignments").items():
+        for name, master in found.items():
+            if args.only and name not in args.only:
+                continue
             build_assignments.build(master, tmp / "built", run_tests=False)
             solution = tmp / "built" / name / "autograder" / f"{name}.ipynb"
             folder = tmp / name

@@ -75,6 +75,8 @@ def main(argv=None) -> int:
         parser.error(f"--only {unknown[0]!r} is not an assignment; allowed: {', '.join(found)}")
     if args.out.exists() and not args.out.is_dir():
         parser.error(f"--out {args.out} is a file; give a folder")
+    # otter assign runs in the master's folder: a relative --out must mean relative to where we were called
+    args.out = args.out.resolve()
     for name, master in found.items():
         if args.only and name not in args.only:
             continue

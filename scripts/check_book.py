@@ -11,8 +11,12 @@ switch its figure, a code block, output or table wider than its column at a 1280
 (notes only with ``--allow-wide``), a word of a table cell broken across two lines (other than at
 a space, a hyphen, a slash or a comma), a figure whose smallest text is shown smaller than the
 page's smallest body text (from the PNG's dpi, the width it is shown at and
-``minirt.plotting.SMALLEST_FONT_PT``), one cell's printout split over several boxes, and the
-same figure twice on a page. A screenshot of every whole page is saved for review.
+``minirt.plotting.SMALLEST_FONT_PT``), one cell's printout split over several boxes, the
+same figure twice on a page, a code cell of more than 40 lines shown unfolded and a printout of more
+than 15 lines. "Wider than its column" means either that a block scrolls sideways or that it sticks
+out of the text column (``article``). A screenshot of every whole page is saved for review, with the
+theme's sticky header and sidebars put in the flow first, so that no piece of the stitched picture
+shows them over the content.
 
 Chromium comes from the Debian package (``apt-get install -y chromium``); Playwright drives it
 (``executable_path``; no browser download).
@@ -24,6 +28,7 @@ import functools
 import http.server
 import io
 import json
+import re
 import shutil
 import sys
 import threading
@@ -69,20 +74,53 @@ GALLERY_CHECK = r"""
 """
 
 
+MAX_CODE_LINES = 40      # a longer code cell is folded (hide-input) or its helpers live in minirt
+MAX_PRINTOUT_LINES = 15  # a longer printout is a table or a figure
+
 # What a reader notices at a 1280 px window: blocks that scroll sideways, table words broken mid-word,
 # figures whose text is shrunk below a readable size, one cell's printout split into several boxes, the
 # same figure twice on a page.
 LAYOUT_CHECKS = r"""
 (async () => {
   const text = el => (el.innerText || el.getAttribute('alt') || '').trim().split('\n')[0].slice(0, 70);
+  // folded away (a closed <details>: a solution, a hide-input cell) or not drawn at all
+  const hidden = el => el.offsetParent === null || el.closest('details:not([open])') !== null
+      || (el.checkVisibility && !el.checkVisibility());
   const wide = [];
+  const article = document.querySelector('article');
+  let column = null;  // the text column: the article's content box
+  if (article) {
+    const box = article.getBoundingClientRect(), style = getComputedStyle(article);
+    const left = box.left + parseFloat(style.paddingLeft), right = box.right - parseFloat(style.paddingRight);
+    column = {left, right, width: right - left};
+  }
   for (const el of document.querySelectorAll('article pre, article table, article .cell_output .output')) {
-    if (el.closest('.minirt-slider-gallery') || el.offsetParent === null) continue;  // hidden: a folded solution
-    if (el.scrollWidth > el.clientWidth + 2) wide.push(`${el.tagName.toLowerCase()} ${el.scrollWidth} > ${el.clientWidth} px: "${text(el)}"`);
+    if (el.closest('.minirt-slider-gallery') || hidden(el)) continue;
+    if (el.scrollWidth > el.clientWidth + 2) {
+      wide.push(`${el.tagName.toLowerCase()} ${el.scrollWidth} > ${el.clientWidth} px: "${text(el)}"`);
+      continue;
+    }
+    // a block that does not scroll may still stick out of the column (a table wider than its container)
+    const box = el.getBoundingClientRect();
+    if (column && (box.right > column.right + 2 || box.left < column.left - 2))
+      wide.push(`${el.tagName.toLowerCase()} ${Math.round(box.width)} px in a ${Math.round(column.width)} px column: "${text(el)}"`);
+  }
+  // code shown on the page: a cell of more than MAX_CODE_LINES lines is hidden (hide-input) or moved into
+  // the library; a printout of more than MAX_PRINTOUT_LINES lines becomes a table or a figure
+  const longCode = [], longPrintouts = [];
+  for (const el of document.querySelectorAll('article .cell_input pre')) {
+    if (hidden(el)) continue;
+    const lines = el.innerText.replace(/\n$/, '').split('\n').length;
+    if (lines > MAX_CODE_LINES) longCode.push(`${lines} lines: "${text(el)}"`);
+  }
+  for (const el of document.querySelectorAll('article .cell_output .output.stream pre, article .cell_output .output.text_plain pre')) {
+    if (hidden(el)) continue;
+    const lines = el.innerText.replace(/\n$/, '').split('\n').length;
+    if (lines > MAX_PRINTOUT_LINES) longPrintouts.push(`${lines} lines: "${text(el)}"`);
   }
   const broken = [];  // a word of a table cell split over two lines: "SpaceInvade / rs"
   for (const cell of document.querySelectorAll('article table td')) {
-    if (cell.offsetParent === null) continue;
+    if (hidden(cell)) continue;
     const walker = document.createTreeWalker(cell, NodeFilter.SHOW_TEXT);
     for (let n = walker.nextNode(); n; n = walker.nextNode()) {
       for (const m of n.textContent.matchAll(/[^\s\-\u2013\u2014\/,]+/g)) {  // breaks at these are fine
@@ -123,9 +161,10 @@ LAYOUT_CHECKS = r"""
     images.push({key: src.length + ':' + src.slice(-200), name: text(img) || src.slice(-40), natural: img.naturalWidth,
                  shown: img.clientWidth, dpi: src.includes('image/png') || src.endsWith('.png') ? await dpi(src) : null});
   }
-  return JSON.stringify({wide, broken, split, images, bodyPx: Number.isFinite(bodyPx) ? bodyPx : null});
+  return JSON.stringify({wide, broken, split, images, longCode, longPrintouts,
+                         bodyPx: Number.isFinite(bodyPx) ? bodyPx : null});
 })()
-"""
+""".replace("MAX_CODE_LINES", str(MAX_CODE_LINES)).replace("MAX_PRINTOUT_LINES", str(MAX_PRINTOUT_LINES))
 
 
 def layout_problems(rel: str, info: dict, allow_wide: bool = False) -> list[str]:
@@ -137,6 +176,10 @@ def layout_problems(rel: str, info: dict, allow_wide: bool = False) -> list[str]
             print(f"  note: {line}", file=sys.stderr)
         wide = []
     problems = wide + [f"{rel}: one cell's output split over several boxes: \"{s}\"" for s in info["split"]]
+    problems += [f"{rel}: a code cell shown with more than {MAX_CODE_LINES} lines (hide it, or move it into "
+                 f"minirt): {c}" for c in info.get("longCode", [])]
+    problems += [f"{rel}: a printout of more than {MAX_PRINTOUT_LINES} lines (make it a table or a figure): {p}"
+                 for p in info.get("longPrintouts", [])]
     if info.get("broken"):
         words = sorted(set(info["broken"]))
         problems.append(f"{rel}: {len(info['broken'])} word(s) of a table broken across two lines: "
@@ -168,11 +211,35 @@ def serve(root: Path) -> tuple[http.server.ThreadingHTTPServer, int]:
     return server, server.server_address[1]
 
 
+# A sticky or fixed element (the theme's header, its sidebars, a back-to-top button) is drawn in every
+# tile of a scrolled screenshot, so it would be pasted over the content mid-page: make it part of the flow
+# (sticky: static) or take it out (fixed: hidden) first. Returns what is still sticky or fixed and visible.
+UNSTICK = r"""
+(() => {
+  const positioned = () => [...document.querySelectorAll('body *')].filter(el => {
+    const p = getComputedStyle(el).position;
+    return (p === 'sticky' || p === 'fixed') && el.getClientRects().length > 0;
+  });
+  for (const el of positioned()) {
+    if (getComputedStyle(el).position === 'sticky') el.style.setProperty('position', 'static', 'important');
+    else el.style.setProperty('visibility', 'hidden', 'important');
+  }
+  return positioned().filter(el => getComputedStyle(el).visibility !== 'hidden')
+      .map(el => el.tagName.toLowerCase() + (el.className ? '.' + String(el.className).split(' ')[0] : '')).slice(0, 5);
+})()
+"""
+
+
 def save_screenshot(page, shot: Path, tile: int = 4000) -> None:
     """The whole page as one PNG, however long: the viewport is made ``tile`` px high and scrolled down
-    the page (Chromium draws at most about 16,000 px at once), and the pieces are stitched."""
+    the page (Chromium draws at most about 16,000 px at once), and the pieces are stitched. Sticky and
+    fixed elements are taken out of the way first (:data:`UNSTICK`), as they would be drawn in every
+    piece; the check runs before this, on the page as a reader sees it."""
     from PIL import Image
 
+    left = page.evaluate(UNSTICK)
+    if left:
+        raise RuntimeError(f"elements still sticky or fixed after unsticking them: {left}")
     height = page.evaluate("() => document.documentElement.scrollHeight")
     view = min(tile, height)
     page.set_viewport_size({"width": VIEWPORT["width"], "height": view})
@@ -237,7 +304,8 @@ def check_page(page, url: str, rel: str, shot: Path | None, settle: float, allow
 
 
 def check_student_edition(full: Path, student: Path) -> list[str]:
-    """The student edition has every page and exercise of the full book, and no solution."""
+    """The student edition has every page and exercise of the full book, no solution, no teacher's page,
+    and no sentence saying that solutions are folded under the exercises."""
     problems = []
     for page in sorted(full.rglob("*.html")):
         rel = page.relative_to(full).as_posix()
@@ -254,6 +322,17 @@ def check_student_edition(full: Path, student: Path) -> list[str]:
             problems.append(f"student edition: {rel} lost exercises")
         if 'class="solution' in theirs:
             problems.append(f"student edition: {rel} still shows solutions")
+    # the teacher's page (how the hidden tests work, where the solutions are built) is not for students,
+    # and no page of this edition may promise solutions it does not have
+    if (student / "book" / "course.html").exists():
+        problems.append("student edition: it holds the teacher's page book/course.html")
+    for page in sorted(student.rglob("*.html")):
+        rel = page.relative_to(student).as_posix()
+        if rel.startswith("_"):
+            continue
+        text = re.sub(r"<[^>]+>", " ", page.read_text(errors="replace"))
+        if re.search(r"solutions?\s+(are|is)\s+folded", text, re.I):
+            problems.append(f"student edition: {rel} says solutions are folded away")
     print(f"student edition: checked against {full}", flush=True)
     return problems
 

@@ -8,3 +8,63 @@ import torch
 def _seed():
     torch.manual_seed(0)
     warnings.filterwarnings("ignore", category=DeprecationWarning)
+
+
+ROOT = __import__("pathlib").Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture(scope="session")
+def clean_copy(tmp_path_factory):
+    """A clean checkout of the working tree, as a new user's clone has it: the files git tracks (and
+    new ones it does not ignore), no build outputs, and ``.venv`` the environment running the tests
+    (a link to it, so that the README's commands run as written without a second install). Make sees
+    that environment as set up: the copy's ``requirements.txt`` and ``pyproject.toml`` are given
+    the time of the environment's stamp, so that no command reinstalls anything into it."""
+    import os
+    import shutil
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    prefix = Path(sys.prefix)
+    stamp = prefix / ".minirt-installed"
+    if not stamp.exists():
+        pytest.skip(f"the tests run in an environment that make did not set up ({prefix}): run them with make")
+    copy = tmp_path_factory.mktemp("clean") / "minirt"
+    listed = subprocess.run(["git", "ls-files", "-z", "--cached", "--others", "--exclude-standard"], cwd=ROOT,
+                            capture_output=True, check=True).stdout.decode().split("\0")
+    for name in filter(None, listed):
+        source = ROOT / name
+        if source.is_file():  # a tracked file deleted in the working tree is not copied
+            (copy / name).parent.mkdir(parents=True, exist_ok=True)
+            shutil.copy2(source, copy / name)
+    (copy / ".venv").symlink_to(prefix, target_is_directory=True)
+    made = stamp.stat().st_mtime
+    for name in ("requirements.txt", "pyproject.toml"):
+        os.utime(copy / name, (made - 1, made - 1))
+    return copy
+
+
+def shell_environment(copy):
+    """The environment of a shell in which ``.venv`` is activated, in ``copy``."""
+    import os
+
+    venv = copy / ".venv"
+    return {**os.environ, "VIRTUAL_ENV": str(venv), "PATH": f"{venv / 'bin'}{os.pathsep}{os.environ['PATH']}",
+            "MINIRT_QUICK": "1"}
+
+
+def shell_commands(page, languages=("sh", "bash")) -> list[str]:
+    """The commands of ``page``'s shell blocks, one per line after joining ``\\``-continued lines,
+    comments and blank lines left out (the text as bash would run it, comments kept at the end)."""
+    import re
+    import shlex
+
+    commands = []
+    for language, block in re.findall(r"```(\w+)\n(.*?)```", page.read_text(), flags=re.S):
+        if language not in languages:
+            continue
+        for line in block.replace("\\\n", " ").splitlines():
+            if shlex.split(line, comments=True):
+                commands.append(" ".join(line.split()))
+    return commands

@@ -1,8 +1,9 @@
 """The course assignments grade themselves: built by otter assign from the masters in assignments/,
 the reference solution scores full marks, the untouched student notebook scores zero without
 crashing the grader, a plausible wrong answer loses the points of its question only, the student
-notebooks hold no solution and no hidden test, and a class of 20 submissions is graded from the
-command line."""
+notebooks hold no solution and no hidden test, and the course page's commands (``make assignments``,
+the grading of a class, ``otter run`` on one notebook, the grading benchmark) run as written on a clean
+copy of the repository."""
 import csv
 import json
 import re
@@ -21,6 +22,7 @@ sys.path.insert(0, str(ROOT / "scripts"))
 
 import build_assignments  # noqa: E402
 import grade_submissions  # noqa: E402
+from conftest import shell_commands, shell_environment  # noqa: E402
 
 # Plausible mistakes, each wrong in one question: (question, text of the solution, replaced by).
 WRONG = {
@@ -51,13 +53,21 @@ WRONG = {
 NAMES = sorted(WRONG)
 
 
+COURSE = ROOT / "book" / "course.md"
+
+
 @pytest.fixture(scope="module")
-def built(tmp_path_factory):
-    out = tmp_path_factory.mktemp("assignments")
-    found = build_assignments.masters(ROOT / "assignments")
-    assert sorted(found) == NAMES
-    for master in found.values():
-        build_assignments.build(master, out, run_tests=False)  # the solutions are graded below instead
+def built(clean_copy):
+    """The course page's ``make assignments``, run as written on a clean copy of the repository: every
+    autograder is built once for this file's tests (otter assign also runs each test against the
+    reference solutions, and stops on a failure)."""
+    (command,) = [c for c in shell_commands(COURSE) if c.startswith("make assignments")]
+    done = subprocess.run(["bash", "-c", command], cwd=clean_copy, env=shell_environment(clean_copy),
+                          capture_output=True, text=True, timeout=1800)
+    assert done.returncode == 0, f"{command}\n{done.stdout[-3000:]}\n{done.stderr[-3000:]}"
+    out = clean_copy / "_build" / "assignments"
+    assert sorted(p.name for p in out.iterdir()) == NAMES
+    assert not [p for p in (clean_copy / "assignments").rglob("_build")], "otter wrote into the source tree"
     return out
 
 
@@ -172,29 +182,55 @@ def test_the_autograder_holds_the_hidden_tests(built, name):
         assert any("'hidden': True" in z.read(n).decode() for n in tests)
 
 
-def test_a_class_of_twenty_is_graded_from_the_command_line(built, tmp_path):
+def test_the_course_pages_grading_commands_run_as_written(built, clean_copy, tmp_path):
+    """The course page's grading command, as written, in the clean copy that ``make assignments`` built:
+    a class of two copies of the solution and one untouched notebook; then ``otter run -a
+    autograder.zip submission.ipynb`` on one of them, as the page gives it. (A class of twenty is the
+    benchmark, ``results/assignment_grading.json``.)"""
+    (command,) = [c for c in shell_commands(COURSE) if c.startswith("python scripts/grade_submissions.py")]
     solution = built / "pipelining" / "autograder" / "pipelining.ipynb"
-    submissions = tmp_path / "submissions"
+    submissions = clean_copy / "submissions"
     submissions.mkdir()
-    for i in range(20):
+    for i in range(2):
         shutil.copy(solution, submissions / f"student{i:02d}.ipynb")
-    out = tmp_path / "scores.csv"
-    command = [sys.executable, str(ROOT / "scripts" / "grade_submissions.py"),
-               str(built / "pipelining" / "autograder" / "autograder.zip"), str(submissions),
-               "--out", str(out), "--jobs", "2"]
-    start = time.perf_counter()
-    done = subprocess.run(command, capture_output=True, text=True)
-    print(f"20 submissions of pipelining graded in {time.perf_counter() - start:.0f} s on 2 jobs")
+    shutil.copy(built / "pipelining" / "student" / "pipelining.ipynb", submissions / "untouched.ipynb")
+    env = shell_environment(clean_copy)
+    done = subprocess.run(["bash", "-c", command], cwd=clean_copy, env=env, capture_output=True, text=True)
     assert done.returncode == 0, done.stderr[-2000:]
-    with out.open() as f:
-        rows = list(csv.DictReader(f))
-    assert len(rows) == 20
-    assert all(float(r["total"]) == float(r["max_total"]) > 0 and r["error"] == "" for r in rows)
+    with (clean_copy / "scores.csv").open() as f:
+        rows = {r["submission"]: r for r in csv.DictReader(f)}
+    assert len(rows) == 3
+    for name, row in rows.items():
+        full = float(row["total"]) == float(row["max_total"]) > 0
+        assert row["error"] == "" and full == ("untouched" not in name), (name, row)
     # an existing scores file is kept unless --overwrite
-    before = out.read_bytes()
-    again = subprocess.run(command, capture_output=True, text=True)
+    before = (clean_copy / "scores.csv").read_bytes()
+    again = subprocess.run(["bash", "-c", command], cwd=clean_copy, env=env, capture_output=True, text=True)
     assert again.returncode == 2 and again.stderr.strip().splitlines()[-1].startswith("grade_submissions.py: error:")
-    assert "--overwrite" in again.stderr and out.read_bytes() == before
+    assert "--overwrite" in again.stderr and (clean_copy / "scores.csv").read_bytes() == before
+    # one notebook, as the page says: otter run -a autograder.zip submission.ipynb
+    (line,) = re.findall(r"`(otter run -a autograder\.zip submission\.ipynb)`", COURSE.read_text())
+    shutil.copy(built / "pipelining" / "autograder" / "autograder.zip", tmp_path / "autograder.zip")
+    shutil.copy(solution, tmp_path / "submission.ipynb")
+    single = subprocess.run(["bash", "-c", line], cwd=tmp_path, env=env, capture_output=True, text=True, timeout=600)
+    assert single.returncode == 0, single.stderr[-2000:]
+    tests = json.loads((tmp_path / "results.json").read_text())["tests"]
+    graded = [t for t in tests if t.get("max_score") is not None and t["name"] != "Public Tests"]
+    assert graded and all(t["score"] == t["max_score"] for t in graded), graded
+
+
+def test_the_grading_benchmark_runs_as_the_course_page_names_it(clean_copy, tmp_path):
+    """``python scripts/bench_grading.py`` from the course page, cut down to one copy of one assignment
+    (``--copies 1 --only pipelining``; the stored run grades 20 copies of each: minutes) and an ``--out``
+    outside the repository."""
+    (line,) = set(re.findall(r"`(python scripts/bench_grading\.py)`", COURSE.read_text()))
+    out = tmp_path / "grading.json"
+    done = subprocess.run(["bash", "-c", f"{line} --copies 1 --only pipelining --out {out}"], cwd=clean_copy,
+                          env=shell_environment(clean_copy), capture_output=True, text=True, timeout=1200)
+    assert done.returncode == 0, done.stderr[-2000:]
+    data = json.loads(out.read_text())
+    assert data["copies"] == 1 and sorted(data["grading"]) == ["pipelining"]
+    assert all(g["all_full_marks"] for g in data["grading"].values())
 
 
 @pytest.mark.parametrize("args, says", [

@@ -74,3 +74,62 @@ def test_check_book_fails_on_a_wide_output_a_shrunk_figure_and_a_repeated_one(tm
     (book / "large_text.html").unlink()
     assert check_book.main([str(tmp_path), "--chromium", CHROMIUM, "--settle", "0.2", "--allow-wide"]) == 0
     assert "note: book/bad.html: wider than its column" in capsys.readouterr().err
+
+
+@pytest.mark.skipif(CHROMIUM is None, reason="needs chromium (apt-get install -y chromium)")
+def test_check_book_fails_on_a_table_out_of_its_column_long_code_and_a_long_printout(tmp_path, capsys):
+    """A table that does not scroll but sticks out of the text column (book/notation.md's first table was
+    727 px in a 688 px column, and the check compared the table with itself), a code cell of 41 lines
+    shown unfolded, and a printout of 16 lines; a folded cell of the same length passes."""
+    check_book = load_check_book()
+    (tmp_path / "index.html").write_text(page("home"))
+    book = tmp_path / "book"
+    book.mkdir()
+    wide_table = '<div><table><tr><td style="white-space: nowrap">{}</td></tr></table></div>'.format("word " * 40)
+    code = "\n".join(f"x{i} = {i}" for i in range(41))
+    printout = "\n".join(f"line {i}" for i in range(16))
+    (book / "bad.html").write_text(page(
+        wide_table + f'<div class="cell_input"><pre>{code}</pre></div>'
+        f'<div class="cell_output"><div class="output stream"><pre>{printout}</pre></div></div>'))
+    (book / "good.html").write_text(page(
+        f'<details class="hide"><summary>show code</summary><div class="cell_input"><pre>{code}</pre></div></details>'
+        f'<div class="cell_output"><div class="output stream"><pre>{printout[:printout.rindex(chr(10))]}</pre></div></div>'))
+    assert check_book.main([str(tmp_path), "--chromium", CHROMIUM, "--settle", "0.2"]) == 1
+    err = capsys.readouterr().err
+    bad = [line for line in err.splitlines() if "bad.html" in line]
+    assert any("wider than its column" in line and "px column" in line and "word word" in line for line in bad), err
+    assert any("a code cell shown with more than 40 lines" in line and "41 lines" in line for line in bad), err
+    assert any("a printout of more than 15 lines" in line and "16 lines" in line for line in bad), err
+    assert not any("good.html" in line for line in err.splitlines() if line.startswith("  ")), err
+
+
+@pytest.mark.skipif(CHROMIUM is None, reason="needs chromium (apt-get install -y chromium)")
+def test_the_screenshot_shows_a_sticky_header_once_at_the_top(tmp_path):
+    """The stitched screenshot of a long page: a sticky header (as the theme's) is drawn in every viewport
+    tile, so stitching pasted it over the content mid-page; it must be put in the flow first."""
+    from PIL import Image
+    from playwright.sync_api import sync_playwright
+
+    check_book = load_check_book()
+    body = ('<header style="position: sticky; top: 0; height: 60px; background: rgb(255, 0, 0)">header</header>'
+            '<aside style="position: fixed; right: 0; top: 100px; width: 40px; height: 40px; '
+            'background: rgb(0, 0, 255)"></aside>' + "<p>text</p>" * 600)
+    (tmp_path / "long.html").write_text(f"<!doctype html><html><body style='margin:0'>{body}</body></html>")
+    shot = tmp_path / "shot.png"
+    server, port = check_book.serve(tmp_path)
+    try:
+        with sync_playwright() as playwright:
+            browser = playwright.chromium.launch(executable_path=CHROMIUM, args=check_book.CHROMIUM_ARGS)
+            view = browser.new_page(viewport=check_book.VIEWPORT)
+            view.goto(f"http://127.0.0.1:{port}/long.html")
+            height = view.evaluate("() => document.documentElement.scrollHeight")
+            assert height > 3 * 4000 // 2  # several tiles of 2000 px
+            check_book.save_screenshot(view, shot, tile=2000)
+            browser.close()
+    finally:
+        server.shutdown()
+    picture = Image.open(shot).convert("RGB")
+    red_rows = [y for y in range(0, picture.height, 5) if picture.getpixel((10, y)) == (255, 0, 0)]
+    assert red_rows and max(red_rows) < 60, f"the header is drawn at y = {red_rows[-3:]} too"
+    blue = [y for y in range(0, picture.height, 5) if picture.getpixel((1260, y)) == (0, 0, 255)]
+    assert not blue, f"the fixed box is drawn at y = {blue[:3]}"

@@ -54,16 +54,39 @@ def run_code(ws, code: str, timeout: float = 120) -> list[dict]:
 
 
 @pytest.mark.skipif(not LAB.exists(), reason="jupyter-lab is not installed in this environment")
-def test_make_lab_serves_the_chapters_and_runs_a_widget_cell(tmp_path):
+def test_make_lab_serves_the_chapters_and_runs_a_widget_cell(clean_copy, tmp_path):
+    """The README's ``make lab LAB_ARGS=...`` line, as written, in a clean copy: the server it starts
+    (on the port it asks for, or the next free one, as Jupyter does) is found from the address it prints."""
+    import re
+    import threading
+
     import websocket
 
-    port, token = free_port(), uuid.uuid4().hex
+    from conftest import shell_commands, shell_environment
+
+    (command,) = [c for c in shell_commands(ROOT / "README.md") if c.startswith("make lab LAB_ARGS=")]
     env_dir = tmp_path / "jupyter"
-    server = subprocess.Popen(
-        [str(LAB), "--notebook-dir", str(ROOT / "notebooks"), "--no-browser", f"--port={port}", "--ip=127.0.0.1",
-         f"--IdentityProvider.token={token}", *(["--allow-root"] if os.geteuid() == 0 else [])],
-        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-        env={**os.environ, "JUPYTER_RUNTIME_DIR": str(env_dir), "MINIRT_QUICK": "1"})
+    server = subprocess.Popen(["bash", "-c", f"exec {command}"], cwd=clean_copy, stdout=subprocess.PIPE,
+                              stderr=subprocess.STDOUT, text=True, start_new_session=True,
+                              env={**shell_environment(clean_copy), "JUPYTER_RUNTIME_DIR": str(env_dir)})
+    found, lines = [], []
+
+    def read():
+        for line in server.stdout:
+            lines.append(line)
+            address = re.search(r"http://(?:127\.0\.0\.1|localhost):(\d+)/lab\?token=(\w+)", line)
+            if address and not found:
+                found.append(address.groups())
+
+    threading.Thread(target=read, daemon=True).start()
+    for _ in range(240):
+        if found or server.poll() is not None:
+            break
+        time.sleep(0.5)
+    if not found:
+        os.killpg(server.pid, 15)
+        raise AssertionError("make lab printed no address:\n" + "".join(lines[-30:]))
+    port, token = int(found[0][0]), found[0][1]
     base = f"http://127.0.0.1:{port}"
     try:
         for _ in range(240):
@@ -73,6 +96,8 @@ def test_make_lab_serves_the_chapters_and_runs_a_widget_cell(tmp_path):
             except OSError:
                 assert server.poll() is None, "jupyter-lab exited"
                 time.sleep(0.5)
+        specs = api(base, "/api/kernelspecs", token)["kernelspecs"]
+        assert specs["python3"]["spec"]["display_name"] == "minirt"  # the project's kernel, by its name
         names = {c["name"] for c in api(base, "/api/contents", token)["content"]}
         assert {"01_pipelining.ipynb", "02_delay_regret.ipynb"} <= names
         chapter = api(base, "/api/contents/01_pipelining.ipynb", token)["content"]
@@ -97,9 +122,9 @@ def test_make_lab_serves_the_chapters_and_runs_a_widget_cell(tmp_path):
         finally:
             ws.close()
     finally:
-        server.terminate()
+        os.killpg(server.pid, 15)  # make and the server it started
         try:
             server.wait(timeout=20)
         except subprocess.TimeoutExpired:
-            server.kill()
+            os.killpg(server.pid, 9)
         shutil.rmtree(env_dir, ignore_errors=True)

@@ -188,16 +188,20 @@ def test_training_benchmark_writes_its_numbers_with_provenance(tmp_path):
     import subprocess
     import sys
 
+    from minirt.rl.common import native_bf16
+
+    # bf16 is measured too where the CPU has it; emulated, one bf16 SAC run takes minutes
+    precisions = ["fp32", "bf16"] if native_bf16() else ["fp32"]
     out = tmp_path / "bench.json"
     done = subprocess.run([sys.executable, "-m", "minirt", "bench-training", "--algos", "sac",
-                           "--sac-steps", "1050", "--precision", "fp32", "bf16", "--repeats", "2", "--anatomy",
+                           "--sac-steps", "1050", "--precision", *precisions, "--repeats", "2", "--anatomy",
                            "--out", str(out)], capture_output=True, text=True, timeout=600)
     assert done.returncode == 0, done.stderr
     data = json.loads(out.read_text())
     assert data["command"].endswith("--out " + str(out)) and data["minirt_commit"] and data["wall_time_s"] > 0
-    fp32, row = data["results"]
-    assert fp32["precision"] == "fp32"
-    assert row["algo"] == "sac" and row["steps"] == 1050 and row["precision"] == "bf16"
+    assert [r["precision"] for r in data["results"]] == precisions
+    row = data["results"][-1]
+    assert row["algo"] == "sac" and row["steps"] == 1050
     assert len(row["repeats"]) == 2
     assert row["pipelined_steps_per_s"] == pytest.approx(np.median([p for p, _ in row["repeats"]]), abs=0.1)
     assert row["ratio"] == pytest.approx(np.median([p / i for p, i in row["repeats"]]), rel=1e-2)

@@ -39,7 +39,7 @@ from ..skips import SKIPS, check_skip
 from .agent import AGENTS, agent_kind
 
 PRECISIONS = ("fp32", "bf16")
-#: Where ``last_actions`` go: appended to the observation (so a pipelined actor receives them as late
+#: Where ``last_actions`` go, appended to the observation (so a pipelined actor receives them as late
 #: as the observation, like the public code's SAC), or into the actor's fully connected layers undelayed
 #: (the agent's own a_(t-1) ... a_(t-K), Proposition 2's augmentation; the public code's PPO does this
 #: with K = 1).
@@ -49,7 +49,7 @@ EPISODE_FIELDS = ["env_steps", "return", "length"]
 #: action; with ``eval_sampled`` also the stochastic policy the agent trains (actions drawn from its
 #: distribution).
 EVAL_POLICIES = ("deterministic", "sampled")
-#: The columns of ``eval.csv``: one row per evaluation and policy.
+#: The columns of ``eval.csv``, one row per evaluation and policy.
 EVAL_FIELDS = ["agent_steps", "policy", "episodes", "return_mean", "return_se", "length_mean", "unfinished"]
 MAX_SEED = 2**16  # run seeds 0 .. MAX_SEED - 1: every env seed below stays under gymnasium's 2**32
 EVAL_SEED_OFFSET = 2**31  # evaluation envs never share a seed with the training envs (all below 2**31)
@@ -90,7 +90,7 @@ class RunConfig:
 
     #: fields that must be >= 1 (each algorithm adds its own)
     POSITIVE: ClassVar[tuple] = ()
-    #: fields with a closed range ``(low, high)`` (None: unbounded), each algorithm adds its own
+    #: fields with a closed range ``(low, high)`` (None for unbounded), each algorithm adds its own
     RANGES: ClassVar[dict] = {}
 
     def __post_init__(self):
