@@ -80,8 +80,8 @@ def test_readme_command_runs_as_written(clean_copy, command):
         provenance = json.loads((out / "provenance.json").read_text())
         assert provenance["config"]["total_steps"] == 2048 and (out / "eval.csv").exists()
     elif prefix[-1] == "sweep":
-        if "--status" in command:
-            assert "done" in done.stdout
+        if "--status" in command:  # one line per run, then the counts
+            assert re.search(r"^\d+ archived, \d+ finished, \d+ partial, \d+ not started", done.stdout.splitlines()[-1])
         else:  # the stored sweep is complete in the archive: re-aggregated, to the same summary
             name = Path(words(command)[4]).stem
             assert subprocess.run(["git", "diff", "--quiet", "--no-index", str(ROOT / "results" / f"{name}.csv"),

@@ -183,7 +183,12 @@ ARCHIVED = sorted(p.stem for p in (ROOT / "configs").glob("*.yaml") if (ROOT / "
 
 @pytest.mark.parametrize("name", ARCHIVED)
 def test_stored_summaries_are_recomputed_from_the_archive(name, tmp_path, monkeypatch):
-    """A summary with an archive must be exactly what aggregating the archived runs gives."""
+    """A summary with an archive must be exactly what aggregating the archived runs gives.
+
+    Exact on every CPU kind, byte for byte: the summary is float64 arithmetic in numpy on the few
+    numbers per seed that the archive's CSV files hold, in one fixed order, with no torch kernel
+    involved (ATEN_CPU_CAPABILITY does not reach it). It has held on the Intel Xeon (AVX-512) and
+    AMD EPYC (AVX-512) machines this project runs on; a CPU that summed otherwise would fail here."""
     import shutil
 
     shutil.copytree(ROOT / "results" / "runs" / name, tmp_path / "results" / "runs" / name)
