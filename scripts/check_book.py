@@ -230,16 +230,15 @@ UNSTICK = r"""
 """
 
 
-def save_screenshot(page, shot: Path, tile: int = 4000) -> None:
+def save_screenshot(page, shot: Path, tile: int = 4000) -> list[str]:
     """The whole page as one PNG, however long: the viewport is made ``tile`` px high and scrolled down
     the page (Chromium draws at most about 16,000 px at once), and the pieces are stitched. Sticky and
     fixed elements are taken out of the way first (:data:`UNSTICK`), as they would be drawn in every
-    piece; the check runs before this, on the page as a reader sees it."""
+    piece; the check runs before this, on the page as a reader sees it. Returns the elements that
+    stayed sticky or fixed (each is drawn over the content in the picture): none, normally."""
     from PIL import Image
 
     left = page.evaluate(UNSTICK)
-    if left:
-        raise RuntimeError(f"elements still sticky or fixed after unsticking them: {left}")
     height = page.evaluate("() => document.documentElement.scrollHeight")
     view = min(tile, height)
     page.set_viewport_size({"width": VIEWPORT["width"], "height": view})
@@ -252,55 +251,81 @@ def save_screenshot(page, shot: Path, tile: int = 4000) -> None:
     finally:
         page.set_viewport_size(VIEWPORT)
     shot.parent.mkdir(parents=True, exist_ok=True)
-    sheet.save(shot, optimize=True)
+    sheet.save(shot, compress_level=6)  # optimize=True took 6 s on the longest page, for 2 % less
+    return left
+
+
+class PageCheck:
+    """One page's check in two halves, so that the next page loads (and settles) while this one is
+    inspected: :meth:`start` opens the page in its tab with the listeners on, :meth:`finish` waits
+    until ``settle`` seconds after its load event, inspects it and saves its screenshot."""
+
+    def __init__(self, page, url: str, rel: str):
+        self.page, self.url, self.rel, self.problems = page, url, rel, []
+        self.listeners = {"response": self.on_response, "requestfailed": self.on_failed, "pageerror": self.on_error}
+
+    def on_response(self, response):
+        if response.status >= 400 and not response.url.endswith("/favicon.ico"):  # the browser's, not the page's
+            self.problems.append(f"{self.rel}: HTTP {response.status} for {response.url[:120]}")
+
+    def on_failed(self, request):
+        self.problems.append(f"{self.rel}: failed to load a resource ({request.failure}, {request.resource_type})")
+
+    def on_error(self, error):
+        self.problems.append(f"{self.rel}: JavaScript error: {str(error)[:200]}")
+
+    def start(self) -> "PageCheck":
+        for event, listener in self.listeners.items():
+            self.page.on(event, listener)
+        self.error = None
+        try:
+            self.page.goto(self.url, wait_until="commit", timeout=60_000)
+        except Exception as error:  # a refused connection
+            self.error = error
+        return self
+
+    def finish(self, shot: Path | None, settle: float, allow_wide: bool = False) -> list[str]:
+        page, rel, problems = self.page, self.rel, self.problems
+        try:
+            try:
+                if self.error is not None:
+                    raise self.error
+                page.wait_for_load_state("load", timeout=60_000)
+            except Exception as error:  # a timeout or a refused connection
+                return [f"{rel}: did not finish loading ({str(error).splitlines()[0][:120]})"]
+            # MathJax and the widget manager run after the load event: give them `settle` seconds from it
+            since_load = page.evaluate("() => Date.now() - performance.timing.loadEventEnd")
+            page.wait_for_timeout(max(0.0, settle * 1000 - since_load))
+            info = json.loads(page.evaluate(PAGE_CHECKS))
+            if info["broken"]:
+                problems.append(f"{rel}: broken images {info['broken']}")
+            if info["errors"]:
+                problems.append(f"{rel}: {info['errors']} error output(s) of notebook cells")
+            if info["math"] and (not info["typeset"] or info["rawMath"]):
+                problems.append(f"{rel}: maths not typeset ({info['rawMath']} of {info['math']} left raw)")
+            if rel.startswith("notebooks/") and info["figures"] == 0:
+                problems.append(f"{rel}: a chapter without figures")
+            problems += layout_problems(rel, json.loads(page.evaluate(LAYOUT_CHECKS)), allow_wide)
+            if info["galleries"]:
+                switched = json.loads(page.evaluate(GALLERY_CHECK))
+                if not all(switched):
+                    problems.append(f"{rel}: a kernel-free slider did not switch its figure ({switched})")
+            if shot is not None:
+                stuck = save_screenshot(page, shot)
+                if stuck:
+                    problems.append(f"{rel}: sticky or fixed elements drawn over the content of the screenshot: {stuck}")
+        finally:
+            for event, listener in self.listeners.items():
+                page.remove_listener(event, listener)
+        status = "ok" if not problems else "FAIL"
+        print(f"{status:4} {rel}: {info['figures']} figures, {info['typeset']} maths, {info['widgets']} widgets, "
+              f"{info['galleries']} kernel-free sliders" + (f" -> {shot}" if shot else ""), flush=True)
+        return problems
 
 
 def check_page(page, url: str, rel: str, shot: Path | None, settle: float, allow_wide: bool = False) -> list[str]:
-    problems = []
-
-    def on_response(response):
-        if response.status >= 400 and not response.url.endswith("/favicon.ico"):  # the browser's, not the page's
-            problems.append(f"{rel}: HTTP {response.status} for {response.url[:120]}")
-
-    def on_failed(request):
-        problems.append(f"{rel}: failed to load a resource ({request.failure}, {request.resource_type})")
-
-    def on_error(error):
-        problems.append(f"{rel}: JavaScript error: {str(error)[:200]}")
-
-    page.on("response", on_response)
-    page.on("requestfailed", on_failed)
-    page.on("pageerror", on_error)
-    try:
-        try:
-            page.goto(url, wait_until="load", timeout=60_000)
-        except Exception as error:  # a timeout or a refused connection
-            return [f"{rel}: did not finish loading ({str(error).splitlines()[0][:120]})"]
-        page.wait_for_timeout(settle * 1000)  # MathJax and the widget manager run after the load event
-        info = json.loads(page.evaluate(PAGE_CHECKS))
-        if info["broken"]:
-            problems.append(f"{rel}: broken images {info['broken']}")
-        if info["errors"]:
-            problems.append(f"{rel}: {info['errors']} error output(s) of notebook cells")
-        if info["math"] and (not info["typeset"] or info["rawMath"]):
-            problems.append(f"{rel}: maths not typeset ({info['rawMath']} of {info['math']} left raw)")
-        if rel.startswith("notebooks/") and info["figures"] == 0:
-            problems.append(f"{rel}: a chapter without figures")
-        problems += layout_problems(rel, json.loads(page.evaluate(LAYOUT_CHECKS)), allow_wide)
-        if info["galleries"]:
-            switched = json.loads(page.evaluate(GALLERY_CHECK))
-            if not all(switched):
-                problems.append(f"{rel}: a kernel-free slider did not switch its figure ({switched})")
-        if shot is not None:
-            save_screenshot(page, shot)
-    finally:
-        page.remove_listener("response", on_response)
-        page.remove_listener("requestfailed", on_failed)
-        page.remove_listener("pageerror", on_error)
-    status = "ok" if not problems else "FAIL"
-    print(f"{status:4} {rel}: {info['figures']} figures, {info['typeset']} maths, {info['widgets']} widgets, "
-          f"{info['galleries']} kernel-free sliders" + (f" -> {shot}" if shot else ""), flush=True)
-    return problems
+    """Check one page on its own (:class:`PageCheck`, start then finish)."""
+    return PageCheck(page, url, rel).start().finish(shot, settle, allow_wide)
 
 
 def check_student_edition(full: Path, student: Path) -> list[str]:
@@ -360,11 +385,17 @@ def main(argv=None) -> int:
     try:
         with sync_playwright() as playwright:
             browser = playwright.chromium.launch(executable_path=args.chromium, args=CHROMIUM_ARGS)
-            page = browser.new_page(viewport=VIEWPORT)
-            for rel in pages:
+            tabs = [browser.new_page(viewport=VIEWPORT), browser.new_page(viewport=VIEWPORT)]
+            # two tabs: page k+1 loads and settles in one while page k is inspected in the other
+            started = PageCheck(tabs[0], f"http://127.0.0.1:{port}/{pages[0]}", pages[0]).start() if pages else None
+            for k, rel in enumerate(pages):
+                current = started
+                if k + 1 < len(pages):
+                    started = PageCheck(tabs[(k + 1) % 2], f"http://127.0.0.1:{port}/{pages[k + 1]}",
+                                        pages[k + 1]).start()
                 shot = (args.screenshots / (rel.replace("/", "__").removesuffix(".html") + ".png")
                         if args.screenshots else None)
-                problems += check_page(page, f"http://127.0.0.1:{port}/{rel}", rel, shot, args.settle, args.allow_wide)
+                problems += current.finish(shot, args.settle, args.allow_wide)
             browser.close()
     finally:
         server.shutdown()

@@ -26,7 +26,7 @@ def words(command: str) -> list[str]:
 
 
 # How each README command is run: the test that runs it, and what it appends (None: nothing).
-TRAIN_CUT = "--steps 2048"  # 2 PPO iterations instead of 2,000,000 steps
+TRAIN_CUT = "--steps 2048 --eval-episodes 2"  # 2 PPO iterations instead of 2,000,000 steps, 2 episodes per evaluation
 RUNNERS = {
     ("make", "book"): "test_make_test_runs_every_stage",
     ("make", "test"): "test_make_test_runs_every_stage",
@@ -40,8 +40,8 @@ RUNNERS = {
 }
 CUTS = {  # the flags appended to a command that would run for hours
     ("python", "-m", "minirt", "train"): TRAIN_CUT,
-    ("python", "-m", "minirt", "bench-inference"): "--layers 1 3 --repeats 3",
-    ("python", "-m", "minirt", "bench-training"): "--algos sac --sac-steps 1050 --repeats 1 --precision fp32",
+    ("python", "-m", "minirt", "bench-inference"): "--layers 1 3 --batches 1 --threads 1 --repeats 3",
+    ("python", "-m", "minirt", "bench-training"): "--algos sac --sac-steps 1010 --repeats 1 --precision fp32",
 }
 
 
@@ -115,3 +115,28 @@ def test_the_readme_states_the_stored_training_speed():
     assert int(hours.group(2)) == round(rate) and float(hours.group(1)) == round(2e6 / rate / 3600, 1)
     minutes = re.search(r"Add `--steps 20000` to try it in about (\d+) s", text)
     assert minutes and int(minutes.group(1)) == round(20000 / rate, -1)
+
+
+def test_every_make_target_the_readme_names_exists_and_is_run():
+    """The README's inline ``make <target>`` mentions name Makefile targets, each run by a test or a stage."""
+    makefile = (ROOT / "Makefile").read_text()
+    targets = set(re.findall(r"^([\w-]+):", makefile, flags=re.M))
+    named = set(re.findall(r"`make ([\w-]+)", README.read_text()))
+    assert named and named <= targets, named - targets
+    run = {"book", "test", "book-student", "check-book", "assets", "venv", "lab", "assignments", "notebooks"}
+    assert named <= run, f"README targets no test runs: {named - run}"
+
+
+def test_make_notebooks_re_executes_a_chapter(clean_copy):
+    """``make notebooks`` with ``NOTEBOOKS`` naming one short chapter (all seven take minutes; nbval
+    executes every chapter anyway): it runs in quick mode and stores outputs without an error."""
+    chapter = clean_copy / "notebooks" / "04_architectures.ipynb"
+    before = chapter.read_bytes()
+    done = subprocess.run(["bash", "-c", "make notebooks NOTEBOOKS=notebooks/04_architectures.ipynb"],
+                          cwd=clean_copy, env=shell_environment(clean_copy), capture_output=True, text=True,
+                          timeout=600)
+    assert done.returncode == 0, done.stderr[-2000:]
+    cells = [c for c in json.loads(chapter.read_text())["cells"] if c["cell_type"] == "code"]
+    assert all(c.get("outputs") is not None for c in cells) and any(c["outputs"] for c in cells)
+    assert not [o for c in cells for o in c["outputs"] if o["output_type"] == "error"]
+    assert chapter.read_bytes() != before  # written again (execution times at least)

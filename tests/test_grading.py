@@ -1,0 +1,91 @@
+"""scripts/grade_submissions.py's bookkeeping, with a stand-in for otter (no notebook runs here): each row
+is on disk as soon as its submission is graded, a grading stopped midway resumes with ``--resume`` to the
+file an uninterrupted one writes, and ``--timeout`` reaches every grading. The real grading runs in
+tests/test_assignments.py."""
+import csv
+import sys
+import zipfile
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "scripts"))
+
+import grade_submissions  # noqa: E402
+
+
+@pytest.fixture
+def class_of_four(tmp_path):
+    autograder = tmp_path / "autograder.zip"
+    with zipfile.ZipFile(autograder, "w") as z:
+        for name in ("tests/q1.py", "tests/q2.py", "tests/__init__.py", "otter_config.json"):
+            z.writestr(name, "")
+    folder = tmp_path / "submissions"
+    folder.mkdir()
+    for name in ("ann", "bob", "cat", "dan"):
+        (folder / f"{name}.ipynb").write_text("{}")
+    return autograder, folder
+
+
+def fake_grader(seen, stop_after=None):
+    def grade(autograder, notebook, timeout=900):
+        seen.append((notebook.name, timeout))
+        if stop_after is not None and len(seen) > stop_after:
+            raise KeyboardInterrupt  # the teacher's Ctrl-C, while this one is graded
+        points = {"ann": 1.0, "bob": 2.0, "cat": 0.0, "dan": 2.0}[notebook.stem]
+        return {"scores": {"q1": (points, 2.0), "q2": (1.0, 1.0)}, "error": ""}
+    return grade
+
+
+def rows(path):
+    with path.open(newline="") as f:
+        return list(csv.reader(f))
+
+
+def test_rows_are_written_as_graded_and_a_stopped_grading_resumes_to_the_same_file(class_of_four, tmp_path,
+                                                                                  monkeypatch):
+    autograder, folder = class_of_four
+    args = [str(autograder), str(folder), "--jobs", "1", "--timeout", "30"]
+    seen = []
+    monkeypatch.setattr(grade_submissions, "grade", fake_grader(seen))
+    assert grade_submissions.main([*args, "--out", str(tmp_path / "whole.csv")]) == 0
+    whole = rows(tmp_path / "whole.csv")
+    assert whole[0] == ["submission", "q1", "q2", "total", "max_total", "error"]
+    assert [r[0] for r in whole[1:]] == ["ann.ipynb", "bob.ipynb", "cat.ipynb", "dan.ipynb"]
+    assert {t for _, t in seen} == {30.0}
+
+    seen.clear()
+    monkeypatch.setattr(grade_submissions, "grade", fake_grader(seen, stop_after=2))
+    with pytest.raises(KeyboardInterrupt):
+        grade_submissions.main([*args, "--out", str(tmp_path / "cut.csv")])
+    assert rows(tmp_path / "cut.csv") == whole[:3]  # the two graded before the stop, whole
+    with pytest.raises(SystemExit) as refused:  # neither replaced nor continued unless asked
+        grade_submissions.main([*args, "--out", str(tmp_path / "cut.csv")])
+    assert refused.value.code == 2
+    seen.clear()
+    monkeypatch.setattr(grade_submissions, "grade", fake_grader(seen))
+    assert grade_submissions.main([*args, "--out", str(tmp_path / "cut.csv"), "--resume"]) == 0
+    assert [name for name, _ in seen] == ["cat.ipynb", "dan.ipynb"]
+    assert rows(tmp_path / "cut.csv") == whole
+
+
+@pytest.mark.parametrize("extra, says", [
+    (["--timeout", "0"], "--timeout must be a positive number"),
+    (["--timeout", "nan"], "--timeout must be a positive number"),
+    (["--timeout", "inf"], "--timeout must be a positive number"),
+    (["--resume", "--overwrite"], "exclude each other"),
+    (["--resume"], "holds other columns"),
+])
+def test_bad_grading_options_fail_in_one_line(class_of_four, tmp_path, capsys, monkeypatch, extra, says):
+    autograder, folder = class_of_four
+    out = tmp_path / "scores.csv"
+    out.write_text("submission,a,b\nann.ipynb,1,2\n")  # another autograder's scores
+    monkeypatch.setattr(grade_submissions, "grade", fake_grader([]))
+    with pytest.raises(SystemExit) as ended:
+        grade_submissions.main([str(autograder), str(folder), "--out", str(out), *extra])
+    assert ended.value.code == 2
+    last = capsys.readouterr().err.strip().splitlines()[-1]
+    assert last.startswith("grade_submissions.py: error:") or "error:" in last
+    assert says in last
+    assert out.read_text() == "submission,a,b\nann.ipynb,1,2\n"  # untouched
