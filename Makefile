@@ -64,11 +64,12 @@ browser-check: $(STAMP)
 test:
 	$(PYTHON) scripts/stages.py venv unit nbval book book-student browser-check
 
-# The unit tests run on every core (pytest-xdist), a test file per worker: one file's module
-# fixtures (the assignments' grading, the archives' re-runs) are built once.
+# The unit tests run on every core (pytest-xdist), a test file per worker (tests/conftest.py groups
+# each file's tests, so that its module fixtures, e.g. the archives' re-runs, are built once), except
+# where a file names groups of its own: tests/test_assignments.py grades each assignment in its own.
 # The 20 slowest tests are listed at the end, to show where the suite spends its time.
 unit: $(STAMP)
-	$(BIN)/python -m pytest -q -n auto --dist loadfile --durations=20 tests
+	$(BIN)/python -m pytest -q -n auto --dist loadgroup --durations=20 tests
 
 # nbval over every notebook under two of torch's CPU kernel sets at once (one thread each): a stored
 # output that only one of them reproduces would fail on another CPU. NBVAL_CAPABILITIES picks them.

@@ -68,3 +68,13 @@ def shell_commands(page, languages=("sh", "bash")) -> list[str]:
             if shlex.split(line, comments=True):
                 commands.append(" ".join(line.split()))
     return commands
+
+
+def pytest_collection_modifyitems(config, items):
+    """``make unit`` runs ``--dist loadgroup``: a test without an ``xdist_group`` mark is grouped with
+    its file (one file's module fixtures, e.g. the archives' re-runs, are built once, as ``loadfile``
+    would); a file may split its tests into groups of its own (tests/test_assignments.py does, by
+    assignment, so that its gradings run on both workers)."""
+    for item in items:
+        if item.get_closest_marker("xdist_group") is None:
+            item.add_marker(pytest.mark.xdist_group(item.nodeid.split("::")[0]))

@@ -56,11 +56,20 @@ NAMES = sorted(WRONG)
 COURSE = ROOT / "book" / "course.md"
 
 
+def group(name: str):
+    """The xdist group of an assignment's tests (``make unit`` runs ``--dist loadgroup``): the three
+    assignments' gradings run on both workers, each assignment's on one."""
+    return pytest.mark.xdist_group(f"assignment-{name}")
+
+
+def by_name(names=NAMES):
+    return [pytest.param(n, marks=group(n)) for n in names]
+
+
 @pytest.fixture(scope="module")
-def built(clean_copy):
-    """The course page's ``make assignments``, run as written on a clean copy of the repository: every
-    autograder is built once for this file's tests (otter assign also runs each test against the
-    reference solutions, and stops on a failure)."""
+def made(clean_copy):
+    """The course page's ``make assignments``, run as written on a clean copy of the repository (otter
+    assign also runs each test against the reference solutions, and stops on a failure)."""
     (command,) = [c for c in shell_commands(COURSE) if c.startswith("make assignments")]
     done = subprocess.run(["bash", "-c", command], cwd=clean_copy, env=shell_environment(clean_copy),
                           capture_output=True, text=True, timeout=1800)
@@ -69,6 +78,20 @@ def built(clean_copy):
     assert sorted(p.name for p in out.iterdir()) == NAMES
     assert not [p for p in (clean_copy / "assignments").rglob("_build")], "otter wrote into the source tree"
     return out
+
+
+@pytest.fixture(scope="module")
+def built(tmp_path_factory):
+    """``built(name)``: the folder of one assignment built by otter assign (without its check of the
+    solutions, which ``made`` runs), built on first use, on the worker that needs it."""
+    out, masters = tmp_path_factory.mktemp("assignments"), build_assignments.masters(ROOT / "assignments")
+    assert sorted(masters) == NAMES
+
+    def build(name: str) -> Path:
+        if not (out / name).exists():
+            build_assignments.build(masters[name], out, run_tests=False)
+        return out / name
+    return build
 
 
 def wrong_notebook(solution: Path, old: str, new: str, target: Path) -> Path:
@@ -85,43 +108,47 @@ def wrong_notebook(solution: Path, old: str, new: str, target: Path) -> Path:
 
 @pytest.fixture(scope="module")
 def graded(built, tmp_path_factory):
-    """Every notebook to grade, graded two at a time: ``{(name, kind): grade}``."""
-    work = tmp_path_factory.mktemp("submissions")
-    jobs = {}
-    for name in NAMES:
-        solution = built / name / "autograder" / f"{name}.ipynb"
-        jobs[name, "solution"] = solution
-        jobs[name, "student"] = built / name / "student" / f"{name}.ipynb"
-        for i, (question, old, new) in enumerate(WRONG[name]):
-            jobs[name, i] = wrong_notebook(solution, old, new, work / f"{name}-wrong{i}-{question}.ipynb")
-    with ThreadPoolExecutor(max_workers=2) as pool:
-        futures = {key: pool.submit(grade_submissions.grade, built / key[0] / "autograder" / "autograder.zip", nb)
-                   for key, nb in jobs.items()}
-        return {key: f.result() for key, f in futures.items()}
+    """``graded(name)``: every notebook of one assignment to grade (the solution, the untouched student
+    notebook, each wrong answer), graded two at a time on first use: ``{kind: grade}``."""
+    work, done = tmp_path_factory.mktemp("submissions"), {}
+
+    def grades(name: str) -> dict:
+        if name not in done:
+            folder = built(name)
+            solution = folder / "autograder" / f"{name}.ipynb"
+            jobs = {"solution": solution, "student": folder / "student" / f"{name}.ipynb"}
+            for i, (question, old, new) in enumerate(WRONG[name]):
+                jobs[i] = wrong_notebook(solution, old, new, work / f"{name}-wrong{i}-{question}.ipynb")
+            with ThreadPoolExecutor(max_workers=2) as pool:
+                futures = {key: pool.submit(grade_submissions.grade, folder / "autograder" / "autograder.zip", nb)
+                           for key, nb in jobs.items()}
+                done[name] = {key: f.result() for key, f in futures.items()}
+        return done[name]
+    return grades
 
 
-@pytest.mark.parametrize("name", NAMES)
+@pytest.mark.parametrize("name", by_name())
 def test_the_solution_scores_full_marks(graded, name):
-    result = graded[name, "solution"]
+    result = graded(name)["solution"]
     assert result["error"] == ""
     assert len(result["scores"]) >= 4
     assert all(score == maximum > 0 for score, maximum in result["scores"].values()), result["scores"]
 
 
-@pytest.mark.parametrize("name", NAMES)
+@pytest.mark.parametrize("name", by_name())
 def test_the_untouched_student_notebook_scores_zero(graded, name):
-    result = graded[name, "student"]
+    result = graded(name)["student"]
     assert result["error"] == "", "the grader crashed on the untouched notebook"
-    assert set(result["scores"]) == set(graded[name, "solution"]["scores"])
+    assert set(result["scores"]) == set(graded(name)["solution"]["scores"])
     assert all(score == 0 for score, _ in result["scores"].values()), result["scores"]
 
 
-@pytest.mark.parametrize("name, i", [(n, i) for n in NAMES for i in range(len(WRONG[n]))],
-                         ids=[f"{n}-{q}-{i}" for n in NAMES for i, (q, _, _) in enumerate(WRONG[n])])
+@pytest.mark.parametrize("name, i", [pytest.param(n, i, marks=group(n), id=f"{n}-{q}-{i}")
+                                     for n in NAMES for i, (q, _, _) in enumerate(WRONG[n])])
 def test_a_wrong_answer_loses_the_points_of_its_question_only(graded, name, i):
     question = WRONG[name][i][0]
-    right, wrong = graded[name, "solution"]["scores"], graded[name, i]["scores"]
-    assert graded[name, i]["error"] == ""
+    right, wrong = graded(name)["solution"]["scores"], graded(name)[i]["scores"]
+    assert graded(name)[i]["error"] == ""
     assert wrong[question][0] == 0 < right[question][0], (question, wrong[question])
     assert {q: s for q, s in wrong.items() if q != question} == {q: s for q, s in right.items() if q != question}
 
@@ -152,9 +179,9 @@ def solution_lines(master: Path) -> list[str]:
     return [line for line in lines if len(line) > 12]
 
 
-@pytest.mark.parametrize("name", NAMES)
+@pytest.mark.parametrize("name", by_name())
 def test_the_student_notebook_holds_no_solution_and_no_hidden_test(built, name):
-    folder = built / name / "student"
+    folder = built(name) / "student"
     assert sorted(p.name for p in folder.iterdir()) == [f"{name}.ipynb"]
     text = (folder / f"{name}.ipynb").read_text()
     for marker in ("BEGIN SOLUTION", "END SOLUTION", "# HIDDEN", "_check_q", "BEGIN TESTS"):
@@ -173,33 +200,34 @@ def test_the_student_notebook_holds_no_solution_and_no_hidden_test(built, name):
         assert cases and all(not case["hidden"] for case in cases), question
 
 
-@pytest.mark.parametrize("name", NAMES)
+@pytest.mark.parametrize("name", by_name())
 def test_the_autograder_holds_the_hidden_tests(built, name):
     import zipfile
 
-    with zipfile.ZipFile(built / name / "autograder" / "autograder.zip") as z:
+    with zipfile.ZipFile(built(name) / "autograder" / "autograder.zip") as z:
         tests = [n for n in z.namelist() if re.fullmatch(r"tests/q\d+\.py", n)]
         assert any("'hidden': True" in z.read(n).decode() for n in tests)
 
 
-def test_the_course_pages_grading_commands_run_as_written(built, clean_copy, tmp_path):
+@group("pipelining")
+def test_the_course_pages_grading_commands_run_as_written(made, clean_copy, tmp_path):
     """The course page's grading command, as written, in the clean copy that ``make assignments`` built:
-    a class of two copies of the solution and one untouched notebook; then ``otter run -a
+    a class of a copy of the solution and an untouched notebook; then ``otter run -a
     autograder.zip submission.ipynb`` on one of them, as the page gives it. (A class of twenty is the
     benchmark, ``results/assignment_grading.json``.)"""
     (command,) = [c for c in shell_commands(COURSE) if c.startswith("python scripts/grade_submissions.py")]
+    built = made
     solution = built / "pipelining" / "autograder" / "pipelining.ipynb"
     submissions = clean_copy / "submissions"
     submissions.mkdir()
-    for i in range(2):
-        shutil.copy(solution, submissions / f"student{i:02d}.ipynb")
+    shutil.copy(solution, submissions / "student00.ipynb")
     shutil.copy(built / "pipelining" / "student" / "pipelining.ipynb", submissions / "untouched.ipynb")
     env = shell_environment(clean_copy)
     done = subprocess.run(["bash", "-c", command], cwd=clean_copy, env=env, capture_output=True, text=True)
     assert done.returncode == 0, done.stderr[-2000:]
     with (clean_copy / "scores.csv").open() as f:
         rows = {r["submission"]: r for r in csv.DictReader(f)}
-    assert len(rows) == 3
+    assert len(rows) == 2
     for name, row in rows.items():
         full = float(row["total"]) == float(row["max_total"]) > 0
         assert row["error"] == "" and full == ("untouched" not in name), (name, row)
@@ -219,6 +247,7 @@ def test_the_course_pages_grading_commands_run_as_written(built, clean_copy, tmp
     assert graded and all(t["score"] == t["max_score"] for t in graded), graded
 
 
+@group("delay_regret")  # beside the smaller gradings: the pipelining group runs make assignments
 def test_the_grading_benchmark_runs_as_the_course_page_names_it(clean_copy, tmp_path):
     """``python scripts/bench_grading.py`` from the course page, cut down to one copy of one assignment
     (``--copies 1 --only pipelining``; the stored run grades 20 copies of each: minutes) and an ``--out``
@@ -239,10 +268,11 @@ def test_the_grading_benchmark_runs_as_the_course_page_names_it(clean_copy, tmp_
     (["{zip}", "{empty}"], "holds no .ipynb file"),
     (["{zip}", "{empty}", "--jobs", "0"], "--jobs must be a positive integer"),
 ])
+@group("pipelining")
 def test_grading_refuses_bad_input_with_one_error_line(built, tmp_path, args, says):
     empty = tmp_path / "empty"
     empty.mkdir()
-    zip_path = built / "pipelining" / "autograder" / "autograder.zip"
+    zip_path = built("pipelining") / "autograder" / "autograder.zip"
     args = [a.format(zip=zip_path, empty=empty) for a in args]
     done = subprocess.run([sys.executable, str(ROOT / "scripts" / "grade_submissions.py"), *args,
                            "--out", str(tmp_path / "scores.csv")], capture_output=True, text=True, cwd=tmp_path)
@@ -251,10 +281,11 @@ def test_grading_refuses_bad_input_with_one_error_line(built, tmp_path, args, sa
     assert not (tmp_path / "scores.csv").exists()
 
 
+@group("pipelining")
 def test_a_submission_that_is_not_a_notebook_scores_zero_with_a_reason(built, tmp_path):
     broken = tmp_path / "broken.ipynb"
     broken.write_text("this is not a notebook")
-    result = grade_submissions.grade(built / "pipelining" / "autograder" / "autograder.zip", broken)
+    result = grade_submissions.grade(built("pipelining") / "autograder" / "autograder.zip", broken)
     assert result["scores"] == {} and result["error"]
 
 

@@ -130,9 +130,9 @@ def test_every_make_target_the_readme_names_exists_and_is_run():
 def test_make_notebooks_re_executes_a_chapter(clean_copy):
     """``make notebooks`` with ``NOTEBOOKS`` naming one short chapter (all seven take minutes; nbval
     executes every chapter anyway): it runs in quick mode and stores outputs without an error."""
-    chapter = clean_copy / "notebooks" / "04_architectures.ipynb"
+    chapter = clean_copy / "notebooks" / "03_markov_augmentation.ipynb"
     before = chapter.read_bytes()
-    done = subprocess.run(["bash", "-c", "make notebooks NOTEBOOKS=notebooks/04_architectures.ipynb"],
+    done = subprocess.run(["bash", "-c", "make notebooks NOTEBOOKS=notebooks/03_markov_augmentation.ipynb"],
                           cwd=clean_copy, env=shell_environment(clean_copy), capture_output=True, text=True,
                           timeout=600)
     assert done.returncode == 0, done.stderr[-2000:]
