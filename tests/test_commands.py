@@ -3,10 +3,12 @@
 The commands are read from the README's shell blocks, so a command added there without a way to run
 it here fails :func:`test_every_readme_command_has_a_runner`. Each runs in bash in a clean copy
 (``conftest.clean_copy``) with ``.venv`` activated, exactly as written; where a command trains or
-measures for hours, the test appends one flag that cuts its steps down (argparse keeps the last
-value of a flag), and says which. The course page's commands run in ``tests/test_assignments.py``
+measures for hours, the test appends the flags of :data:`CUTS`, which cut its steps down (argparse
+keeps the last value of a flag). The course page's commands run in ``tests/test_assignments.py``
 (they share its autograder build), ``make lab`` in ``tests/test_lab.py``, and ``make book`` /
 ``make test`` are the stages of ``make test`` itself (:func:`test_make_test_runs_every_stage`).
+The ``pip install`` lines are not run: they need PyTorch's package index, which this project's
+machines cannot reach; ``tests/test_packaging.py`` builds the wheel and installs it offline instead.
 """
 import json
 import re
@@ -36,7 +38,7 @@ RUNNERS = {
     ("python", "-m", "minirt", "sweep"): "test_readme_command_runs_as_written",
     ("python", "-m", "minirt", "bench-inference"): "test_readme_command_runs_as_written",
     ("python", "-m", "minirt", "bench-training"): "test_readme_command_runs_as_written",
-    ("pip", "install"): "tests/test_packaging.py",
+    ("pip", "install"): "tests/test_packaging.py (not as written: no network to PyTorch's index)",
 }
 CUTS = {  # the flags appended to a command that would run for hours
     ("python", "-m", "minirt", "train"): TRAIN_CUT,
