@@ -7,8 +7,8 @@ torch picks its CPU kernels (``ATEN_CPU_CAPABILITY``: ``default``, ``avx2``, ``a
 loads, and their last bits differ: a stored output that only one kernel set reproduces is an output
 that another CPU would fail on. Each capability gets its own pytest run (one thread each, so that
 two runs share a 2-core machine without slowing each other down); all must pass. Before the runs,
-each capability is checked to be one this CPU can execute (torch would fall back silently to
-another one, and the run would test nothing new).
+each capability is checked to be one this CPU can execute: torch would fall back silently to
+another one, so a capability the CPU lacks is left out with a note (an error if none is left).
 """
 import os
 import subprocess
@@ -47,12 +47,18 @@ def main(argv: list[str]) -> int:
         print(f"nbval.py: error: capabilities must be some of {', '.join(CAPABILITIES)}; got "
               f"{', '.join(bad) or 'none'}", file=sys.stderr)
         return 2
+    runnable = []
     for capability in capabilities:
         got = reported(capability)
-        if got.lower() != capability:
-            print(f"nbval.py: error: ATEN_CPU_CAPABILITY={capability} runs torch's {got} kernels on this CPU "
-                  f"(it lacks the instructions); name capabilities it has", file=sys.stderr)
-            return 2
+        if got.lower() == capability:
+            runnable.append(capability)
+        else:  # e.g. avx2 on a CPU without it: torch would run another set, and the pass would test nothing new
+            print(f"nbval.py: note: ATEN_CPU_CAPABILITY={capability} runs torch's {got} kernels on this CPU "
+                  f"(it lacks the instructions); that pass is left out", file=sys.stderr)
+    if not runnable:
+        print(f"nbval.py: error: none of {', '.join(capabilities)} runs on this CPU", file=sys.stderr)
+        return 2
+    capabilities = runnable
     start = time.perf_counter()
     with tempfile.TemporaryDirectory() as tmp:
         runs = {}
