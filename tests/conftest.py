@@ -1,4 +1,5 @@
 import warnings
+from pathlib import Path
 
 import pytest
 import torch
@@ -10,7 +11,7 @@ def _seed():
     warnings.filterwarnings("ignore", category=DeprecationWarning)
 
 
-ROOT = __import__("pathlib").Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[1]
 
 
 @pytest.fixture(scope="session")
@@ -24,7 +25,6 @@ def clean_copy(tmp_path_factory):
     import shutil
     import subprocess
     import sys
-    from pathlib import Path
 
     prefix = Path(sys.prefix)
     stamp = prefix / ".minirt-installed"

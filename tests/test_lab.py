@@ -6,7 +6,6 @@ its cells are run in a kernel the server started, over the kernel's websocket (t
 import json
 import os
 import shutil
-import socket
 import subprocess
 import sys
 import time
@@ -18,12 +17,6 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 LAB = Path(sys.executable).with_name("jupyter-lab")
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def api(base, path, token, method="GET", body=None):
