@@ -8,8 +8,8 @@ Python environment: nothing is installed and no network is used). The scores go 
 row per submission (one column per question, the total and the maximum), each row written as soon
 as its submission is graded (the whole file replaced atomically); an existing file is kept unless
 ``--overwrite``, or continued with ``--resume``, which grades only the submissions it lacks (after a
-Ctrl-C, say). ``--timeout`` bounds the seconds of one notebook (default 900). A submission that cannot be graded (not a notebook,
-a kernel that dies) scores 0 with the reason in the ``error`` column; the others are still graded.
+Ctrl-C, say). ``--timeout`` bounds the seconds of one notebook (default 900). A submission that
+cannot be graded (not a notebook, a kernel that dies) scores 0 with the reason in the ``error`` column; the others are still graded.
 Manually graded questions (written answers) are not in the scores: grade them from the notebooks.
 Each grading runs numpy's OpenBLAS on one thread (unless OPENBLAS_NUM_THREADS is set): with
 several gradings at once, a thread per core each made the exact regret answers several times
@@ -18,6 +18,7 @@ slower.
 import argparse
 import csv
 import json
+import math
 import os
 import subprocess
 import sys
@@ -79,7 +80,9 @@ def grade_all(autograder: Path, notebooks: list[Path], jobs: int = 1, progress: 
     return done
 
 
-HEADER_END = ["total", "max_total", "error"]
+def header(questions: list[str]) -> list[str]:
+    """The scores CSV's columns for an autograder's ``questions``."""
+    return ["submission", *questions, "total", "max_total", "error"]
 
 
 def score_row(name: str, questions: list[str], graded: dict) -> list:
@@ -94,7 +97,7 @@ def write_rows(path: Path, questions: list[str], rows: list[list]) -> None:
 
     with atomic_write(path, newline="") as f:
         writer = csv.writer(f)
-        writer.writerow(["submission", *questions, *HEADER_END])
+        writer.writerow(header(questions))
         writer.writerows(rows)
 
 
@@ -103,7 +106,7 @@ def read_rows(path: Path, questions: list[str]) -> list[list]:
     other columns is refused."""
     with path.open(newline="") as f:
         lines = list(csv.reader(f))
-    want = ["submission", *questions, *HEADER_END]
+    want = header(questions)
     if not lines or lines[0] != want:
         raise ValueError(f"--out {path} holds other columns ({', '.join(lines[0]) if lines else 'none'}) than this "
                          f"autograder's ({', '.join(want)}); give another --out, or --overwrite")
@@ -128,7 +131,7 @@ def main(argv=None) -> int:
         parser.error(f"submissions {args.submissions} is not a folder")
     if args.jobs < 1:
         parser.error(f"--jobs must be a positive integer; got {args.jobs}")
-    if not (args.timeout > 0 and args.timeout < float("inf")):
+    if not (args.timeout > 0 and math.isfinite(args.timeout)):
         parser.error(f"--timeout must be a positive number of seconds; got {args.timeout}")
     if args.overwrite and args.resume:
         parser.error("--overwrite and --resume exclude each other: replace the scores, or keep them")

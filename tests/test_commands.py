@@ -68,7 +68,7 @@ RUN_HERE = [c for c in shell_commands(README) if runner(c)[1] == "test_readme_co
 def test_readme_command_runs_as_written(clean_copy, command):
     prefix, _ = runner(command)
     cut = CUTS.get(prefix)
-    bench_flag = words(command)[words(command).index("--out") + 1] if "--out" in words(command) else None
+    out = words(command)[words(command).index("--out") + 1] if "--out" in words(command) else None
     if prefix == ("make", "venv"):
         command += ' && python -c "import minirt, sys; print(sys.prefix)"'
     line = command.split(" #")[0] + (f" {cut}" if cut else "")  # the flag goes before the comment
@@ -78,18 +78,16 @@ def test_readme_command_runs_as_written(clean_copy, command):
     if prefix == ("make", "venv"):
         assert Path(done.stdout.strip().splitlines()[-1]).resolve() == (clean_copy / ".venv").resolve()
     elif prefix[-1] == "train":
-        out = clean_copy / words(command)[words(command).index("--out") + 1]
-        provenance = json.loads((out / "provenance.json").read_text())
-        assert provenance["config"]["total_steps"] == 2048 and (out / "eval.csv").exists()
+        provenance = json.loads((clean_copy / out / "provenance.json").read_text())
+        assert provenance["config"]["total_steps"] == 2048 and (clean_copy / out / "eval.csv").exists()
     elif prefix[-1] == "sweep":
         if "--status" in command:  # one line per run, then the counts
             assert re.search(r"^\d+ archived, \d+ finished, \d+ partial, \d+ not started", done.stdout.splitlines()[-1])
-        else:  # the stored sweep is complete in the archive: re-aggregated, to the same summary
+        else:  # the runs it asks for are archived: only re-aggregated, to the same summary, byte for byte
             name = Path(words(command)[4]).stem
-            assert subprocess.run(["git", "diff", "--quiet", "--no-index", str(ROOT / "results" / f"{name}.csv"),
-                                   str(clean_copy / "results" / f"{name}.csv")]).returncode == 0
+            assert (clean_copy / "results" / f"{name}.csv").read_bytes() == (ROOT / "results" / f"{name}.csv").read_bytes()
     elif prefix[-1].startswith("bench"):
-        data = json.loads((clean_copy / bench_flag).read_text())
+        data = json.loads((clean_copy / out).read_text())
         assert data["minirt_commit"] and data["wall_time_s"] > 0
         again = subprocess.run(["bash", "-c", line.replace(" --overwrite", "")], cwd=clean_copy,
                                env=shell_environment(clean_copy), capture_output=True, text=True, timeout=120)
