@@ -323,11 +323,6 @@ class PageCheck:
         return problems
 
 
-def check_page(page, url: str, rel: str, shot: Path | None, settle: float, allow_wide: bool = False) -> list[str]:
-    """Check one page on its own (:class:`PageCheck`, start then finish)."""
-    return PageCheck(page, url, rel).start().finish(shot, settle, allow_wide)
-
-
 def check_student_edition(full: Path, student: Path) -> list[str]:
     """The student edition has every page and exercise of the full book, no solution, no teacher's page,
     and no sentence saying that solutions are folded under the exercises."""
