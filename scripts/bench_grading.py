@@ -1,6 +1,6 @@
 """How long the autograder takes for a class: builds every assignment, grades ``--copies`` copies of
-each reference solution (``--jobs`` at a time, as scripts/grade_submissions.py does) and stores the
-wall times with their provenance in results/assignment_grading.json.
+each reference solution (``--jobs`` at a time, isolated as scripts/grade_submissions.py isolates them:
+so as root) and stores the wall times with their provenance in results/assignment_grading.json.
 
     python scripts/bench_grading.py                    # 20 copies, 2 jobs
     python scripts/bench_grading.py --copies 5 --out /tmp/grading.json
@@ -22,6 +22,8 @@ sys.path.insert(0, str(ROOT / "scripts"))
 
 import build_assignments  # noqa: E402
 import grade_submissions  # noqa: E402
+import grading  # noqa: E402
+import sandbox  # noqa: E402
 from minirt import provenance  # noqa: E402
 
 
@@ -44,6 +46,8 @@ def main(argv=None) -> int:
         provenance.check_output_file(args.out, "--out", overwrite=args.overwrite)
     except ValueError as e:
         parser.error(str(e))
+    if problem := sandbox.isolation_problem():
+        parser.error(f"the benchmark measures the isolated grading: {problem.split(':')[0]}")
     start = time.perf_counter()
     timings = {}
     with tempfile.TemporaryDirectory(prefix="minirt-bench-grading-") as tmp:
@@ -57,15 +61,17 @@ def main(argv=None) -> int:
             folder.mkdir()
             copies = [shutil.copy(solution, folder / f"student{i:02d}.ipynb") for i in range(args.copies)]
             begin = time.perf_counter()
-            graded = grade_submissions.grade_all(tmp / "built" / name / "autograder" / "autograder.zip",
-                                                 [Path(c) for c in copies], jobs=args.jobs)
+            autograder = tmp / "built" / name / "autograder"
+            rules = grading.refreshed(grading.load_grading(autograder))
+            hidden = grade_submissions.hidden_paths(autograder, folder)
+            graded = grade_submissions.grade_all(rules, [Path(c) for c in copies], jobs=args.jobs, hidden=hidden)
             seconds = time.perf_counter() - begin
             full = all(not g["error"] and g["scores"] and all(s == m for s, m in g["scores"].values())
                        for g in graded.values())
             timings[name] = {"seconds": round(seconds, 1), "seconds_per_submission": round(seconds / args.copies, 1),
                              "all_full_marks": full}
             print(f"{name}: {args.copies} submissions in {seconds:.0f} s, full marks: {full}", flush=True)
-    result = provenance.record(copies=args.copies, jobs=args.jobs, cpu_count=os.cpu_count(), grading=timings,
+    result = provenance.record(copies=args.copies, jobs=args.jobs, cpu_count=os.cpu_count(), grading=timings, isolated=True,
                                wall_time_s=round(time.perf_counter() - start, 1))
     provenance.write_json(args.out, result)
     print(f"stored in {args.out}")

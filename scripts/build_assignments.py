@@ -1,9 +1,14 @@
 """Build the course assignments: each master notebook in assignments/<name>/ (Otter-Grader's
-``otter assign`` format: questions, solutions and tests in one notebook) becomes
+``otter assign`` format: questions, solutions and public tests in one notebook), with the hidden
+tests in ``grading.py`` beside it, becomes
 
     <out>/<name>/student/<name>.ipynb        the notebook to hand out (no solutions, public tests only)
-    <out>/<name>/autograder/autograder.zip   what grades a submission (all tests), locally or on Gradescope
+    <out>/<name>/autograder/grading.json     what grades a submission (scripts/grade_submissions.py):
+                                             the hidden tests and the reference solution's answers to them
     <out>/<name>/autograder/<name>.ipynb     the solution notebook
+
+The autograder folder is readable by its owner only. The reference's answers are computed here, each
+question in a fresh process (scripts/grading.py).
 
     python scripts/build_assignments.py                   # every assignment, into _build/assignments
     python scripts/build_assignments.py --only pipelining --no-run-tests
@@ -12,6 +17,8 @@ By default otter assign also runs every test against the solution notebook and s
 Each assignment is built in a temporary folder and moved into place only when it is complete.
 """
 import argparse
+import json
+import os
 import shutil
 import subprocess
 import sys
@@ -20,6 +27,9 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+import grading  # noqa: E402
 
 
 def masters(source: Path) -> dict[str, Path]:
@@ -48,7 +58,10 @@ def build(master: Path, out: Path, run_tests: bool = True) -> Path:
         zips = sorted((dist / "autograder").glob("*.zip"))
         if len(zips) != 1:
             raise RuntimeError(f"otter assign left {len(zips)} autograder zips in {dist / 'autograder'}")
-        zips[0].rename(dist / "autograder" / "autograder.zip")  # a stable name, not a timestamp
+        zips[0].unlink()  # otter's grader would run the tests inside the student's kernel: grading.json replaces it
+        built = grading.build_grading(master, dist / "autograder" / f"{name}.ipynb", dist / "student" / f"{name}.ipynb")
+        (dist / "autograder" / "grading.json").write_text(json.dumps(built, indent=1))
+        os.chmod(dist / "autograder", 0o700)
         target = out / name
         if target.exists():
             old = Path(tmp) / "old"

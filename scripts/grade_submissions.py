@@ -1,73 +1,68 @@
-"""Grade a class's submissions with an assignment's autograder, locally and without containers.
+"""Grade a class's submissions, locally, each question of each in a sandbox of its own.
 
-    python scripts/grade_submissions.py _build/assignments/pipelining/autograder/autograder.zip \
+    sudo .venv/bin/python scripts/grade_submissions.py _build/assignments/pipelining/autograder \
         submissions/ --out scores.csv --jobs 2
 
-Every ``*.ipynb`` in the submissions folder is executed and graded by ``otter run`` (in this
-Python environment: nothing is installed and no network is used). The scores go to ``--out``, one
-row per submission (one column per question, the total and the maximum), each row written as soon
-as its submission is graded (the whole file replaced atomically); an existing file is kept unless
-``--overwrite``, or continued with ``--resume``, which grades only the submissions it lacks (after a
-Ctrl-C, say). ``--timeout`` bounds the seconds of one notebook (default 900). A submission that
-cannot be graded (not a notebook, a kernel that dies) scores 0 with the reason in the ``error`` column; the others are still graded.
-Manually graded questions (written answers) are not in the scores: grade them from the notebooks.
-Each grading runs numpy's OpenBLAS on one thread (unless OPENBLAS_NUM_THREADS is set): with
-several gradings at once, a thread per core each made the exact regret answers several times
-slower.
+Every ``*.ipynb`` in the submissions folder is graded against the autograder's ``grading.json`` (built
+by ``make assignments``; ``scripts/grading.py`` says how a question is graded). Nothing is installed
+and no network is used. Each question of each submission runs in a fresh process (``sandbox.py``):
+its own empty folder, its own uid (so the grader must run as root), a mount namespace in which the
+submissions, the autograder, the masters, the scores and the grader's home are empty folders,
+resource limits, and every process of its uid killed when it ends. Without root the grader refuses,
+unless ``--same-user`` (no isolation: a submission could then read and change your files).
+
+The scores go to ``--out``, one row per submission: the points of each graded question, an empty
+column per written question (``blank`` where the student left it as handed out) for you to fill,
+``auto_total`` of ``auto_max`` points, ``written_max``, an ``error`` column (a submission that could
+not be graded: its questions score 0, the others are still graded) and ``feedback``: the parts each
+question missed, in the grader's words only. Each row is written as soon as its submission is graded
+(the whole file replaced atomically); an existing file is kept unless ``--overwrite``, or continued
+with ``--resume``, which grades only the submissions it lacks (after a Ctrl-C, say). ``--timeout``
+bounds the seconds of one submission (default 900). ``--answers DIR`` writes one HTML page per
+submission with its written answers (as text, with the figures it stored) for the person who grades
+them.
 """
 import argparse
 import csv
-import json
 import math
 import os
-import subprocess
 import sys
-import tempfile
 import time
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+import grading  # noqa: E402
+import sandbox  # noqa: E402
 
 
-def grade(autograder: Path, notebook: Path, timeout: float = 900) -> dict:
-    """Grade one notebook: ``{"scores": {question: (score, max)}, "error": str}``."""
-    otter = str(Path(sys.executable).with_name("otter"))
-    env = {**os.environ, "OPENBLAS_NUM_THREADS": os.environ.get("OPENBLAS_NUM_THREADS", "1")}
-    with tempfile.TemporaryDirectory(prefix="minirt-grade-") as tmp:
-        try:
-            done = subprocess.run([otter, "run", "-a", str(autograder), "-o", tmp, str(notebook)],
-                                  capture_output=True, text=True, timeout=timeout, env=env)
-        except subprocess.TimeoutExpired:
-            return {"scores": {}, "error": f"grading took over {timeout:.0f} s"}
-        results = Path(tmp) / "results.json"
-        if done.returncode != 0 or not results.exists():
-            last = (done.stderr.strip() or done.stdout.strip() or "no output").splitlines()[-1]
-            return {"scores": {}, "error": f"otter run failed: {last}"}
-        tests = json.loads(results.read_text())["tests"]
-    scores = {t["name"]: (float(t["score"]), float(t["max_score"])) for t in tests
-              if t.get("max_score") is not None and t["name"] != "Public Tests"}
-    return {"scores": scores, "error": ""}
+def hidden_paths(autograder: Path, submissions: Path, *outputs: Path) -> list[str]:
+    """What no submission may see: the autograder's and the submissions' folders, the masters and the
+    built assignments of this repository, and the folders the grader writes its outputs in."""
+    autograder = autograder if autograder.is_dir() else autograder.parent
+    paths = [autograder, submissions, ROOT / "assignments", ROOT / "_build", *outputs]
+    return [str(p.resolve()) for p in paths if p.resolve().is_dir()]
 
 
-def questions_of(autograder: Path) -> list[str]:
-    """The graded questions of an autograder zip (its ``tests/<question>.py`` files), in order."""
-    import re
-    import zipfile
-
-    with zipfile.ZipFile(autograder) as z:
-        names = [m.group(1) for n in z.namelist() if (m := re.fullmatch(r"tests/([A-Za-z]\w*)\.py", n))]
-    return sorted(names, key=lambda q: (len(q), q))
+def grade(graded: dict, notebook: Path, timeout: float = 900, same_user: bool = False, hidden=()) -> dict:
+    """Grade one notebook (``grading.grade_notebook``)."""
+    return grading.grade_notebook(graded, notebook, timeout=timeout, same_user=same_user, hidden=hidden)
 
 
-def grade_all(autograder: Path, notebooks: list[Path], jobs: int = 1, progress: bool = True,
-              timeout: float = 900, on_graded=None) -> dict[Path, dict]:
+def grade_all(graded: dict, notebooks: list[Path], jobs: int = 1, progress: bool = True, timeout: float = 900,
+              on_graded=None, same_user: bool = False, hidden=()) -> dict[Path, dict]:
     """Grade ``notebooks`` (``jobs`` at a time, each given ``timeout`` seconds); ``{notebook: grade(...)}``
     in the given order. ``on_graded(notebook, grade)`` is called as each one is done, in that order."""
+
+    def one(nb):
+        return grade(graded, nb, timeout, same_user=same_user, hidden=hidden)
+
     done = {}
     with ThreadPoolExecutor(max_workers=jobs) as pool:
-        futures = {nb: pool.submit(grade, autograder, nb, timeout) for nb in notebooks}
+        futures = {nb: pool.submit(one, nb) for nb in notebooks}
         order = notebooks
         if progress:
             from tqdm import tqdm
@@ -80,33 +75,38 @@ def grade_all(autograder: Path, notebooks: list[Path], jobs: int = 1, progress: 
     return done
 
 
-def header(questions: list[str]) -> list[str]:
-    """The scores CSV's columns for an autograder's ``questions``."""
-    return ["submission", *questions, "total", "max_total", "error"]
+def header(graded: dict) -> list[str]:
+    """The scores CSV's columns for an autograder: the graded questions, the written ones, the totals,
+    ``error`` and ``feedback``."""
+    return ["submission", *(q["name"] for q in graded["questions"]), *(w["name"] for w in graded["written"]),
+            "auto_total", "auto_max", "written_max", "error", "feedback"]
 
 
-def score_row(name: str, questions: list[str], graded: dict) -> list:
-    row = [graded["scores"].get(q, (0.0, 0.0))[0] for q in questions]
-    return [name, *row, sum(row), sum(m for _, m in graded["scores"].values()), graded["error"]]
+def score_row(name: str, graded: dict, result: dict) -> list:
+    points = [result["scores"].get(q["name"], (0.0, q["points"]))[0] for q in graded["questions"]]
+    written = [result["written"].get(w["name"], "") for w in graded["written"]]
+    return [name, *(f"{p:g}" for p in points), *written, f"{sum(points):g}",
+            f"{sum(q['points'] for q in graded['questions']):g}", f"{sum(w['points'] for w in graded['written']):g}",
+            result["error"], "; ".join(result["failed"])]
 
 
-def write_rows(path: Path, questions: list[str], rows: list[list]) -> None:
+def write_rows(path: Path, graded: dict, rows: list[list]) -> None:
     """The scores CSV with ``rows``, replaced atomically (a grading stopped at any moment leaves the
     rows graded before it, whole)."""
     from minirt.provenance import atomic_write
 
     with atomic_write(path, newline="") as f:
         writer = csv.writer(f)
-        writer.writerow(header(questions))
+        writer.writerow(header(graded))
         writer.writerows(rows)
 
 
-def read_rows(path: Path, questions: list[str]) -> list[list]:
+def read_rows(path: Path, graded: dict) -> list[list]:
     """The rows of an earlier, partial scores CSV of the same autograder (``--resume``); a file with
     other columns is refused."""
     with path.open(newline="") as f:
         lines = list(csv.reader(f))
-    want = header(questions)
+    want = header(graded)
     if not lines or lines[0] != want:
         raise ValueError(f"--out {path} holds other columns ({', '.join(lines[0]) if lines else 'none'}) than this "
                          f"autograder's ({', '.join(want)}); give another --out, or --overwrite")
@@ -115,18 +115,20 @@ def read_rows(path: Path, questions: list[str]) -> list[list]:
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("autograder", type=Path, help="an assignment's autograder.zip")
+    parser.add_argument("autograder", type=Path, help="an assignment's autograder folder (or its grading.json)")
     parser.add_argument("submissions", type=Path, help="a folder of submitted .ipynb files")
     parser.add_argument("--out", type=Path, required=True, help="the scores CSV to write")
-    parser.add_argument("--jobs", type=int, default=1, help="notebooks graded at once (default 1)")
+    parser.add_argument("--jobs", type=int, default=1, help="submissions graded at once (default 1)")
     parser.add_argument("--overwrite", action="store_true", help="replace an existing --out")
     parser.add_argument("--resume", action="store_true",
                         help="keep the rows of an existing --out and grade only the submissions it lacks")
     parser.add_argument("--timeout", type=float, default=900,
-                        help="seconds one notebook may take before it scores 0 (default 900)")
+                        help="seconds one submission may take before its remaining questions score 0 (default 900)")
+    parser.add_argument("--answers", type=Path, default=None,
+                        help="a folder to write each submission's written answers to, as one HTML page each")
+    parser.add_argument("--same-user", action="store_true",
+                        help="run submissions under your own uid, without isolation (when you cannot be root)")
     args = parser.parse_args(argv)
-    if not args.autograder.is_file() or args.autograder.suffix != ".zip":
-        parser.error(f"autograder {args.autograder} is not a .zip file (build it with make assignments)")
     if not args.submissions.is_dir():
         parser.error(f"submissions {args.submissions} is not a folder")
     if args.jobs < 1:
@@ -135,36 +137,65 @@ def main(argv=None) -> int:
         parser.error(f"--timeout must be a positive number of seconds; got {args.timeout}")
     if args.overwrite and args.resume:
         parser.error("--overwrite and --resume exclude each other: replace the scores, or keep them")
-    from minirt.provenance import check_output_file
+    try:
+        graded = grading.load_grading(args.autograder)
+    except ValueError as e:
+        parser.error(f"autograder {e}")
+    if not args.same_user and (problem := sandbox.isolation_problem()):
+        parser.error(problem)
+    from minirt.provenance import check_output_file, check_writable
 
     try:
         check_output_file(args.out, "--out", overwrite=args.overwrite or args.resume)
+        if args.answers is not None:
+            check_writable(args.answers, "--answers")
+            if args.answers.is_file():
+                raise ValueError(f"--answers {args.answers} is a file; give a folder")
     except ValueError as e:
-        parser.error(f"{e} (or --resume to grade only the submissions it lacks)")
+        parser.error(f"{e}" + ("" if "--answers" in str(e) else " (or --resume to grade only the submissions it lacks)"))
     notebooks = sorted(args.submissions.glob("*.ipynb"))
     if not notebooks:
         parser.error(f"submissions {args.submissions} holds no .ipynb file")
     try:
-        questions = questions_of(args.autograder)
-        rows = read_rows(args.out, questions) if args.resume and args.out.exists() else []
-    except (ValueError, OSError) as e:  # a zip that is not one, a CSV of another autograder
+        rows = read_rows(args.out, graded) if args.resume and args.out.exists() else []
+    except (ValueError, OSError) as e:  # a CSV of another autograder
         parser.error(str(e))
+    if args.answers is not None:
+        args.answers.mkdir(parents=True, exist_ok=True)
+    hidden = hidden_paths(args.autograder.resolve(), args.submissions.resolve(), args.out.resolve().parent,
+                          *([args.answers.resolve()] if args.answers is not None else []))
+    if not args.same_user:
+        check = sandbox.run("import os, json\nos.write(RESULT_FD, json.dumps(os.getuid()).encode())", {},
+                            pure=False, timeout=120, hidden=hidden)
+        if check["result"] != sandbox.SLOT_UID:
+            why = (check["result"] or {}).get("grader_error") if isinstance(check["result"], dict) else check["error"]
+            parser.error(f"a submission could not be isolated here ({why}); pass --same-user to grade without isolation")
+    else:
+        print("warning: --same-user: submissions run under your uid and can read and change your files", file=sys.stderr)
     done = {row[0] for row in rows}
     todo = [nb for nb in notebooks if nb.name not in done]
     if rows:
         print(f"resuming: {len(rows)} submissions already in {args.out}, {len(todo)} to grade")
 
-    def keep(nb, graded):  # each row is on disk as soon as it is graded
-        rows.append(score_row(nb.name, questions, graded))
-        write_rows(args.out, questions, rows)
+    def keep(nb, result):  # each row is on disk as soon as it is graded
+        rows.append(score_row(nb.name, graded, result))
+        write_rows(args.out, graded, rows)
+        if args.answers is not None and graded["written"]:
+            from minirt.provenance import atomic_write
+
+            with atomic_write(args.answers / f"{nb.stem}.html") as f:
+                f.write(grading.answers_html(graded, nb))
 
     start = time.perf_counter()
     if not rows:
-        write_rows(args.out, questions, rows)  # the header at once: --out is this grading's from now on
-    graded = grade_all(args.autograder.resolve(), todo, jobs=args.jobs, timeout=args.timeout, on_graded=keep)
-    failed = sum(1 for g in graded.values() if g["error"])
+        write_rows(args.out, graded, rows)  # the header at once: --out is this grading's from now on
+    if todo:
+        graded = grading.refreshed(graded, same_user=args.same_user, hidden=hidden)
+    results = grade_all(graded, todo, jobs=args.jobs, timeout=args.timeout, on_graded=keep,
+                        same_user=args.same_user, hidden=hidden)
+    failed = sum(1 for g in results.values() if g["error"])
     print(f"graded {len(todo)} submissions in {time.perf_counter() - start:.0f} s with {args.jobs} job(s); "
-          f"{failed} could not be graded; scores in {args.out}")
+          f"{failed} could not be graded in full; scores in {args.out}")
     return 0
 
 

@@ -10,6 +10,8 @@
   edition is the one with sphinx-exercise's ``hide_solutions``).
 - ``grading-benchmark``: the stored grading benchmark (``results/assignment_grading.json``) as a
   table with its provenance under it, read when the book is built (a page of prose cannot compute).
+- ``assignment-questions``: every question of the course assignments with its points and how it is
+  graded, read from the masters and their ``grading.py`` when the book is built.
 """
 import json
 import re
@@ -91,14 +93,45 @@ class GradingBenchmark(Directive):
         table = _table(["assignment", "copies graded", "seconds", "seconds per copy", "every copy full marks"],
                        rows, numeric=(1, 2, 3))
         where = nodes.paragraph(text=(
-            f"{data['jobs']} gradings at a time on a {data['cpu_count']}-core {data['cpu']}, minirt "
+            f"{data['jobs']} gradings at a time, {'isolated' if data.get('isolated') else 'not isolated'}, on a "
+            f"{data['cpu_count']}-core {data['cpu']}, minirt "
             f"{data['minirt_commit'][:7]}, torch {data['versions']['torch']}; {data['wall_time_s']:.0f} s in all; "
             f"command: python {data['command']}."))
         return [table, where]
 
 
+class AssignmentQuestions(Directive):
+    """Each assignment's questions (``assignments/*/``: the master's ``BEGIN QUESTION`` cells and the
+    hidden tests of ``grading.py``): points, parts, and how each is graded."""
+
+    def run(self):
+        import runpy
+        import sys
+
+        sys.path.insert(0, str(ROOT / "scripts"))
+        import grading
+
+        rows = []
+        for master in sorted((ROOT / "assignments").glob("*/*.ipynb")):
+            spec = runpy.run_path(str(master.parent / "grading.py"))["QUESTIONS"]
+            for q in grading.master_questions(master):
+                if q["manual"]:
+                    how = "written answer, graded by hand"
+                else:
+                    parts = spec[q["name"]]["parts"]
+                    how = f"hidden tests, {len(parts)} part{'s' if len(parts) > 1 else ''} (" + ", ".join(
+                        f"{p['points']:g}" for p in parts) + " points)"
+                    if spec[q["name"]].get("pure"):
+                        how += "; runs without minirt, numpy or torch"
+                    if spec[q["name"]].get("uses"):
+                        how += "; on the reference's " + ", ".join(spec[q["name"]]["uses"])
+                rows.append([master.stem, q["name"], f"{q['points']:g}", how])
+        return [_table(["assignment", "question", "points", "graded by"], rows, numeric=(2,))]
+
+
 def setup(app):
     app.add_directive("grading-benchmark", GradingBenchmark)
+    app.add_directive("assignment-questions", AssignmentQuestions)
     app.connect("html-page-context", _dedupe_scripts, priority=900)
     app.connect("source-read", _repository)
     app.connect("source-read", _edition)
