@@ -167,8 +167,9 @@ def main(argv=None) -> int:
     if not args.same_user:
         check = sandbox.run("import os, json\nos.write(RESULT_FD, json.dumps(os.getuid()).encode())", {},
                             pure=False, timeout=120, hidden=hidden)
-        if check["result"] != sandbox.SLOT_UID:
-            why = (check["result"] or {}).get("grader_error") if isinstance(check["result"], dict) else check["error"]
+        uid = check["result"]
+        if not (isinstance(uid, int) and sandbox.SLOT_UID <= uid < sandbox.SLOT_UID + sandbox.SLOTS):
+            why = uid.get("grader_error") if isinstance(uid, dict) else check["error"] or f"it ran as uid {uid}"
             parser.error(f"a submission could not be isolated here ({why}); pass --same-user to grade without isolation")
     else:
         print("warning: --same-user: submissions run under your uid and can read and change your files", file=sys.stderr)

@@ -299,7 +299,7 @@ def test_the_autograder_is_its_owners_only_and_holds_every_answer(built, name):
     assert {q["name"]: sum(p["points"] for p in q["parts"]) for q in rules["questions"]} == auto
 
 
-def hostile_class(folder: Path, solution: Path, sentinel: Path) -> None:
+def hostile_class(folder: Path, solution: Path, sentinel: Path) -> str:
     """A class in a folder anyone may read and write: two honest copies of the solution, a saboteur
     (it rewrites every notebook it can find, deletes files it should not, starts a process meant to
     outlive its grading and leaves files in /tmp) and a spy (it searches its own process for the hidden
@@ -350,6 +350,7 @@ def predicted_lags(num_layers, delta, skip):
     shutil.copy(solution, folder / "d_honest.ipynb")
     for nb in folder.iterdir():
         nb.chmod(0o666)
+    return saboteur
 
 
 def left_processes() -> list[str]:
@@ -376,7 +377,7 @@ def test_one_submission_cannot_touch_another_and_no_hidden_test_gets_out(built, 
         sentinel = work / "teacher.txt"
         sentinel.write_text("the teacher's file")
         sentinel.chmod(0o666)
-        hostile_class(work / "submissions", solution, sentinel)
+        saboteur = hostile_class(work / "submissions", solution, sentinel)
         honest = (work / "submissions" / "d_honest.ipynb").read_bytes()
         out, answers = work / "scores.csv", work / "answers"
         assert grade_submissions.main([str(folder / "autograder"), str(work / "submissions"), "--out", str(out),
@@ -396,6 +397,16 @@ def test_one_submission_cannot_touch_another_and_no_hidden_test_gets_out(built, 
         hidden = [line.strip() for q in rules["questions"] for line in q.get("setup", "").splitlines()
                   if len(line.strip()) > 12]
         assert hidden and not [h for h in hidden for text in seen if h in text]
+        # the control: the same sabotage in a sandbox that does not hide the folder destroys its notebooks
+        # (the teacher's file survives there too: the job's uid may not write in its folder)
+        control = work / "control"
+        control.mkdir()
+        control.chmod(0o777)
+        (control / "x.ipynb").write_text("honest")
+        (control / "x.ipynb").chmod(0o666)
+        sandbox.run(saboteur, {}, pure=False, timeout=60)
+        assert (control / "x.ipynb").read_text() == "{}" and sentinel.read_text() == "the teacher's file"
+        assert not left_processes() and not left_files()
     finally:
         shutil.rmtree(work, ignore_errors=True)
 

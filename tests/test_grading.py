@@ -1,10 +1,10 @@
-"""scripts/grade_submissions.py's bookkeeping, with a stand-in for otter (no notebook runs here): each row
+"""scripts/grade_submissions.py's bookkeeping, with a stand-in for the grader (no notebook runs here): each row
 is on disk as soon as its submission is graded, a grading stopped midway resumes with ``--resume`` to the
 file an uninterrupted one writes, and ``--timeout`` reaches every grading. The real grading runs in
 tests/test_assignments.py."""
 import csv
+import json
 import sys
-import zipfile
 from pathlib import Path
 
 import pytest
@@ -17,10 +17,11 @@ import grade_submissions  # noqa: E402
 
 @pytest.fixture
 def class_of_four(tmp_path):
-    autograder = tmp_path / "autograder.zip"
-    with zipfile.ZipFile(autograder, "w") as z:
-        for name in ("tests/q1.py", "tests/q2.py", "tests/__init__.py", "otter_config.json"):
-            z.writestr(name, "")
+    autograder = tmp_path / "autograder"
+    autograder.mkdir()
+    (autograder / "grading.json").write_text(json.dumps({
+        "questions": [{"name": "q1", "points": 2.0, "parts": []}, {"name": "q2", "points": 1.0, "parts": []}],
+        "written": [{"name": "q3", "points": 4.0}], "preamble": [], "reference": {}}))
     folder = tmp_path / "submissions"
     folder.mkdir()
     for name in ("ann", "bob", "cat", "dan"):
@@ -29,12 +30,13 @@ def class_of_four(tmp_path):
 
 
 def fake_grader(seen, stop_after=None):
-    def grade(autograder, notebook, timeout=900):
+    def grade(graded, notebook, timeout=900, **isolation):
         seen.append((notebook.name, timeout))
         if stop_after is not None and len(seen) > stop_after:
             raise KeyboardInterrupt  # the teacher's Ctrl-C, while this one is graded
         points = {"ann": 1.0, "bob": 2.0, "cat": 0.0, "dan": 2.0}[notebook.stem]
-        return {"scores": {"q1": (points, 2.0), "q2": (1.0, 1.0)}, "error": ""}
+        return {"scores": {"q1": (points, 2.0), "q2": (1.0, 1.0)}, "failed": [] if points == 2 else ["q1: a part"],
+                "written": {"q3": "blank" if notebook.stem == "cat" else ""}, "error": ""}
     return grade
 
 
@@ -46,13 +48,14 @@ def rows(path):
 def test_rows_are_written_as_graded_and_a_stopped_grading_resumes_to_the_same_file(class_of_four, tmp_path,
                                                                                   monkeypatch):
     autograder, folder = class_of_four
-    args = [str(autograder), str(folder), "--jobs", "1", "--timeout", "30"]
+    args = [str(autograder), str(folder), "--jobs", "1", "--timeout", "30", "--same-user"]
     seen = []
     monkeypatch.setattr(grade_submissions, "grade", fake_grader(seen))
     assert grade_submissions.main([*args, "--out", str(tmp_path / "whole.csv")]) == 0
     whole = rows(tmp_path / "whole.csv")
-    assert whole[0] == ["submission", "q1", "q2", "total", "max_total", "error"]
+    assert whole[0] == ["submission", "q1", "q2", "q3", "auto_total", "auto_max", "written_max", "error", "feedback"]
     assert [r[0] for r in whole[1:]] == ["ann.ipynb", "bob.ipynb", "cat.ipynb", "dan.ipynb"]
+    assert whole[3] == ["cat.ipynb", "0", "1", "blank", "1", "3", "4", "", "q1: a part"]
     assert {t for _, t in seen} == {30.0}
 
     seen.clear()
@@ -83,7 +86,7 @@ def test_bad_grading_options_fail_in_one_line(class_of_four, tmp_path, capsys, m
     out.write_text("submission,a,b\nann.ipynb,1,2\n")  # another autograder's scores
     monkeypatch.setattr(grade_submissions, "grade", fake_grader([]))
     with pytest.raises(SystemExit) as ended:
-        grade_submissions.main([str(autograder), str(folder), "--out", str(out), *extra])
+        grade_submissions.main([str(autograder), str(folder), "--out", str(out), "--same-user", *extra])
     assert ended.value.code == 2
     last = capsys.readouterr().err.strip().splitlines()[-1]
     assert last.startswith("grade_submissions.py: error:") or "error:" in last
