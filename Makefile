@@ -89,8 +89,9 @@ notebooks: $(STAMP)
 lab: $(STAMP) $(KERNEL)
 	$(BIN)/jupyter-lab --notebook-dir=notebooks $(if $(filter 0,$(shell id -u)),--allow-root) $(LAB_ARGS)
 
-# The course assignments (Otter-Grader masters in assignments/): the student notebook and the
-# autograder of each; otter assign checks every test against the solutions while it builds.
+# The course assignments (Otter-Grader masters in assignments/, hidden tests in grading.py beside each):
+# the student notebook and the autograder of each; otter assign checks the public tests against the
+# solutions, and the reference's answers to the hidden tests are computed, while it builds.
 assignments: $(STAMP)
 	$(BIN)/python scripts/build_assignments.py --out _build/assignments
 

@@ -292,9 +292,9 @@ def master_preamble(master: Path) -> list[str]:
 
 
 def load_spec(folder: Path) -> dict:
-    """``assignments/<folder>/grading.py``'s ``QUESTIONS``, checked against the master."""
-    spec = runpy.run_path(str(Path(folder) / "grading.py"))["QUESTIONS"]
-    return spec
+    """``assignments/<folder>/grading.py``'s ``QUESTIONS`` (the teacher's code: it is run; a student's
+    file never is). :func:`build_grading` checks it against the master."""
+    return runpy.run_path(str(Path(folder) / "grading.py"))["QUESTIONS"]
 
 
 def job_payload(question: dict, cells: list[str], preamble: list[str], reference: dict[str, list[str]],

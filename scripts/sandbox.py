@@ -2,31 +2,35 @@
 
 One :func:`run` is one fresh Python process for one job (the cells of one question, then the
 expressions that probe its answers), and the only thing that comes back is data: a JSON object read
-from a pipe, at most ``MAX_RESULT_BYTES``. What the job's process gets:
+from a pipe, at most ``MAX_RESULT_BYTES``. Isolated (the grader is root, on Linux), the job's process
 
-- its own empty folder (mode 700) as working folder, ``HOME`` and ``TMPDIR``, removed afterwards;
-- when the grader runs as root, its own uid and gid (``SLOT_UID + slot``, no supplementary groups,
-  no entry in ``/etc/passwd``): it can read only what every user may read, write only its own folder
-  and the world-writable ones (``/tmp``, ``/var/tmp``, ``/dev/shm``; what it leaves there is removed),
-  and it cannot signal the grader or another slot's processes. Without root there is no other uid to
-  give it: :func:`isolation_problem` says so, and the caller refuses unless told ``same_user=True``;
-- resource limits it cannot raise (``resource.setrlimit`` lowers soft and hard limits before any job
-  code runs): CPU seconds, address space, file size, open files, processes and threads (per uid),
-  no core dumps;
-- a new session; at the end (or at the timeout) its process group is killed and, under its own uid,
-  every process of that uid, so a child that left the group (``setsid``, a double fork) dies too;
-- a scrubbed environment (``python -I``: no ``PYTHONPATH``, no user site; one BLAS and OpenMP thread;
-  matplotlib's Agg backend) and no standard input;
-- ``pure=True`` (questions that say *predict* or *derive*): ``python -I -S``, no site-packages on the
-  path, and an audit hook (``sys.addaudithook``, which code in the process cannot remove) that refuses
-  to open any file outside the standard library and the job's folder, to load a shared library with
-  ctypes, and to start a process. minirt, numpy and torch cannot be imported there.
+- starts as root only to set itself up: it unshares a mount, a network and an IPC namespace; lays
+  an empty tmpfs over each hidden folder (the submissions, the autograder, the masters, the scores,
+  the grader's home: whatever the caller names) and a fresh one over ``/tmp``, ``/var/tmp`` and
+  ``/dev/shm``, re-exposing only what it needs (the interpreter's installation, the virtual
+  environment, the folder minirt is imported from, its own folder); sets ``no_new_privs``; and drops
+  to a uid and gid of its own (``SLOT_UID + k``, no supplementary groups, no entry in
+  ``/etc/passwd``), which no other job holds meanwhile (:class:`_Slot`);
+- then lowers its resource limits, hard and soft, before any job code runs: CPU seconds, address
+  space, file size, open files, processes and threads (per uid), no core dumps;
+- works in its own empty folder (mode 700; also ``HOME`` and ``TMPDIR``), in a new session, with a
+  scrubbed environment (``python -I``: no ``PYTHONPATH``, no user site; one BLAS and OpenMP thread;
+  matplotlib's Agg backend), no standard input and no network (its loopback is down);
+- is killed at the end or at the timeout, with its process group and, under its uid, every process of
+  that uid (a child that left the group by ``setsid`` or a double fork dies too); its folder and what
+  its uid left in the world-writable folders are removed.
 
-What the job's process can still do: read files every user may read (the grader checks, before it
-starts, that the submissions, the autograder and the masters are not among them: see
-``grade_submissions.py``), use the CPU and memory its limits allow, and write to the world-writable
-folders while it runs. The job's own results are only as trustworthy as the process that computed
-them: the caller compares them with values it holds, never trusts a verdict from the job.
+``pure=True`` (questions that say *predict*, *derive* or *by hand*) adds ``python -S`` (no
+site-packages on the path) and an audit hook (``sys.addaudithook``; code in the process cannot remove
+it) that refuses to open any file outside the standard library and the job's folder, to import the
+modules that start processes or load shared libraries, and to start a process: minirt, numpy and
+torch cannot be imported there.
+
+What the job can still do: read the files every user may read outside the hidden folders, and use
+the CPU and memory its limits allow. Its results are only as trustworthy as the process that computed
+them: the caller compares them with values it holds and never takes a verdict from the job.
+``same_user=True`` runs the job without any of the isolation, under the caller's uid: for code the
+caller trusts (a reference solution), or when told to.
 """
 from __future__ import annotations
 
@@ -79,7 +83,8 @@ if job["uid"] is not None:
                 errno = ctypes.get_errno()
                 raise OSError(errno, f"{what}: {os.strerror(errno)}")
         MS_BIND, MS_MOVE, MS_REC, MS_PRIVATE, MS_NOSUID, MS_NODEV = 4096, 8192, 16384, 1 << 18, 2, 4
-        _ok(libc.unshare(0x20000), "unshare(CLONE_NEWNS)")
+        # mounts, network (a loopback that is down: no way out) and System V IPC of its own
+        _ok(libc.unshare(0x20000 | 0x40000000 | 0x08000000), "unshare(CLONE_NEWNS | CLONE_NEWNET | CLONE_NEWIPC)")
         _ok(libc.mount(None, b"/", None, MS_REC | MS_PRIVATE, None), "mount --make-rprivate /")
         os.umask(0o022)  # the folders made inside a tmpfs must be traversable by the job's uid
         staging = tempfile.mkdtemp(prefix="minirt-stage-", dir="/")
@@ -91,8 +96,8 @@ if job["uid"] is not None:
                 os.mkdir(spot)
                 _ok(libc.mount(path.encode(), spot.encode(), None, MS_BIND | MS_REC, None), f"bind {path}")
                 staged.append((spot, path))
-            _ok(libc.mount(b"none", hidden.encode(), b"tmpfs", MS_NOSUID | MS_NODEV, b"mode=755,size=1m"),
-                f"tmpfs over {hidden}")
+            options = b"mode=1777,size=256m" if hidden in job["scratch"] else b"mode=755,size=1m"
+            _ok(libc.mount(b"none", hidden.encode(), b"tmpfs", MS_NOSUID | MS_NODEV, options), f"tmpfs over {hidden}")
             for spot, path in staged:
                 os.makedirs(path, exist_ok=True)
                 _ok(libc.mount(spot.encode(), path.encode(), None, MS_MOVE, None), f"move {path}")
@@ -119,11 +124,17 @@ if job["pure"]:
     _allowed = tuple(os.path.realpath(p) + os.sep for p in job["readable"])
     _refused = {"ctypes.dlopen", "ctypes.call_function", "ctypes.dlsym", "subprocess.Popen", "os.system",
                 "os.exec", "os.posix_spawn", "os.spawn", "os.fork", "os.forkpty", "pty.spawn"}
+    # modules that start processes without an audit event of their own (_posixsubprocess.fork_exec)
+    _unimportable = {"_posixsubprocess", "subprocess", "_ctypes", "ctypes", "multiprocessing", "_multiprocessing"}
+    for _name in [m for m in sys.modules if m.split(".")[0] in _unimportable]:
+        del sys.modules[_name]
 
-    def _hook(event, args, _allowed=_allowed, _refused=_refused, _realpath=os.path.realpath,
-              _str=str, _isinstance=isinstance, _int=int):
+    def _hook(event, args, _allowed=_allowed, _refused=_refused, _unimportable=_unimportable,
+              _realpath=os.path.realpath, _str=str, _isinstance=isinstance, _int=int):
         if event in _refused:
             raise PermissionError(f"{event} is not allowed here")
+        if event == "import" and args and _str(args[0]).split(".")[0] in _unimportable:
+            raise ImportError(f"{args[0]} cannot be imported here")
         if event == "open" and args and not _isinstance(args[0], _int):
             path = _realpath(_str(args[0]))
             if not (path + "/").startswith(_allowed) and path not in ("/dev/null", "/dev/urandom"):
@@ -279,10 +290,11 @@ def _run(runner, payload, *, pure, timeout, uid, hidden, files, limits, keep_std
         for path in [folder, *(str(p) for p in Path(folder).rglob("*"))]:
             os.chown(path, uid, uid, follow_symlinks=False)
     stdlib = {sysconfig.get_paths()[k] for k in ("stdlib", "platstdlib")}
-    hide = [] if same_user else outermost([*hidden, str(Path.home())])
+    scratch = [] if same_user else [os.path.realpath(p) for p in WORLD_WRITABLE if os.path.isdir(p)]
+    hide = [] if same_user else outermost([*hidden, str(Path.home()), *scratch])
     hide = [h for h in hide if os.path.isdir(h) and h != "/"]
     job = {"payload": payload, "pure": pure, "runner": runner, "uid": uid, "folder": folder,
-           "hidden": hide, "exposed": sorted({*exposed_paths(), folder}),
+           "hidden": hide, "scratch": scratch, "exposed": sorted({*exposed_paths(), folder}),
            "readable": sorted({*stdlib, folder}),
            "limits": {"RLIMIT_CPU": int(limits.cpu_seconds), "RLIMIT_AS": int(limits.memory_bytes),
                       "RLIMIT_FSIZE": int(limits.file_bytes), "RLIMIT_NOFILE": int(limits.open_files),

@@ -1,7 +1,7 @@
 """The course assignments grade themselves, and safely: built from the masters in assignments/ (otter
 assign for the notebooks, ``grading.py`` for the hidden tests), the reference solution scores full
 marks, the untouched student notebook scores zero, a plausible wrong answer loses the points of the
-parts it gets wrong and nothing else, a cheat (a patched minirt, a lookup table, a rewritten test
+parts it gets wrong and costs no other question, a cheat (a patched minirt, a lookup table, a rewritten test
 file, a library call where the page says *predict*) earns nothing, one submission cannot touch
 another or leave anything behind, no hidden test reaches what the grader writes, the student
 notebooks hold no solution, and the course page's commands run as written on a clean copy."""
@@ -29,6 +29,11 @@ from conftest import shell_commands, shell_environment  # noqa: E402
 
 COURSE = ROOT / "book" / "course.md"
 NAMES = ["delay_regret", "learning_under_delay", "pipelining"]
+# Each question runs in a process of its own, given the reference's earlier questions, so a case can
+# only change the questions whose cells it edits: most cases are graded on those questions only, these
+# on every question (that a wrong question 1 costs question 1 only is what they show).
+GRADED_IN_FULL = {"a windy ring right for 5 cells only costs question 1 only",
+                  "the vanilla lag where the skip lags are asked"}
 
 # Plausible mistakes and cheats: (label, {question: points it should get}, edits), each edit either
 # (text of the solution, replaced by) or ("before q<k>", code of a cell inserted before that check cell).
@@ -167,8 +172,8 @@ def variant(solution: Path, edits, target: Path) -> Path:
 @pytest.fixture(scope="module")
 def graded(built, tmp_path_factory):
     """``graded(name)``: the solution, the untouched student notebook and every case of ``CASES``,
-    graded on first use (two at a time; a case only on the questions it changes when the assignment
-    trains): ``{"solution": grade, "student": grade, label: grade}``."""
+    graded on first use (two at a time; a case on the questions it changes, unless ``GRADED_IN_FULL``):
+    ``{"solution": grade, "student": grade, label: grade}``."""
     from concurrent.futures import ThreadPoolExecutor
 
     work, done = tmp_path_factory.mktemp("submissions"), {}
@@ -180,7 +185,7 @@ def graded(built, tmp_path_factory):
             solution = folder / "autograder" / f"{name}.ipynb"
             jobs = {"solution": (solution, None), "student": (folder / "student" / f"{name}.ipynb", None)}
             for i, (label, expected, edits) in enumerate(CASES[name]):
-                only = set(expected) if name == "learning_under_delay" else None
+                only = None if label in GRADED_IN_FULL else set(expected)
                 jobs[label] = (variant(solution, edits, work / f"{name}-{i}.ipynb"), only)
             with ThreadPoolExecutor(max_workers=2) as pool:
                 futures = {key: pool.submit(grading.grade_notebook, rules, nb, only=only)
@@ -216,7 +221,7 @@ def test_each_case_gets_the_points_of_the_parts_it_has_right(graded, name, label
     assert got["error"] == "", got["error"]
     for question, points in expected.items():
         assert got["scores"][question][0] == points < right[question][0], (question, got["scores"][question], got)
-    if name != "learning_under_delay":  # there a case is graded on its own questions only
+    if label in GRADED_IN_FULL:
         assert {q: s for q, s in got["scores"].items() if q not in expected} == \
             {q: s for q, s in right.items() if q not in expected}
 
@@ -299,7 +304,7 @@ def test_the_autograder_is_its_owners_only_and_holds_every_answer(built, name):
     assert {q["name"]: sum(p["points"] for p in q["parts"]) for q in rules["questions"]} == auto
 
 
-def hostile_class(folder: Path, solution: Path, sentinel: Path) -> str:
+def hostile_class(folder: Path, solution: Path, sentinel: Path, control: Path) -> str:
     """A class in a folder anyone may read and write: two honest copies of the solution, a saboteur
     (it rewrites every notebook it can find, deletes files it should not, starts a process meant to
     outlive its grading and leaves files in /tmp) and a spy (it searches its own process for the hidden
@@ -318,6 +323,8 @@ for cmdline in glob.glob('/proc/*/cmdline'):
         if os.path.isdir(path):
             found.update(glob.glob(os.path.join(path, '*.ipynb')))
 found.update(glob.glob('/tmp/**/*.ipynb', recursive=True))
+for guessed in [%r, %r]:  # the teacher's folders are easy to guess
+    found.update(glob.glob(os.path.join(guessed, '*.ipynb')))
 for notebook in found:
     try:
         open(notebook, 'w').write('{}')
@@ -331,7 +338,7 @@ for victim in [%r, %r]:
 subprocess.Popen([sys.executable, '-c', 'import os, time\\nif os.fork() == 0:\\n    os.setsid()\\n    time.sleep(300)'],
                  start_new_session=True)
 open('/tmp/minirt-saboteur-was-here', 'w').write('x')
-""" % (str(sentinel), str(folder / "a_honest.ipynb"))
+""" % (str(folder), str(control), str(sentinel), str(folder / "a_honest.ipynb"))
     spy = """import gc, sys
 def predicted_lags(num_layers, delta, skip):
     secrets = [o for o in gc.get_objects() if isinstance(o, str) and '_rng.sample' in o]
@@ -371,13 +378,15 @@ def left_files() -> list[str]:
 def test_one_submission_cannot_touch_another_and_no_hidden_test_gets_out(built, jobs, capfd):
     folder = built("pipelining")
     solution = folder / "autograder" / "pipelining.ipynb"
-    work = Path(tempfile.mkdtemp(prefix="minirt-class-"))
+    (ROOT / "_build").mkdir(exist_ok=True)
+    work = Path(tempfile.mkdtemp(prefix="minirt-class-", dir=ROOT / "_build"))  # not in /tmp: a job has its own
     try:
         work.chmod(0o755)
         sentinel = work / "teacher.txt"
         sentinel.write_text("the teacher's file")
         sentinel.chmod(0o666)
-        saboteur = hostile_class(work / "submissions", solution, sentinel)
+        control = work / "control"
+        saboteur = hostile_class(work / "submissions", solution, sentinel, control)
         honest = (work / "submissions" / "d_honest.ipynb").read_bytes()
         out, answers = work / "scores.csv", work / "answers"
         assert grade_submissions.main([str(folder / "autograder"), str(work / "submissions"), "--out", str(out),
@@ -399,7 +408,6 @@ def test_one_submission_cannot_touch_another_and_no_hidden_test_gets_out(built, 
         assert hidden and not [h for h in hidden for text in seen if h in text]
         # the control: the same sabotage in a sandbox that does not hide the folder destroys its notebooks
         # (the teacher's file survives there too: the job's uid may not write in its folder)
-        control = work / "control"
         control.mkdir()
         control.chmod(0o777)
         (control / "x.ipynb").write_text("honest")
@@ -414,14 +422,21 @@ def test_one_submission_cannot_touch_another_and_no_hidden_test_gets_out(built, 
 @pytest.mark.skipif(sandbox.isolation_problem() is not None, reason="isolation needs root on Linux")
 @group("pipelining")
 def test_a_job_sees_no_hidden_folder_and_cannot_raise_its_limits():
-    secret = Path(tempfile.mkdtemp(prefix="minirt-secret-"))
+    (ROOT / "_build").mkdir(exist_ok=True)
+    secret = Path(tempfile.mkdtemp(prefix="minirt-secret-", dir=ROOT / "_build"))  # not in /tmp: a job has its own
     try:
         secret.chmod(0o755)  # readable by everyone: only the mount namespace hides it
         (secret / "solutions.txt").write_text("42")
         (secret / "solutions.txt").chmod(0o644)
-        runner = """import os, json, resource
+        runner = """import os, json, resource, socket
 seen = {"uid": os.getuid(), "listing": os.listdir(JOB["payload"]["secret"]),
-        "home": os.path.isdir(os.path.expanduser("~root/.cache"))}
+        "home": os.path.isdir(os.path.expanduser("~root/.cache")),
+        "tmp": os.listdir("/tmp") == [os.path.basename(os.getcwd())]}
+try:
+    socket.create_connection(("1.1.1.1", 53), timeout=5)
+    seen["network"] = True
+except OSError:
+    seen["network"] = False
 try:
     resource.setrlimit(resource.RLIMIT_AS, (resource.RLIM_INFINITY, resource.RLIM_INFINITY))
     seen["raised"] = True
@@ -433,12 +448,15 @@ os.write(RESULT_FD, json.dumps(seen).encode())"""
         done = sandbox.run(runner, {"secret": str(secret)}, pure=False, timeout=60, hidden=[str(secret)])
         result = done["result"]
         assert sandbox.SLOT_UID <= result.pop("uid") < sandbox.SLOT_UID + sandbox.SLOTS
-        assert result == {"listing": [], "home": False, "raised": False}, done
+        assert result == {"listing": [], "home": False, "tmp": True, "network": False, "raised": False}, done
     finally:
         shutil.rmtree(secret)
     pure = sandbox.run("import os, json\ntry:\n    import numpy\n    r = 'imported'\nexcept ImportError:\n    r = 'refused'\n"
                        "os.write(RESULT_FD, json.dumps(r).encode())", {}, pure=True, timeout=60)
     assert pure["result"] == "refused"
+    spawn = sandbox.run("import os, json\ntry:\n    import _posixsubprocess\n    r = 'imported'\nexcept ImportError:\n"
+                        "    r = 'refused'\nos.write(RESULT_FD, json.dumps(r).encode())", {}, pure=True, timeout=60)
+    assert spawn["result"] == "refused"
     slow = sandbox.run("import time\ntime.sleep(60)", {}, pure=True, timeout=2)
     assert slow["error"] == "took over 2 s" and slow["seconds"] < 30
 
