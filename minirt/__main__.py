@@ -90,6 +90,8 @@ def main_train(args) -> int:
         raise ValueError("--resume and --overwrite exclude each other")
     if args.resume and args.out is None:
         raise ValueError("--resume needs --out, the folder of the run to continue")
+    if args.out is not None and not str(args.out).strip():
+        raise ValueError("--out is empty; give the run's folder (or leave --out out for a new folder under runs/)")
     out = Path(args.out) if args.out else default_out(args.algo, cfg)
     rows = module.train(cfg, out=out, resume=args.resume, progress=args.progress, tensorboard=args.tensorboard,
                         overwrite=args.overwrite, check_finite=args.check_finite)

@@ -129,8 +129,14 @@ class PipelineDAG:
         self.num_ticks = math.ceil(Fraction(self.horizon) / self.tick_duration) + 1
         nodes = (n + 1) * self.num_ticks
         if nodes > MAX_NODES:
-            raise ValueError(f"PipelineDAG({n}, delta={self.delta}, horizon={self.horizon}) has {nodes:.3g} nodes "
-                             f"({n + 1} x {self.num_ticks} ticks), more than the limit of {MAX_NODES:,}: use fewer "
+            def short(x) -> str:  # a number of any size, in a few characters
+                text = str(x)
+                return text if len(text) <= 12 else f"about 10^{len(str(int(x))) - 1}"
+
+            delta = str(self.delta) if len(str(self.delta)) <= 24 else \
+                f"({short(self.delta.numerator)})/({short(self.delta.denominator)})"
+            raise ValueError(f"PipelineDAG({n}, delta={delta}, horizon={self.horizon}) has {short(nodes)} nodes "
+                             f"({n + 1} x {short(self.num_ticks)} ticks), more than the limit of {MAX_NODES:,}: use fewer "
                              "layers, a shorter horizon or a larger delta")
         self._edges = self._make_edges()
         self._reach = self._propagate("observation")

@@ -22,6 +22,7 @@ delta = 1/m (m layers per env step) needs no wrapper: build the network with
 
 from __future__ import annotations
 
+import collections
 import copy
 import functools
 import re
@@ -408,6 +409,32 @@ def make_vec_env(env_id: str, num_envs: int, delta=1, num_last_actions: int = 0,
 _NOT_STATE = ("env", "_env", "envs", "model", "data", "mujoco_renderer", "spec", "_cached_spec")
 
 
+_DEQUE = "__minirt_deque__"
+
+
+def _without_deques(value):
+    """``value`` with each ``collections.deque`` (in dicts, lists and tuples) as a plain marked dict:
+    a checkpoint is loaded with ``torch.load(weights_only=True)``, which cannot rebuild a deque."""
+    if isinstance(value, collections.deque):
+        return {_DEQUE: [_without_deques(v) for v in value], "maxlen": value.maxlen}
+    if isinstance(value, dict):
+        return {k: _without_deques(v) for k, v in value.items()}
+    if type(value) in (list, tuple):
+        return type(value)(_without_deques(v) for v in value)
+    return value
+
+
+def _with_deques(value):
+    """The inverse of :func:`_without_deques`."""
+    if isinstance(value, dict):
+        if set(value) == {_DEQUE, "maxlen"}:
+            return collections.deque((_with_deques(v) for v in value[_DEQUE]), maxlen=value["maxlen"])
+        return {k: _with_deques(v) for k, v in value.items()}
+    if type(value) in (list, tuple):
+        return type(value)(_with_deques(v) for v in value)
+    return value
+
+
 def env_snapshot(env) -> list:
     """Everything that changes while ``env`` runs, wrapper by wrapper, for a checkpoint: the
     attributes of every layer (random generators, counters, the game itself), MuJoCo's physics
@@ -416,7 +443,7 @@ def env_snapshot(env) -> list:
     as this one would."""
     layers, layer = [], env
     while True:
-        own = {k: copy.deepcopy(v) for k, v in vars(layer).items() if k not in _NOT_STATE}
+        own = {k: _without_deques(copy.deepcopy(v)) for k, v in vars(layer).items() if k not in _NOT_STATE}
         if hasattr(layer, "data") and hasattr(layer.data, "qpos"):
             d = layer.data
             own["__mujoco__"] = dict(qpos=d.qpos.copy(), qvel=d.qvel.copy(), act=d.act.copy(), time=d.time,
@@ -438,7 +465,7 @@ def restore_env(env, layers: list) -> None:
         for sub, snapshot in zip(getattr(layer, "envs", ()), own.pop("__envs__", ())):
             restore_env(sub, snapshot)
         for k, v in own.items():
-            setattr(layer, k, copy.deepcopy(v))
+            setattr(layer, k, _with_deques(copy.deepcopy(v)))
         if physics is not None:
             import mujoco
 

@@ -942,7 +942,8 @@ def q_learning(mdp: TabularMDP, delay: int, augment_actions: bool, steps: int, s
     for name, value, ok, allowed in (("alpha", alpha, lambda x: 0 < x <= 1, "in (0, 1]"),
                                      ("gamma", gamma, lambda x: 0 <= x < 1, "in [0, 1)"),
                                      ("epsilon", epsilon, lambda x: 0 <= x <= 1, "in [0, 1]")):
-        if isinstance(value, bool) or not isinstance(value, (int, float)) or not ok(value):  # NaN fails
+        if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.integer, np.floating)) \
+                or not ok(value):  # NaN fails
             raise ValueError(f"{name} must be a number {allowed}; got {value!r}")
     rng = np.random.default_rng(seed)
     S, A = mdp.num_states, mdp.num_actions

@@ -35,6 +35,7 @@ from dataclasses import dataclass
 import torch
 
 from .provenance import record, write_json
+from .skips import check_positive_int
 
 METHODS = ("sequential", "stacked", "blockdiag", "blocksparse")
 MAX_BLOCK_ELEMENTS = 2 ** 26
@@ -270,11 +271,43 @@ def time_method(w: PipelineWeights, method: str, batch: int, repeats: int = 7, m
         return _timeit(fn, repeats, min_time)
 
 
+MAX_WEIGHT_BYTES = 4 * 2**30
+"""The most weight memory :func:`benchmark` allocates for one net (bytes)."""
+
+
+def check_device(device) -> torch.device:
+    """``device`` as a ``torch.device`` this machine has, or a ``ValueError`` naming it."""
+    try:
+        device = torch.device(device)
+    except (RuntimeError, TypeError):
+        raise ValueError(f"device must be 'cpu' or 'cuda[:index]'; got {device!r}") from None
+    if device.type == "cuda":
+        count = torch.cuda.device_count() if torch.cuda.is_available() else 0
+        if count == 0:
+            raise ValueError(f"device {device} was asked for, but this machine has no CUDA device (use --device cpu)")
+        if device.index is not None and device.index >= count:
+            raise ValueError(f"device {device} does not exist: this machine has {count} CUDA device(s), 0..{count - 1}")
+    elif device.type != "cpu":
+        raise ValueError(f"device must be 'cpu' or 'cuda[:index]'; got {str(device)!r}")
+    return device
+
+
 def benchmark(layers=(1, 2, 3, 5, 10, 20, 30, 50, 100), batches=(1, 64), threads=(1, 2), hidden: int = 256,
               methods=METHODS, skip: str = "none", device="cpu", repeats: int = 7, min_time: float = 0.05,
               cuda_graph: bool = False, progress: bool = True) -> dict:
-    """Time every method over the grid; returns a JSON-ready dict with the machine and roofline."""
-    device = torch.device(device)
+    """Time every method over the grid; returns a JSON-ready dict with the machine and roofline.
+    Refused with a ``ValueError`` naming the argument, before anything is timed: a count below one, a
+    device this machine does not have, a net whose weights would not fit in ``MAX_WEIGHT_BYTES``."""
+    device = check_device(device)
+    layers, batches, threads = (tuple(check_positive_int(name, v) for v in values) for name, values in
+                                (("layers", layers), ("batches", batches), ("threads", threads)))
+    hidden, repeats = check_positive_int("hidden", hidden), check_positive_int("repeats", repeats)
+    if not (layers and batches and threads):
+        raise ValueError("layers, batches and threads must each list at least one value")
+    largest = max(layers) * hidden * hidden * 4 * (2 if skip != "none" else 1)
+    if largest > MAX_WEIGHT_BYTES:
+        raise ValueError(f"hidden={hidden} with {max(layers)} layers needs about {largest / 2**30:,.1f} GiB of weights; "
+                         f"the benchmark allows {MAX_WEIGHT_BYTES / 2**30:.0f} GiB")
     old_threads = torch.get_num_threads()
     rows = []
     grid = [(t, b, n) for t in (threads if device.type == "cpu" else (old_threads,)) for b in batches for n in layers]

@@ -84,6 +84,40 @@ class Run:
 
 SPEC_KEYS = ("name", "algo", "base", "grid")
 GRID_KEYS = ("env_id", "variant", "delta", "seed")
+#: The largest sweep file read (bytes) and the most runs a grid may hold: a sweep is a few tens of
+#: runs; a grid of a million is a typo (or an attack), refused before anything expands it.
+MAX_SWEEP_BYTES = 1_000_000
+MAX_RUNS = 10_000
+
+
+class _StrictLoader(yaml.SafeLoader):
+    """YAML's safe loader without aliases (``&a``/``*a``: a few hundred bytes of nested aliases expand
+    to gigabytes) and without duplicate keys (the last would win, silently)."""
+
+    def compose_node(self, parent, index):
+        if self.check_event(yaml.AliasEvent):
+            event = self.peek_event()
+            raise yaml.constructor.ConstructorError(None, None, "aliases (*name) are not allowed in a sweep file",
+                                                    event.start_mark)
+        event = self.peek_event()
+        if getattr(event, "anchor", None) is not None:
+            raise yaml.constructor.ConstructorError(None, None, "anchors (&name) are not allowed in a sweep file",
+                                                    event.start_mark)
+        return super().compose_node(parent, index)
+
+    def construct_mapping(self, node, deep=False):
+        seen = set()
+        for key_node, _ in node.value:
+            key = self.construct_object(key_node, deep=deep)
+            try:
+                duplicate = key in seen
+                seen.add(key)
+            except TypeError:  # an unhashable key: the base class says so
+                duplicate = False
+            if duplicate:
+                raise yaml.constructor.ConstructorError(None, None, f"the key {key!r} appears twice",
+                                                        key_node.start_mark)
+        return super().construct_mapping(node, deep=deep)
 
 
 def _known_keys(mapping: dict, known, path, prefix: str) -> None:
@@ -105,10 +139,15 @@ def load_sweep(path) -> dict:
     else:
         if not Path(path).is_file():
             raise ValueError(f"no sweep file at {path} (the sweep files are in configs/)")
+        size = Path(path).stat().st_size
+        if size > MAX_SWEEP_BYTES:
+            raise ValueError(f"{path} is {size:,} bytes; a sweep file may have at most {MAX_SWEEP_BYTES:,}")
         try:
-            spec = yaml.safe_load(Path(path).read_text())
+            spec = yaml.load(Path(path).read_text(), Loader=_StrictLoader)
+        except UnicodeDecodeError:
+            raise ValueError(f"{path} is not a text file (not UTF-8)") from None
         except yaml.YAMLError as err:
-            raise ValueError(f"{path} is not valid YAML: {' '.join(str(err).split())}") from None
+            raise ValueError(f"{path} is not valid YAML: {' '.join(str(err).split())[:300]}") from None
     if not isinstance(spec, dict) or "name" not in spec or "grid" not in spec:
         raise ValueError(f"{path}: a sweep file needs 'name' and 'grid'")
     _known_keys(spec, SPEC_KEYS, path, "")
@@ -134,6 +173,18 @@ def load_sweep(path) -> dict:
     for key in ("env_id", "seed"):
         if not grid.get(key):
             raise ValueError(f"{path}: grid.{key} must list at least one value")
+    seeds = grid["seed"]
+    bad = [s for s in seeds if type(s) is not int or s < 0]  # not bool, float or text: 1.7 and '1' would alias seed 1
+    if bad:
+        raise ValueError(f"{path}: grid.seed must list non-negative integers; got {bad[0]!r}")
+    if len(set(seeds)) != len(seeds):
+        raise ValueError(f"{path}: grid.seed lists {sorted(s for s in set(seeds) if seeds.count(s) > 1)[0]} twice")
+    bad = [e for e in grid["env_id"] if not isinstance(e, str)]
+    if bad:
+        raise ValueError(f"{path}: grid.env_id must list env ids (text); got {bad[0]!r}")
+    size = math.prod(len(grid.get(key) or [None]) for key in ("env_id", "variant", "delta", "seed"))
+    if size > MAX_RUNS:
+        raise ValueError(f"{path}: the grid holds {size:,} runs; a sweep may hold at most {MAX_RUNS:,}")
     return spec
 
 

@@ -40,6 +40,7 @@ def as_fraction(delta, name: str = "delta") -> Fraction:
     0.3333333333333333) is read as that fraction, with a warning that says so; any other float is
     refused: pass a ``Fraction`` or a string then.
     """
+    delta = _builtin_number(delta)
     if isinstance(delta, bool):
         raise ValueError(f"{name} must be a positive number; got {delta!r}")
     try:
@@ -51,6 +52,23 @@ def as_fraction(delta, name: str = "delta") -> Fraction:
         value = _snap_float(delta, name)
     if value <= 0:
         raise ValueError(f"{name} must be > 0; got {delta!r}")
+    return value
+
+
+def _builtin_number(value):
+    """A numpy scalar as the Python number it reads as: an integer as ``int``, a float as the float of
+    its shortest decimal at its own precision (``np.float32(0.4)`` is 0.4, not 0.4000000059604645);
+    anything else unchanged."""
+    module = type(value).__module__ or ""
+    if module == "numpy" and not isinstance(value, bool):
+        import numpy
+
+        if isinstance(value, numpy.integer):
+            return int(value)
+        if isinstance(value, numpy.floating):
+            return float(str(value))
+        if isinstance(value, numpy.bool_):
+            return bool(value)
     return value
 
 
@@ -105,6 +123,7 @@ MAX_LAG_VALUES = 2000
 
 
 def _probability(value, name: str) -> Fraction:
+    value = _builtin_number(value)
     if isinstance(value, bool):
         raise ValueError(f"{name} must be a probability in [0, 1]; got {value!r}")
     try:

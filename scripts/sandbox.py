@@ -265,7 +265,8 @@ def run(runner: str, payload: dict, *, pure: bool, timeout: float, same_user: bo
     or when told to). ``files``: ``{relative path: bytes}`` written into the job's folder first (a cache
     it may read, say).
 
-    Returns ``{"result": <the decoded JSON, or None>, "error": <"" or why there is no result>,
+    Returns ``{"result": <the decoded JSON, or None>, "error": <"" or why there is no result, to follow
+    "its process": "took over 60 s", ...>,
     "seconds": <wall time>, "left_files": [...], "stderr": <its last 4,000 characters if keep_stderr>}``.
     """
     if not same_user and (problem := isolation_problem()):
@@ -351,14 +352,14 @@ def _run(runner, payload, *, pure, timeout, uid, hidden, files, limits, keep_std
     result = None
     if not error:
         if len(data) > MAX_RESULT_BYTES:
-            error = f"its result is over {MAX_RESULT_BYTES // 2**20} MiB"
+            error = f"sent a result over {MAX_RESULT_BYTES // 2**20} MiB"
         elif not data:
-            error = "it ended before it reported (a crash, a resource limit, or an exit of its own)"
+            error = "ended before it reported (a crash, a resource limit, or an exit of its own)"
         else:
             try:
                 result = json.loads(data)
             except (ValueError, RecursionError):
-                error = "its result is not JSON"
+                error = "sent a result that is not JSON"
     tail = ""
     if stderr_file is not None:
         stderr_file.seek(0, os.SEEK_END)

@@ -326,3 +326,143 @@ def test_a_real_read_only_mount_is_refused(tmp_path):
                 "is on a read-only file system")
     finally:
         subprocess.run(["umount", str(ro)], check=True)
+
+
+BOMB = """name: &a0 [x, x, x, x, x, x, x, x, x]
+a1: &a1 [*a0, *a0, *a0, *a0, *a0, *a0, *a0, *a0, *a0]
+a2: &a2 [*a1, *a1, *a1, *a1, *a1, *a1, *a1, *a1, *a1]
+a3: &a3 [*a2, *a2, *a2, *a2, *a2, *a2, *a2, *a2, *a2]
+a4: &a4 [*a3, *a3, *a3, *a3, *a3, *a3, *a3, *a3, *a3]
+a5: &a5 [*a4, *a4, *a4, *a4, *a4, *a4, *a4, *a4, *a4]
+a6: &a6 [*a5, *a5, *a5, *a5, *a5, *a5, *a5, *a5, *a5]
+a7: &a7 [*a6, *a6, *a6, *a6, *a6, *a6, *a6, *a6, *a6]
+a8: &a8 [*a7, *a7, *a7, *a7, *a7, *a7, *a7, *a7, *a7]
+grid: {env_id: [*a8], seed: [0]}
+"""
+
+
+@pytest.mark.parametrize("text, word", [
+    (BOMB, "not allowed"),
+    ("name: a\nbase: &b {hidden: 8}\ngrid: {env_id: [CartPole-v1], seed: [0]}\n", "anchors"),
+    ("name: a\nalgo: ppo\nalgo: sac\ngrid: {env_id: [CartPole-v1], seed: [0]}\n", "appears twice"),
+    ("name: a\ngrid: {env_id: [CartPole-v1], seed: ['0', 1.7, true]}\n", "non-negative integers"),
+    ("name: a\ngrid: {env_id: [CartPole-v1], seed: [1, 1]}\n", "twice"),
+    ("name: a\ngrid: {env_id: [CartPole-v1], seed: [-1]}\n", "non-negative integers"),
+    ("name: a\ngrid: {env_id: [[CartPole-v1]], seed: [0]}\n", "env ids"),
+    ("name: a\ngrid: {env_id: [" + ", ".join(f"e{i}" for i in range(100)) + "], delta: ["
+     + ", ".join(str(i) for i in range(1, 101)) + "], seed: [" + ", ".join(str(i) for i in range(100)) + "]}\n",
+     "1,000,000 runs"),
+])
+def test_hostile_sweep_files_are_refused_at_once_in_one_line(tmp_path, text, word):
+    path = tmp_path / "sweep.yaml"
+    path.write_text(text)
+    refused(lambda: sweep.load_sweep(path), word, seconds=5)
+
+
+def test_an_oversized_or_binary_sweep_file_is_refused_unread(tmp_path):
+    big = tmp_path / "big.yaml"
+    big.write_text("name: a\n" + "# padding\n" * 200_000)
+    refused(lambda: sweep.load_sweep(big), "at most")
+    binary = tmp_path / "binary.yaml"
+    binary.write_bytes(b"\xff\xfe\x00name")
+    refused(lambda: sweep.load_sweep(binary), "not a text file")
+
+
+class _Payload:
+    """What a crafted checkpoint would carry: unpickling it calls ``os.system``."""
+
+    def __init__(self, marker):
+        self.marker = marker
+
+    def __reduce__(self):
+        import os
+
+        return os.system, (f"touch {self.marker}",)
+
+
+class _Sneaky:
+    """The same through an allowed name: a ``functools.partial`` of ``os.system``."""
+
+    def __init__(self, marker):
+        self.marker = marker
+
+    def __reduce__(self):
+        import functools
+        import os
+
+        return functools.partial(os.system, f"touch {self.marker}"), ()
+
+
+@pytest.mark.parametrize("payload", [_Payload, _Sneaky])
+def test_a_checkpoint_that_would_run_code_is_refused_in_one_line_and_runs_nothing(tmp_path, payload):
+    import hashlib
+    import io
+
+    import torch
+
+    from minirt.rl.common import CHECKPOINT_MAGIC, read_checkpoint
+
+    marker = tmp_path / "ran"
+    buf = io.BytesIO()
+    torch.save({"config": {}, "rows": [], "actor": payload(marker)}, buf)
+    data = buf.getvalue()  # a valid checksum: the file declares its own, so it proves nothing
+    path = tmp_path / "checkpoint.pt"
+    path.write_bytes(CHECKPOINT_MAGIC + hashlib.sha256(data).hexdigest().encode() + b"\n" + data)
+    refused(lambda: read_checkpoint(path), "was not loaded")
+    assert not marker.exists()
+
+
+def test_numpy_numbers_are_read_as_the_numbers_they_print():
+    import numpy as np
+
+    from minirt import PipelineDAG
+    from minirt.timing import as_fraction
+
+    assert as_fraction(np.float64(0.5)) == as_fraction(0.5) and as_fraction(np.float32(0.4)) == as_fraction("2/5")
+    assert as_fraction(np.int64(3)) == 3
+    assert PipelineDAG(3, delta=np.float64(0.5)).delta == PipelineDAG(3, delta=0.5).delta
+    refused(lambda: as_fraction(np.bool_(True)), "positive number")
+    regret.q_learning(regret.sticky_guessing(3, 0.8), 0, False, steps=200, alpha=np.float32(0.1), eval_every=100)
+
+
+def test_a_dag_too_large_to_count_is_refused_in_one_line():
+    from fractions import Fraction
+
+    from minirt import PipelineDAG
+
+    refused(lambda: PipelineDAG(3, delta=Fraction(1, 10**400)), "10^401 nodes")
+    refused(lambda: PipelineDAG(3, delta=Fraction(1, 10**6)), "more than the limit")
+
+
+@pytest.mark.parametrize("flags, word", [
+    (["--threads", "0"], "threads must be an integer >= 1"),
+    (["--repeats", "0"], "repeats must be an integer >= 1"),
+    (["--device", "cuda:7"], "cuda:7"),
+    (["--device", "tpu"], "device must be"),
+    (["--hidden", "10000000"], "GiB of weights"),
+    (["--layers", "0"], "layers must be an integer >= 1"),
+])
+def test_bench_inference_refuses_what_it_cannot_time_in_one_line(flags, word, capsys):
+    import torch
+
+    from minirt.__main__ import main
+
+    if flags[0] == "--device" and "cuda" in flags[1] and torch.cuda.device_count() > 7:
+        pytest.skip("this machine has a cuda:7")
+    with within(20), pytest.raises(SystemExit) as ended:
+        main(["bench-inference", "--layers", "2", "--batches", "1", "--threads", "1", "--repeats", "1", *flags])
+    assert ended.value.code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("error:") and word in err[0], err
+
+
+def test_an_empty_out_and_an_absurd_step_count_are_refused(tmp_path, capsys, monkeypatch):
+    from minirt.__main__ import main
+
+    monkeypatch.chdir(tmp_path)
+    for flags, word in ((["--out", ""], "--out is empty"), (["--steps", str(10**21)], "at most 1,000,000,000,000")):
+        with pytest.raises(SystemExit) as ended:
+            main(["train", "--algo", "ppo", "--env", "CartPole-v1", *flags])
+        err = capsys.readouterr().err.strip().splitlines()
+        assert ended.value.code == 2 and len(err) == 1 and word in err[0], err
+    assert not (tmp_path / "runs").exists()

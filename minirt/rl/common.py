@@ -52,6 +52,9 @@ EVAL_POLICIES = ("deterministic", "sampled")
 #: The columns of ``eval.csv``, one row per evaluation and policy.
 EVAL_FIELDS = ["agent_steps", "policy", "episodes", "return_mean", "return_se", "length_mean", "unfinished"]
 MAX_SEED = 2**16  # run seeds 0 .. MAX_SEED - 1: every env seed below stays under gymnasium's 2**32
+#: The longest run a config may ask for (agent steps): a bound, so that a typo in an exponent fails at
+#: once instead of after the first checkpoint.
+MAX_TOTAL_STEPS = 10**12
 EVAL_SEED_OFFSET = 2**31  # evaluation envs never share a seed with the training envs (all below 2**31)
 EVAL_SEEDS_PER_RUN = 2**14  # evaluation episodes one run may play; run seed s owns a block of this many
 
@@ -108,6 +111,9 @@ class RunConfig:
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise ValueError(f"{name} must be an integer >= 1; got {value!r}")
+        if self.total_steps > MAX_TOTAL_STEPS:
+            shown = f"{self.total_steps:,}" if self.total_steps < 10**30 else f"a number of {len(str(self.total_steps))} digits"
+            raise ValueError(f"total_steps must be at most {MAX_TOTAL_STEPS:,}; got {shown}")
         defaults = {f.name: f.default for f in dataclasses.fields(self)}
         for name, (low, high) in self.RANGES.items():
             value = getattr(self, name)
@@ -290,6 +296,51 @@ def record_evaluation(cfg: RunConfig, files: "RunFiles", evals: list, agent_step
 CHECKPOINT_MAGIC = b"minirt checkpoint sha256 "
 
 
+def checkpoint_globals() -> list:
+    """What a checkpoint may name besides tensors and plain data (``torch.load(weights_only=True)``
+    refuses everything else, before it calls anything): numpy's arrays and random generators, the
+    gymnasium spaces, and the classes of the env packages whose state :func:`minirt.envs.env_snapshot`
+    keeps (MinAtar's games, MiniGrid's worlds). Unpickling may *call* only these, so a file cannot run
+    code of its own choosing."""
+    import builtins
+    import collections
+    import fractions
+    import functools
+    import importlib
+    import inspect
+    import pkgutil
+
+    import gymnasium.spaces
+    import gymnasium.vector.vector_env
+    import numpy.random._pickle as numpy_pickle
+    from numpy._core import multiarray
+
+    from .. import envs, regret, timing
+    from . import sac
+
+    allowed = [collections.deque, functools.partial, builtins.getattr, builtins.bytes, builtins.set,
+               multiarray._reconstruct, multiarray.scalar, np.dtype, np.ndarray,
+               np.random.PCG64, np.random.MT19937, np.random.Philox, np.random.SFC64, np.random.SeedSequence,
+               np.random.RandomState, np.random.Generator,
+               numpy_pickle.__bit_generator_ctor, numpy_pickle.__generator_ctor, numpy_pickle.__randomstate_ctor,
+               np.random.bit_generator.__pyx_unpickle_SeedSequence,
+               gymnasium.vector.vector_env.AutoresetMode, envs.make_env, regret.TabularMDP, sac.ReplayBuffer,
+               timing.RandomDelta, fractions.Fraction, envs._merge_frames]
+    allowed += [obj for _, obj in inspect.getmembers(np.dtypes, inspect.isclass)]
+    packages = ["gymnasium.spaces", "minatar.environment", "minatar.environments", "minigrid.core", "minigrid.envs"]
+    for name in packages:
+        try:
+            package = importlib.import_module(name)
+        except ImportError:  # an env family that is not installed has no state to restore
+            continue
+        modules = [package] + [importlib.import_module(f"{name}.{m.name}")
+                               for m in pkgutil.iter_modules(getattr(package, "__path__", []))]
+        for module in modules:
+            allowed += [obj for _, obj in inspect.getmembers(module, inspect.isclass)
+                        if obj.__module__.startswith(name.split(".")[0])]
+    return allowed
+
+
 def read_checkpoint(path: Path) -> dict:
     """A checkpoint written by :meth:`RunFiles.save`, its checksum verified; a damaged, truncated or
     foreign file is refused in one line that says what can be done."""
@@ -305,7 +356,17 @@ def read_checkpoint(path: Path) -> dict:
         raise ValueError(f"{path} is not a minirt checkpoint (or an older format); {remedy}")
     if hashlib.sha256(payload).hexdigest() != digest:
         raise ValueError(f"the checkpoint {path} is damaged (its checksum does not match); {remedy}")
-    return torch.load(io.BytesIO(payload), weights_only=False)
+    import pickle
+
+    try:
+        with torch.serialization.safe_globals(checkpoint_globals()):
+            return torch.load(io.BytesIO(payload), weights_only=True)
+    except pickle.UnpicklingError as err:
+        lines = [line.strip() for line in str(err).splitlines() if line.strip()]
+        told = [line for line in lines if re.search(r"(?i)unsupported|unrecognized|can only|not allowed|blocked", line)]
+        what = " ".join((told or ["an object no checkpoint holds"])[0].split())[:120]
+        raise ValueError(f"{path} was not loaded: it is no minirt checkpoint ({what}); restart the run "
+                         f"(--overwrite)") from None
 
 
 def episode_rows(episodes):
