@@ -110,6 +110,10 @@ def measure_paths(net: nn.Module, horizon: int | None = None, seed: int = 0,
     horizon = 2 * n + 2 if horizon is None else horizon
     if isinstance(horizon, bool) or not isinstance(horizon, int) or horizon < 1:
         raise ValueError(f"horizon must be an integer >= 1; got {horizon!r}")
+    longest = max(MAX_HORIZON, 4 * n + 4)
+    if horizon > longest:  # the measurement unrolls horizon ticks with a copy per depth: memory ~ horizon^2
+        raise ValueError(f"horizon must be at most {longest} ticks for a net of {n} layers (the default is "
+                         f"{2 * n + 2}); got {horizon:,}")
     if inputs not in INPUTS:
         raise ValueError(f"inputs must be one of {INPUTS}; got {inputs!r}")
     if inputs == "action" and not getattr(net, "last_action_dim", 0):
@@ -125,6 +129,10 @@ def measure_paths(net: nn.Module, horizon: int | None = None, seed: int = 0,
             raise ValueError("a path crosses more weight layers than the net has per tick; the audit "
                              "supports each weight module applied at most once per tick")
         budget = min(cap, 2 * budget)
+
+
+MAX_HORIZON = 512
+"""The most ticks :func:`measure_paths` unrolls (or 4 N + 4 for a net of N layers, if that is more)."""
 
 
 def _measure(net, horizon, budget, seed, inputs="observation"):

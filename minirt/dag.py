@@ -326,6 +326,9 @@ class PipelineDAG:
 
     def _extreme_path_delay(self, step, pick) -> int:
         items = [(d, k) for k, ds in self.path_depths(step).items() for d in ds]
+        if not items:
+            raise ValueError(f"no observation reaches the action at step={step} yet: the pipeline of "
+                             f"{self.num_layers} layers is still filling (see timeline()); choose a later step")
         target = pick(d for d, _ in items)
         return min(k for d, k in items if d == target)
 

@@ -28,6 +28,7 @@ Two interfaces, equal to 1e-6 (tested):
 
 from __future__ import annotations
 
+import math
 from typing import Sequence
 
 import torch
@@ -38,6 +39,7 @@ from .skips import SKIPS, check_positive_int, check_skip, layer_sources
 from .timing import num_stages
 
 MAX_WEIGHTS = 10**9
+MAX_STATE_VALUES = 2**31  # about 8 GB of float32 latches: a batch beyond it is a typo
 """The largest network minirt builds (weights of its main path). Larger ones are refused at once
 instead of allocating until memory runs out."""
 
@@ -246,6 +248,10 @@ class _PipelinedNet(nn.Module):
         ``net.instantaneous(obs)`` for feed-forward nets.
         """
         check_positive_int("batch_size", batch_size)
+        values = batch_size * sum(math.prod(shape) for shape in self.shapes[:self.num_layers])
+        if values > MAX_STATE_VALUES:
+            raise ValueError(f"batch_size={batch_size:,} would need {values:,} state values; at most "
+                             f"{MAX_STATE_VALUES:,} are allowed (a smaller batch)")
         dt, dev = self._dtype(), self._device()
         state = {self._key(i): torch.zeros((batch_size, *self.shapes[i]), dtype=dt, device=dev)
                  for i in range(self.num_layers)}
@@ -263,7 +269,8 @@ class _PipelinedNet(nn.Module):
 
     def reset_state(self, state: State, mask: torch.Tensor) -> State:
         """Zero the state of the environments where ``mask`` (shape ``(B,)``, bool) is true."""
-        keep = ~_as_bool_mask(mask, "mask")
+        sizes = {v.shape[0] for v in state.values()} if isinstance(state, dict) else set()
+        keep = ~_as_bool_mask(mask, "mask", batch_size=sizes.pop() if len(sizes) == 1 else None)
         return {k: v * keep.to(v.dtype).view(-1, *([1] * (v.dim() - 1))) for k, v in state.items()}
 
     # ------------------------------------------------------------------ computation
@@ -320,6 +327,8 @@ class _PipelinedNet(nn.Module):
         """
         obs = _as_tensor(obs, "obs")
         self._check_obs(obs, 1)  # before the time axis is added, so that an error names the shape given
+        if reset is not None:
+            reset = _as_bool_mask(reset, "reset", batch_size=obs.shape[0])
         outs, state = self.unroll(obs.unsqueeze(0), state,
                                   resets=None if reset is None else reset.unsqueeze(0),
                                   last_actions=None if last_action is None else last_action.unsqueeze(0))
@@ -400,7 +409,7 @@ class _PipelinedNet(nn.Module):
         self._check_state(state, B)
         keep = None
         if resets is not None:
-            resets = _as_bool_mask(resets, "resets")
+            resets = _as_bool_mask(resets, "resets", dims=2)
             if tuple(resets.shape) != (T, B):
                 raise ValueError(f"resets must have shape (T, B) = {(T, B)}; got {tuple(resets.shape)}")
             # no reset anywhere: skip the masks (multiplying by 1 changes nothing); checked on CPU
@@ -646,8 +655,16 @@ def _latched(seq: torch.Tensor, init: torch.Tensor, keep: torch.Tensor | None, s
     return shifted * keep.view(*keep.shape, *([1] * (seq.dim() - 2)))
 
 
-def _as_bool_mask(mask, name: str) -> torch.Tensor:
-    mask = torch.as_tensor(mask)
+def _as_bool_mask(mask, name: str, batch_size: int | None = None, dims: int = 1) -> torch.Tensor:
+    """``mask`` as a bool tensor of ``dims`` axes (the last of length ``batch_size`` when given), or a
+    ``ValueError`` naming it: a list of bools is read as one."""
+    try:
+        mask = torch.as_tensor(mask)
+    except (TypeError, ValueError, RuntimeError):
+        raise ValueError(f"{name} must be a bool tensor of shape (batch,); got {type(mask).__name__}") from None
     if mask.dtype != torch.bool:
         raise ValueError(f"{name} must be a bool tensor; got dtype {mask.dtype}")
+    if mask.dim() != dims or (batch_size is not None and mask.shape[-1] != batch_size):
+        want = "(batch,)" if dims == 1 else "(time, batch)"
+        raise ValueError(f"{name} must have shape {want} with batch {batch_size}; got {tuple(mask.shape)}")
     return mask

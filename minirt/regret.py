@@ -46,6 +46,22 @@ MAX_DELAYED_STATES = 4_000_000
 
 
 # ----------------------------------------------------------------------------- models
+MAX_REWARD = 1e12
+MAX_Q_STEPS = 10**8
+
+
+def _check_start(start, num_states: int) -> np.ndarray:
+    """``start`` as a probability vector of length ``num_states``, or a ``ValueError``."""
+    try:
+        start = np.asarray(start, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(f"start must be a probability vector of length {num_states}; got {start!r}") from None
+    if start.shape != (num_states,) or not np.isfinite(start).all() or (start < 0).any() \
+            or not np.isclose(start.sum(), 1.0):
+        raise ValueError(f"start must be a probability vector of length {num_states} (>= 0, summing to 1)")
+    return start
+
+
 class TabularMDP:
     """A finite MDP: ``P[s, a, s']`` transition probabilities, ``R[s, a]`` expected rewards.
 
@@ -66,11 +82,10 @@ class TabularMDP:
         if not np.allclose(P.sum(axis=2), 1.0, atol=1e-9):
             worst = np.abs(P.sum(axis=2) - 1).max()
             raise ValueError(f"every row P[s, a, :] must sum to 1; worst is off by {worst:.3g}")
-        if not np.isfinite(R).all():
-            raise ValueError("R must be finite")
-        start = np.full(S, 1.0 / S) if start is None else np.asarray(start, dtype=float)
-        if start.shape != (S,) or (start < 0).any() or not np.isclose(start.sum(), 1.0):
-            raise ValueError(f"start must be a probability vector of length {S}")
+        if not np.isfinite(R).all() or np.abs(R).max() > MAX_REWARD:
+            raise ValueError(f"R must be finite and at most {MAX_REWARD:g} in size (gains are sums of many "
+                             f"rewards); its largest is {np.abs(R).max():.3g}")
+        start = np.full(S, 1.0 / S) if start is None else _check_start(start, S)
         self.P, self.R, self.start, self.name = P, R, start, name
 
     @property
@@ -213,6 +228,15 @@ class AverageSolution:
     iterations: int
 
 
+def _refuse_stalled(model, span: float, span_then, it: int, what: str) -> None:
+    """Relative value iteration's gap shrinks geometrically when the gain is one number; a gap that
+    stays put from iteration ``it / 2`` to ``it`` means a gain that depends on the start state."""
+    if span_then is not None and span > 0.99 * span_then:
+        raise ValueError(f"the {what} of {model!r} depends on the start state (a multichain MDP: the gap "
+                         f"between its bounds stays at {span:.3g} over {it // 2:,} iterations); minirt's "
+                         "average-reward solvers need one gain")
+
+
 def solve_average(model, tol: float = 1e-11, max_iter: int = 1_000_000, tau: float = 0.2) -> AverageSolution:
     """Relative value iteration on the aperiodic transform ``tau I + (1 - tau) P``.
 
@@ -221,6 +245,7 @@ def solve_average(model, tol: float = 1e-11, max_iter: int = 1_000_000, tau: flo
     numbers bound the optimal gain (for MDPs whose optimal gain does not depend on the start).
     """
     h = np.zeros(model.num_states)
+    checked, span_then = 1000, None
     for it in range(1, max_iter + 1):
         q = model.q_values(h, scale=1 - tau)
         th = tau * h + q.max(axis=1)
@@ -228,6 +253,9 @@ def solve_average(model, tol: float = 1e-11, max_iter: int = 1_000_000, tau: flo
         lo, hi = float(diff.min()), float(diff.max())
         if hi - lo < tol:
             return AverageSolution((lo + hi) / 2, lo, hi, q.argmax(axis=1), h, it)
+        if it == checked:
+            _refuse_stalled(model, hi - lo, span_then, it, "optimal average reward")
+            checked, span_then = 2 * checked, hi - lo
         h = th - th[0]
     raise RuntimeError(f"relative value iteration did not converge in {max_iter} iterations "
                        f"(gap {hi - lo:.3g}); the MDP may have start-dependent optimal gains")
@@ -236,13 +264,21 @@ def solve_average(model, tol: float = 1e-11, max_iter: int = 1_000_000, tau: flo
 def evaluate_average(model, policy, tol: float = 1e-11, max_iter: int = 1_000_000, tau: float = 0.2) -> float:
     """Average reward of the deterministic policy ``policy[x]`` (relative value iteration)."""
     policy = np.asarray(policy)
+    if policy.shape != (model.num_states,) or not np.issubdtype(policy.dtype, np.integer) \
+            or (policy < 0).any() or (policy >= model.num_actions).any():
+        raise ValueError(f"policy must give an action in 0..{model.num_actions - 1} for each of the "
+                         f"{model.num_states} states; got {policy.tolist() if policy.size <= 20 else policy.shape}")
     rows = np.arange(model.num_states)
     h = np.zeros(model.num_states)
-    for _ in range(max_iter):
+    checked, span_then = 1000, None
+    for it in range(1, max_iter + 1):
         th = tau * h + model.q_values(h, scale=1 - tau)[rows, policy]
         diff = th - h
         if diff.max() - diff.min() < tol:
             return float((diff.max() + diff.min()) / 2)
+        if it == checked:
+            _refuse_stalled(model, float(diff.max() - diff.min()), span_then, it, "average reward of this policy")
+            checked, span_then = 2 * checked, float(diff.max() - diff.min())
         h = th - th[0]
     raise RuntimeError("policy evaluation did not converge; is the chain multichain?")
 
@@ -251,7 +287,7 @@ def solve_finite(model, horizon: int, start=None) -> np.ndarray:
     """``G*(t)`` for t = 0..horizon: the best expected sum of the first t rewards from
     ``start`` (default ``model.start``), by backward induction (undiscounted)."""
     check_positive_int("horizon", horizon, minimum=0)
-    start = model.start if start is None else np.asarray(start, dtype=float)
+    start = model.start if start is None else _check_start(start, model.num_states)
     v = np.zeros(model.num_states)
     out = [0.0]
     for _ in range(horizon):
@@ -652,9 +688,12 @@ def _age_weights(ages) -> dict[int, float]:
     weights = {}
     for k, p in ages.items():
         k = check_positive_int("ages' delays", k, minimum=0)
-        weights[k] = float(p)
+        try:
+            weights[k] = float(p)
+        except (TypeError, ValueError):
+            raise ValueError(f"ages' probabilities must be numbers; got {p!r} at delay {k}") from None
     total = sum(weights.values())
-    if any(w < 0 for w in weights.values()) or abs(total - 1) > 1e-9:
+    if not all(np.isfinite(w) and w >= 0 for w in weights.values()) or not abs(total - 1) <= 1e-9:  # NaN fails
         raise ValueError(f"ages' probabilities must be >= 0 and sum to 1; they sum to {total:.6g}")
     if max(weights) > 100_000:
         raise ValueError(f"ages up to {max(weights)} steps: more than the 100,000 computed here")
@@ -937,7 +976,8 @@ def q_learning(mdp: TabularMDP, delay: int, augment_actions: bool, steps: int, s
     Returns ``(eval_steps, gains)`` as numpy arrays.
     """
     d = check_positive_int("delay", delay, minimum=0)
-    check_positive_int("steps", steps)
+    if check_positive_int("steps", steps) > MAX_Q_STEPS:
+        raise ValueError(f"steps must be at most {MAX_Q_STEPS:,} (each is a step of a Python loop); got {steps:,}")
     check_positive_int("eval_every", eval_every)
     for name, value, ok, allowed in (("alpha", alpha, lambda x: 0 < x <= 1, "in (0, 1]"),
                                      ("gamma", gamma, lambda x: 0 <= x < 1, "in [0, 1)"),

@@ -466,3 +466,65 @@ def test_an_empty_out_and_an_absurd_step_count_are_refused(tmp_path, capsys, mon
         err = capsys.readouterr().err.strip().splitlines()
         assert ended.value.code == 2 and len(err) == 1 and word in err[0], err
     assert not (tmp_path / "runs").exists()
+
+
+def test_a_path_delay_before_the_pipeline_fills_is_refused_by_name():
+    from fractions import Fraction
+
+    from minirt import PipelineDAG
+
+    refused(lambda: PipelineDAG(6, delta=Fraction(3, 4)).shortest_path_delay(step=4), "still filling")
+
+
+def test_an_audit_horizon_that_would_exhaust_memory_is_refused_at_once():
+    import minirt
+
+    net = minirt.PipelinedMLP(3, 2, hidden=4, num_layers=2)
+    refused(lambda: minirt.audit(net, horizon=10**6), "horizon must be at most 512")
+
+
+def test_masks_and_batch_sizes_a_net_cannot_use_are_refused_by_name():
+    import torch
+
+    import minirt
+
+    net = minirt.PipelinedMLP(3, 2, hidden=4, num_layers=2)
+    state = net.initial_state(2)
+    out, state = net(torch.zeros(2, 3), state, reset=[True, False])  # a list of bools is a mask
+    refused(lambda: net(torch.zeros(2, 3), state, reset=[True, False, True]), "reset must have shape")
+    refused(lambda: net(torch.zeros(2, 3), state, reset=["yes", 1]), "reset must be a bool tensor")
+    refused(lambda: net.reset_state(state, torch.tensor([True])), "mask must have shape")
+    refused(lambda: net.initial_state(10**12), "state values")
+
+
+def test_exact_solvers_refuse_what_they_would_answer_wrongly_or_slowly():
+    import numpy as np
+
+    P = np.zeros((2, 1, 2))
+    P[0, 0, 0] = P[1, 0, 1] = 1  # two absorbing states: the gain depends on where one starts
+    multichain = regret.TabularMDP(P, [[1.0], [0.0]])
+    refused(lambda: regret.optimal_gain(multichain), "multichain", seconds=2)
+    refused(lambda: regret.evaluate_average(multichain, [0, 0]), "multichain", seconds=2)
+    mdp = regret.sticky_guessing(3, 0.8)
+    refused(lambda: regret.solve_finite(mdp, 3, start=[5, 5, 5]), "probability vector")
+    refused(lambda: regret.solve_finite(mdp, 3, start=[float("nan")] * 3), "probability vector")
+    refused(lambda: regret.evaluate_average(mdp, [-1, -1, -1]), "policy must give an action")
+    refused(lambda: regret.random_delay_regret(mdp, {1: float("nan"), 2: 1}), "sum to 1")
+    refused(lambda: regret.TabularMDP(mdp.P, np.full((3, 3), 1e308)), "at most")
+
+
+def test_a_resume_with_another_algorithm_says_so_in_a_short_line(tmp_path, capsys):
+    from minirt.__main__ import main
+
+    out = tmp_path / "run"
+    assert main(["train", "--algo", "ppo", "--env", "CartPole-v1", "--steps", "512", "--num-envs", "4",
+                 "--num-steps", "64", "--eval-episodes", "1", "--out", str(out)]) == 0
+    capsys.readouterr()
+    with pytest.raises(SystemExit) as ended:
+        main(["train", "--algo", "sac", "--env", "CartPole-v1", "--steps", "512", "--out", str(out), "--resume"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert ended.value.code == 2 and len(err) == 1 and err[0].startswith("error:") and len(err[0]) < 400, err
+
+
+def test_q_learning_refuses_a_step_count_it_would_loop_over_for_days():
+    refused(lambda: regret.q_learning(regret.sticky_guessing(3, 0.8), 0, False, steps=10**12), "at most")

@@ -514,8 +514,15 @@ class RunFiles:
         ck = read_checkpoint(self.checkpoint if self.checkpoint.exists() else self.previous_checkpoint)
         if ck["config"] != self.config:
             changed = sorted(k for k in set(ck["config"]) | set(self.config) if ck["config"].get(k) != self.config.get(k))
-            shown = ", ".join(f"{k}={ck['config'].get(k)!r} there, {self.config.get(k)!r} here" for k in changed)
-            raise ValueError(f"the checkpoint was made with a different config ({shown}); resume with the same flags")
+            def brief(value) -> str:
+                text = repr(value)
+                return text if len(text) <= 30 else text[:27] + "..."
+
+            shown = ", ".join(f"{k}={brief(ck['config'].get(k))} there, {brief(self.config.get(k))} here"
+                              for k in changed[:3])
+            more = f" and {len(changed) - 3} more" if len(changed) > 3 else ""
+            raise ValueError(f"the checkpoint was made with a different config ({shown}{more}); resume with the "
+                             "same flags (and the same --algo)")
         for name, fields, rows in (("metrics.csv", self.metric_fields, ck["rows"]),
                                    ("episodes.csv", EPISODE_FIELDS, episode_rows(ck["episodes"])),
                                    ("eval.csv", EVAL_FIELDS, ck.get("evals", []))):
