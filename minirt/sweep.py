@@ -84,8 +84,8 @@ class Run:
 
 SPEC_KEYS = ("name", "algo", "base", "grid")
 GRID_KEYS = ("env_id", "variant", "delta", "seed")
-#: The largest sweep file read (bytes) and the most runs a grid may hold: a sweep is a few tens of
-#: runs; a grid of a million is a typo (or an attack), refused before anything expands it.
+#: The largest sweep file read, in bytes, and the most runs a grid may hold. A sweep is a few tens
+#: of runs; a grid of a million is a typo (or an attack), refused before anything expands it.
 MAX_SWEEP_BYTES = 1_000_000
 MAX_RUNS = 10_000
 

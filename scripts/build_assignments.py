@@ -19,7 +19,6 @@ Each assignment is built in a temporary folder and moved into place only when it
 import argparse
 import json
 import os
-import shutil
 import subprocess
 import sys
 import tempfile

@@ -25,7 +25,6 @@ them.
 import argparse
 import csv
 import math
-import os
 import sys
 import time
 from concurrent.futures import ThreadPoolExecutor

@@ -28,7 +28,6 @@ import base64
 import html
 import json
 import math
-import os
 import re
 import runpy
 import sys

@@ -232,16 +232,23 @@ def interpreter() -> str:
     return os.path.realpath(sys.executable)
 
 
+_EXPOSED: list[str] = []
+
+
 def exposed_paths() -> list[str]:
     """What a job needs to see even inside a hidden folder: the interpreter's installation, the virtual
-    environment and the folder minirt is imported from."""
-    import importlib.util
-
-    paths = {os.path.realpath(sys.base_prefix), os.path.realpath(sys.prefix)}
-    spec = importlib.util.find_spec("minirt")
-    if spec is not None and spec.origin:
-        paths.add(os.path.realpath(os.path.dirname(spec.origin)))
-    return sorted(paths)
+    environment and the folder minirt is imported from *by the jobs' interpreter* (an editable install
+    points into its checkout, wherever that is: in /tmp, say, which every job gets empty)."""
+    if not _EXPOSED:
+        paths = {os.path.realpath(sys.base_prefix), os.path.realpath(sys.prefix)}
+        asked = subprocess.run([interpreter(), "-I", "-c", "import importlib.util as u\n"
+                                "s = u.find_spec('minirt')\nprint(s.origin if s and s.origin else '')"],
+                               capture_output=True, text=True, timeout=120, cwd="/", env={"PATH": "/usr/bin:/bin"})
+        origin = asked.stdout.strip()
+        if asked.returncode == 0 and origin:
+            paths.add(os.path.realpath(os.path.dirname(origin)))
+        _EXPOSED[:] = sorted(paths)
+    return list(_EXPOSED)
 
 
 def outermost(paths) -> list[str]:

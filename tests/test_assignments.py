@@ -360,6 +360,12 @@ def predicted_lags(num_layers, delta, skip):
     return saboteur
 
 
+def visible_folder(prefix: str) -> Path:
+    """A new folder that a job would see unless told to hide it: not in /tmp, /var/tmp or /dev/shm
+    (each job has its own) nor in the repository (whose clone may itself be in /tmp)."""
+    return Path(tempfile.mkdtemp(prefix=prefix, dir="/run"))
+
+
 def left_processes() -> list[str]:
     """The saboteur's process meant to outlive its grading, if it still runs (other tests' jobs may
     run meanwhile under other slots' uids)."""
@@ -378,8 +384,7 @@ def left_files() -> list[str]:
 def test_one_submission_cannot_touch_another_and_no_hidden_test_gets_out(built, jobs, capfd):
     folder = built("pipelining")
     solution = folder / "autograder" / "pipelining.ipynb"
-    (ROOT / "_build").mkdir(exist_ok=True)
-    work = Path(tempfile.mkdtemp(prefix="minirt-class-", dir=ROOT / "_build"))  # not in /tmp: a job has its own
+    work = visible_folder("minirt-class-")
     try:
         work.chmod(0o755)
         sentinel = work / "teacher.txt"
@@ -422,8 +427,7 @@ def test_one_submission_cannot_touch_another_and_no_hidden_test_gets_out(built, 
 @pytest.mark.skipif(sandbox.isolation_problem() is not None, reason="isolation needs root on Linux")
 @group("pipelining")
 def test_a_job_sees_no_hidden_folder_and_cannot_raise_its_limits():
-    (ROOT / "_build").mkdir(exist_ok=True)
-    secret = Path(tempfile.mkdtemp(prefix="minirt-secret-", dir=ROOT / "_build"))  # not in /tmp: a job has its own
+    secret = visible_folder("minirt-secret-")
     try:
         secret.chmod(0o755)  # readable by everyone: only the mount namespace hides it
         (secret / "solutions.txt").write_text("42")

@@ -52,8 +52,8 @@ EVAL_POLICIES = ("deterministic", "sampled")
 #: The columns of ``eval.csv``, one row per evaluation and policy.
 EVAL_FIELDS = ["agent_steps", "policy", "episodes", "return_mean", "return_se", "length_mean", "unfinished"]
 MAX_SEED = 2**16  # run seeds 0 .. MAX_SEED - 1: every env seed below stays under gymnasium's 2**32
-#: The longest run a config may ask for (agent steps): a bound, so that a typo in an exponent fails at
-#: once instead of after the first checkpoint.
+#: The longest run a config may ask for, in agent steps. A bound, so that a typo in an exponent fails
+#: at once instead of after the first checkpoint.
 MAX_TOTAL_STEPS = 10**12
 EVAL_SEED_OFFSET = 2**31  # evaluation envs never share a seed with the training envs (all below 2**31)
 EVAL_SEEDS_PER_RUN = 2**14  # evaluation episodes one run may play; run seed s owns a block of this many
