@@ -435,7 +435,7 @@ def test_a_job_sees_no_hidden_folder_and_cannot_raise_its_limits():
         runner = """import os, json, resource, socket
 seen = {"uid": os.getuid(), "listing": os.listdir(JOB["payload"]["secret"]),
         "home": os.path.isdir(os.path.expanduser("~root/.cache")),
-        "tmp": os.listdir("/tmp") == [os.path.basename(os.getcwd())]}
+        "tmp": os.path.exists(JOB["payload"]["canary"])}
 try:
     socket.create_connection(("1.1.1.1", 53), timeout=5)
     seen["network"] = True
@@ -447,12 +447,16 @@ try:
 except (ValueError, OSError):
     seen["raised"] = False
 os.write(RESULT_FD, json.dumps(seen).encode())"""
-        visible = sandbox.run(runner, {"secret": str(secret)}, pure=False, timeout=60)
+        canary = Path(tempfile.mkstemp(prefix="minirt-canary-", dir="/tmp")[1])  # the host's /tmp
+        canary.chmod(0o644)
+        payload = {"secret": str(secret), "canary": str(canary)}
+        visible = sandbox.run(runner, payload, pure=False, timeout=60)
         assert visible["result"]["listing"] == ["solutions.txt"]  # the check would see it if it were there
-        done = sandbox.run(runner, {"secret": str(secret)}, pure=False, timeout=60, hidden=[str(secret)])
+        done = sandbox.run(runner, payload, pure=False, timeout=60, hidden=[str(secret)])
+        canary.unlink()
         result = done["result"]
         assert sandbox.SLOT_UID <= result.pop("uid") < sandbox.SLOT_UID + sandbox.SLOTS
-        assert result == {"listing": [], "home": False, "tmp": True, "network": False, "raised": False}, done
+        assert result == {"listing": [], "home": False, "tmp": False, "network": False, "raised": False}, done
     finally:
         shutil.rmtree(secret)
     pure = sandbox.run("import os, json\ntry:\n    import numpy\n    r = 'imported'\nexcept ImportError:\n    r = 'refused'\n"
