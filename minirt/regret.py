@@ -229,12 +229,13 @@ class AverageSolution:
 
 
 def _refuse_stalled(model, span: float, span_then, it: int, what: str) -> None:
-    """Relative value iteration's gap shrinks geometrically when the gain is one number; a gap that
-    stays put from iteration ``it / 2`` to ``it`` means a gain that depends on the start state."""
+    """Refuse a relative value iteration whose gap between the gain's bounds stayed within 1 % from
+    iteration ``it / 2`` to ``it``: the mark of a gain that depends on the start state (or of a chain
+    too slow to mix for these solvers), which would otherwise run to ``max_iter``."""
     if span_then is not None and span > 0.99 * span_then:
-        raise ValueError(f"the {what} of {model!r} depends on the start state (a multichain MDP: the gap "
-                         f"between its bounds stays at {span:.3g} over {it // 2:,} iterations); minirt's "
-                         "average-reward solvers need one gain")
+        raise ValueError(f"the {what} of {model!r} seems to depend on the start state (the gap between its "
+                         f"bounds stays at {span:.3g} over {it // 2:,} iterations: a multichain MDP, or one too "
+                         "slow to mix); minirt's average-reward solvers need one gain")
 
 
 def solve_average(model, tol: float = 1e-11, max_iter: int = 1_000_000, tau: float = 0.2) -> AverageSolution:
