@@ -327,6 +327,23 @@ def run_question(question: dict, payload: dict, *, timeout: float, same_user: bo
                        limits=sandbox.Limits(cpu_seconds=int(timeout) + 5), keep_stderr=same_user)
 
 
+def reference_answers(question: dict, parts: list[dict], preamble: list[str], reference: dict[str, list[str]], *,
+                      timeout: float, same_user: bool, hidden=()) -> None:
+    """Run the reference solution of ``question`` on ``parts``' probes in a fresh process and store each
+    answer as the part's ``expected``; raises if the reference fails a probe."""
+    payload = job_payload(question, reference[question["name"]], preamble, reference, parts=parts)
+    done = run_question(question, payload, timeout=timeout, same_user=same_user, hidden=hidden)
+    result = done["result"] or {}
+    if done["error"] or "grader_error" in result or result.get("setup_error") or result.get("tampered"):
+        raise RuntimeError(f"the reference solution of {question['name']} could not be probed: "
+                           f"{done['error'] or result}\n{done['stderr']}")
+    for part in parts:
+        got = result["parts"][part["id"]]
+        if "error" in got:
+            raise RuntimeError(f"the reference solution fails probe {part['id']} ({part['what']}): {got['error']}")
+        part["expected"] = got["value"]
+
+
 def build_grading(master: Path, solution: Path, student: Path, *, same_user: bool | None = None,
                   timeout: float = 1800) -> dict:
     """The ``grading.json`` of one assignment: its questions and parts (from ``grading.py`` beside the
@@ -354,17 +371,7 @@ def build_grading(master: Path, solution: Path, student: Path, *, same_user: boo
             raise ValueError(f"{q['name']}: its parts give {total} points, the master {q['points']}")
         question["parts"] = parts
         question["points"] = q["points"]
-        done = run_question(question, job_payload(question, reference[q["name"]], preamble, reference),
-                            timeout=timeout, same_user=same_user)
-        result = done["result"] or {}
-        if done["error"] or "grader_error" in result or result.get("setup_error") or result.get("tampered"):
-            raise RuntimeError(f"the reference solution of {q['name']} could not be probed: "
-                               f"{done['error'] or result}\n{done['stderr']}")
-        for part in parts:
-            got = result["parts"][part["id"]]
-            if "error" in got:
-                raise RuntimeError(f"the reference solution fails probe {part['id']} ({part['what']}): {got['error']}")
-            part["expected"] = got["value"]
+        reference_answers(question, parts, preamble, reference, timeout=timeout, same_user=same_user)
         graded.append(question)
     written = [{"name": q["name"], "points": q["points"]} for q in questions if q["manual"]]
     blocks = written_cells(read_cells(student))
@@ -431,18 +438,8 @@ def refreshed(grading: dict, *, timeout: float = 1800, same_user: bool = False, 
         parts = [p for p in question["parts"] if p.get("machine")]
         if not parts:
             continue
-        payload = job_payload(question, grading["reference"][question["name"]], grading["preamble"],
-                              grading["reference"], parts=parts)
-        done = run_question(question, payload, timeout=timeout, same_user=same_user, hidden=hidden)
-        result = done["result"] or {}
-        if done["error"] or "grader_error" in result or result.get("tampered"):
-            raise RuntimeError(f"the reference solution of {question['name']} could not be rerun here: "
-                               f"{done['error'] or result}\n{done['stderr']}")
-        for part in parts:
-            got = result["parts"][part["id"]]
-            if "error" in got:
-                raise RuntimeError(f"the reference solution fails probe {part['id']} here: {got['error']}")
-            part["expected"] = got["value"]
+        reference_answers(question, parts, grading["preamble"], grading["reference"], timeout=timeout,
+                          same_user=same_user, hidden=hidden)
     return grading
 
 
