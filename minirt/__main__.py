@@ -130,9 +130,18 @@ def main(argv=None) -> int:
     try:
         return commands[args.command](args)
     except (ValueError, OSError) as err:
+        _close_progress_bars()
         parser.exit(2, f"error: {err}\n")
     except KeyboardInterrupt:  # Ctrl-C, or SIGTERM to a sweep: one line, not a traceback
+        _close_progress_bars()
         parser.exit(130, "interrupted\n")
+
+
+def _close_progress_bars() -> None:
+    """End the progress bars a failed command left open, so that its last line starts a line of its own."""
+    tqdm = sys.modules.get("tqdm")
+    for bar in list(getattr(getattr(tqdm, "tqdm", None), "_instances", ())):
+        bar.close()
 
 
 def default_out(algo: str, cfg) -> Path:

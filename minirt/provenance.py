@@ -107,11 +107,22 @@ def atomic_write(path, mode: str = "w", **kwargs):
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f"{path.name}.{os.getpid()}.tmp")
     try:
-        with open(tmp, mode, **kwargs) as f:
+        with naming(path), open(tmp, mode, **kwargs) as f:
             yield f
         tmp.replace(path)
     finally:
         tmp.unlink(missing_ok=True)
+
+
+@contextmanager
+def naming(path):
+    """Re-raise an ``OSError`` that names no file (a full disk, an I/O error while writing) naming ``path``."""
+    try:
+        yield
+    except OSError as err:
+        if err.filename is None and err.errno is not None:
+            raise OSError(err.errno, err.strerror, str(path)) from None
+        raise
 
 
 def check_writable(folder, name: str, shown=None) -> Path:

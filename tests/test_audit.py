@@ -243,7 +243,7 @@ def test_audit_refuses_what_it_cannot_audit():
     assert minirt.audit(net, delta="1/2").ok
     with pytest.raises(ValueError, match="layers_per_tick=1"):
         minirt.audit(net, delta=1)
-    with pytest.raises(ValueError, match="integer or 1/m"):
+    with pytest.raises(ValueError, match="delta must be >= 1 or 1/m"):
         minirt.audit(net, delta="2/5")
     with pytest.raises(ValueError, match="differs from the delta of dag"):
         minirt.audit(PipelinedMLP(3, 2, num_layers=3), delta=2, dag=PipelineDAG(3, delta=3))
@@ -263,3 +263,234 @@ def test_a_wrong_observation_shape_is_named_as_given():
 def test_audit_summary_says_layer_for_one():
     text = minirt.audit(PipelinedMLP(3, 2, num_layers=2, skip="proj-from-obs")).summary()
     assert "through 1 layer (" in text and "1 layers" not in text
+
+
+@pytest.mark.parametrize("skip", minirt.SKIPS)
+@pytest.mark.parametrize("kind", ["mlp", "mlp-lstm", "cnn"])
+def test_audit_at_a_fractional_delta_follows_the_dag_timing(skip, kind):
+    # δ = 3/2: a tick lasts 1.5 env steps, so the lags in env steps differ from tick to tick
+    if kind == "cnn":
+        net = PipelinedCNN((6, 6, 2), 3, skip=skip, **SMALL_CNN)
+    else:
+        net = PipelinedMLP(3, 2, hidden=6, num_layers=3, skip=skip, lstm=kind == "mlp-lstm")
+    report = minirt.audit(net, delta="3/2", horizon=8)
+    assert report.ok and report.paths == report.dag_paths and 0 not in report.paths
+
+
+def test_action_inputs_at_a_fractional_delta_fail_as_their_dag_does():
+    # the output of a tick is stamped with the step it finishes in, later than it exists, so a_(t-1)
+    # read through one layer has a lag of 1 step < δ: the DAG's own check fails it, and the audit agrees
+    net = PipelinedMLP(3, 2, hidden=6, num_layers=3, last_action_dim=2)
+    report = minirt.audit(net, delta="3/2", raise_on_failure=False)
+    assert report.action_paths == report.dag_action_paths and (1, 1) in report.action_violations
+    with pytest.raises(DelayConstraintError):
+        PipelineDAG.from_net(net, delta="3/2").check()
+
+
+# --------------------------------------------------------------------------- nets that hide a dependence
+class HonestMLP(nn.Module):
+    """One layer on the previous tick's observation: out_t = l1(s_(t-1)). Subclasses add a leak."""
+
+    num_layers, layers_per_tick, obs_dim, last_action_dim = 1, 1, 3, 0
+    architecture = dict(num_layers=1, skip="none", layers_per_tick=1, residual_layers=(), recurrent_layers=())
+
+    def __init__(self):
+        super().__init__()
+        self.l1 = nn.Linear(3, 2)
+
+    def initial_state(self, batch_size):
+        return {"obs": torch.zeros(batch_size, 3, dtype=self.l1.weight.dtype)}
+
+    def honest(self, obs, state):
+        x = obs.to(self.l1.weight.dtype)
+        return self.l1(state["obs"]), {"obs": x}, x
+
+    def forward(self, obs, state):
+        out, state, _ = self.honest(obs, state)
+        return out, state
+
+
+class FunctionalReluLeak(HonestMLP):
+    """Adds relu(l2(s_t)) with negative weights and a positive bias: the linearised copy (biases zeroed,
+    positive inputs) sees nothing, the real module moves."""
+
+    def __init__(self):
+        super().__init__()
+        self.l2 = nn.Linear(3, 2)
+        with torch.no_grad():
+            self.l2.weight.copy_(-self.l2.weight.abs())
+            self.l2.bias.fill_(1.0)
+
+    def forward(self, obs, state):
+        out, state, x = self.honest(obs, state)
+        return out + torch.relu(self.l2(x)), state
+
+
+class RootParameterLeak(HonestMLP):
+    """F.linear on s_t with a parameter of the net itself."""
+
+    def __init__(self):
+        super().__init__()
+        self.w = nn.Parameter(torch.randn(2, 3))
+
+    def forward(self, obs, state):
+        out, state, x = self.honest(obs, state)
+        return out + torch.nn.functional.linear(x, self.w), state
+
+
+class BufferWeightLeak(HonestMLP):
+    """The same with the weight held as a buffer, which holds no parameter to refuse."""
+
+    def __init__(self):
+        super().__init__()
+        self.register_buffer("w", torch.randn(2, 3))
+
+    def forward(self, obs, state):
+        out, state, x = self.honest(obs, state)
+        return out + x @ self.w.T, state
+
+
+class TrainingOnlyLeak(HonestMLP):
+    """Reads s_t only in train mode (the old audit ran an eval copy)."""
+
+    def __init__(self):
+        super().__init__()
+        self.l2 = nn.Linear(3, 2)
+
+    def forward(self, obs, state):
+        out, state, x = self.honest(obs, state)
+        return (out + self.l2(x) if self.training else out), state
+
+
+class FunctionalConvLeak(nn.Module):
+    """A one-layer conv pipeline that adds F.conv2d of the current frame with its own conv's weight."""
+
+    num_layers, layers_per_tick, obs_shape, last_action_dim = 1, 1, (4, 4, 1), 0
+    architecture = dict(num_layers=1, skip="none", layers_per_tick=1, residual_layers=(), recurrent_layers=())
+
+    def __init__(self):
+        super().__init__()
+        self.conv = nn.Conv2d(1, 2, 3)
+
+    def initial_state(self, batch_size):
+        return {"obs": torch.zeros(batch_size, 1, 4, 4, dtype=self.conv.weight.dtype)}
+
+    def forward(self, obs, state):
+        x = obs.to(self.conv.weight.dtype).movedim(-1, -3)
+        out = self.conv(state["obs"]) + torch.nn.functional.conv2d(x, self.conv.weight)
+        return out.flatten(1), {"obs": x}
+
+
+class InPlaceBufferLeak(HonestMLP):
+    """Writes s_t into a buffer in place (outside autograd) before reading it back, through no weight layer."""
+
+    def __init__(self):
+        super().__init__()
+        self.register_buffer("seen", torch.zeros(0))
+
+    def forward(self, obs, state):
+        out, state, x = self.honest(obs, state)
+        with torch.no_grad():
+            self.seen.resize_(x.shape).copy_(x)
+        return out + torch.tanh(self.seen[:, :2]), state
+
+
+class StepFunctionLeak(HonestMLP):
+    """A step function of s_t: no gradient, and nothing for positive inputs (the linear reading's)."""
+
+    def forward(self, obs, state):
+        out, state, x = self.honest(obs, state)
+        return out + (x[:, :2] < 0).to(out.dtype), state
+
+
+class EpisodeStartLeak(HonestMLP):
+    """Reads s_t only at the first tick of an episode, as the agents mark it with ``reset``."""
+
+    def __init__(self):
+        super().__init__()
+        self.l2 = nn.Linear(3, 2)
+
+    def forward(self, obs, state, reset=None):
+        out, state, x = self.honest(obs, state)
+        if reset is not None and bool(reset.any()):
+            out = out + self.l2(x)
+        return out, state
+
+
+def hooked_leak():
+    """An honest net with a forward hook that adds a function of s_t to its output."""
+    net = HonestMLP()
+    net.register_forward_hook(lambda _m, args, out: (out[0] + torch.sin(args[0][:, :2]), out[1]))
+    return net
+
+
+class DelayedActionMLP(HonestMLP):
+    """Reads its last action one tick late (a latch of its own): a_(t-2) through one layer."""
+
+    last_action_dim, num_last_actions = 2, 1
+    architecture = dict(HonestMLP.architecture, action_layers=(1,), num_last_actions=1)
+
+    def __init__(self):
+        super().__init__()
+        self.la = nn.Linear(2, 2)
+
+    def initial_state(self, batch_size):
+        return {**super().initial_state(batch_size), "act": torch.zeros(batch_size, 2, dtype=self.l1.weight.dtype)}
+
+    def forward(self, obs, state, last_action):
+        out, new_state, _ = self.honest(obs, {"obs": state["obs"]})
+        new_state["act"] = last_action.to(out.dtype)
+        return out + self.la(state["act"]), new_state
+
+
+LEAKS = {"functional relu on s_t": FunctionalReluLeak, "step function of s_t": StepFunctionLeak,
+         "s_t in train mode only": TrainingOnlyLeak, "s_t written to a buffer in place": InPlaceBufferLeak,
+         "s_t at the episode's first tick": EpisodeStartLeak, "a hook adding sin(s_t)": hooked_leak}
+
+
+@pytest.mark.parametrize("name", list(LEAKS))
+@pytest.mark.parametrize("dag", [None, False])
+def test_audit_catches_a_net_whose_output_moves_with_the_current_observation(name, dag):
+    net = LEAKS[name]()
+    with pytest.raises(DelayConstraintError, match=r"s_\(t-0\)"):
+        minirt.audit(net, dag=dag)
+    report = minirt.audit(net, dag=dag, raise_on_failure=False)
+    assert not report.ok
+    assert any("moves with s_(t-0)" in line for line in report.disagreements) or \
+        any(k == 0 for k, _ in report.violations)
+    assert minirt.audit(HonestMLP(), dag=dag).ok  # the same net without its leak passes
+
+
+@pytest.mark.parametrize("make,op", [(RootParameterLeak, r"parameters \['w'\] of the net itself"),
+                                     (BufferWeightLeak, "layers crossed by matmul"),
+                                     (FunctionalConvLeak, "layers crossed by conv2d")])
+@pytest.mark.parametrize("dag", [None, False])
+def test_audit_refuses_a_layer_it_cannot_count(make, op, dag):
+    with pytest.raises(ValueError, match=op):
+        minirt.audit(make(), dag=dag)
+
+
+def test_the_functional_relu_leak_is_seen_by_the_dependence_reading_only():
+    report = minirt.audit(FunctionalReluLeak(), dag=False, raise_on_failure=False)
+    assert report.paths == {1: (1,)}  # the linear reading sees only the honest path, as the old audit did
+    assert report.moves_with == [0, 1]
+    assert report.disagreements[0].startswith("eval mode, ticks 0-")
+
+
+def test_a_net_reading_its_last_action_one_tick_late_keeps_the_constraint_but_not_its_dag():
+    net = DelayedActionMLP()
+    report = minirt.audit(net, dag=False)  # a_(t-2) through one layer: allowed (floor(2/1) = 2)
+    assert report.ok and report.action_paths == {2: (1,)} and report.action_moves_with == [2]
+    with pytest.raises(DelayConstraintError, match=r"a_\(t-1\): module \(\) vs DAG \(1,\)"):
+        minirt.audit(net)
+
+
+def test_the_audit_leaves_the_module_as_it_was():
+    net = TrainingOnlyLeak().eval()
+    before = {k: v.clone() for k, v in net.state_dict().items()}
+    minirt.audit(net, raise_on_failure=False)
+    assert not net.training and all(torch.equal(v, before[k]) for k, v in net.state_dict().items())
+    honest = HonestMLP()
+    state = torch.random.get_rng_state()
+    minirt.audit(honest)
+    assert torch.equal(state, torch.random.get_rng_state())

@@ -528,3 +528,112 @@ def test_a_resume_with_another_algorithm_says_so_in_a_short_line(tmp_path, capsy
 
 def test_q_learning_refuses_a_step_count_it_would_loop_over_for_days():
     refused(lambda: regret.q_learning(regret.sticky_guessing(3, 0.8), 0, False, steps=10**12), "at most")
+
+
+# --------------------------------------------------------------------------- results files
+SUMMARY_HEADER = ("env_id,variant,delta,n_seeds,seeds,steps,final_return_mean,final_return_se,final_returns,"
+                  "eval_return_mean,eval_return_se,minirt_commit")
+GOOD_ROWS = ["E,PPO,1,2,0 1,100,1.5,0.5,1 2,2.0,0.5,abc", "E,CNN,1,2,0 1,100,0.5,0.5,0 1,1.0,0.5,abc"]
+
+
+def summary_file(folder: Path, rows=GOOD_ROWS, header=SUMMARY_HEADER, name="x") -> Path:
+    path = folder / f"{name}.csv"
+    path.write_text("\n".join([header, *rows]) + "\n")
+    return path
+
+
+def test_a_good_summary_loads_and_a_byte_order_mark_is_dropped(tmp_path):
+    from minirt import results
+
+    assert [r["variant"] for r in results.load_results("x", results_dir=summary_file(tmp_path).parent)] == ["PPO", "CNN"]
+    (tmp_path / "bom.csv").write_bytes(b"\xef\xbb\xbf" + (tmp_path / "x.csv").read_bytes())
+    (row, _) = results.load_results("bom", results_dir=tmp_path)
+    assert row["env_id"] == "E" and "\ufeffenv_id" not in row
+
+
+@pytest.mark.parametrize("rows, word", [
+    (GOOD_ROWS + [GOOD_ROWS[0]], "line 4 repeats line 2 (env_id=E, variant=PPO, delta=1)"),
+    ([GOOD_ROWS[0].replace(",0.5,1 2", ",nan,1 2")], "final_return_se = nan with final_return_mean = 1.5"),
+    ([GOOD_ROWS[0].replace(",0.5,1 2", ",-0.5,1 2")], "final_return_se = -0.5"),
+    ([GOOD_ROWS[0].replace(",1.5,", ",inf,")], "'inf' is not a finite number"),
+    ([GOOD_ROWS[0].replace(",1.5,", ",1e999,")], "'1e999' is not a finite number"),
+    ([GOOD_ROWS[0].replace(",1.5,", ",lots,")], "column final_return_mean: 'lots' is not a number"),
+    ([GOOD_ROWS[0].replace("E,PPO,1,2", "E,PPO,1,2.5")], "column n_seeds: '2.5' is not a whole number"),
+    ([GOOD_ROWS[0].replace(",1 2,", ",1 2 3,")], "3 final_returns for n_seeds = 2"),
+    ([GOOD_ROWS[0].replace("E,PPO,1,", "E,PPO,0,")], "column delta: '0' is not a delta"),
+    ([GOOD_ROWS[0].rsplit(",", 3)[0]], "line 2: 9 fields, the header has 12"),
+    ([GOOD_ROWS[0] + ",extra"], "line 2: 13 fields, the header has 12"),
+])
+def test_a_damaged_summary_is_refused_naming_the_file_and_line(tmp_path, rows, word):
+    from minirt import results
+
+    summary_file(tmp_path, rows)
+    refused(lambda: results.load_results("x", results_dir=tmp_path), word)
+    refused(lambda: results.load_results("x", results_dir=tmp_path), str(tmp_path / "x.csv"))
+
+
+def test_files_that_are_not_summaries_are_refused_by_name(tmp_path):
+    from minirt import results
+
+    summary_file(tmp_path, header=SUMMARY_HEADER.replace(",minirt_commit", ""),
+                 rows=[r.rsplit(",", 1)[0] for r in GOOD_ROWS])
+    refused(lambda: results.load_results("x", results_dir=tmp_path), "lacks the columns ['minirt_commit']")
+    summary_file(tmp_path, header=SUMMARY_HEADER + ",steps", rows=[r + ",1" for r in GOOD_ROWS])
+    refused(lambda: results.load_results("x", results_dir=tmp_path), "the header repeats ['steps']")
+    (tmp_path / "x.csv").write_bytes(b"env_id,variant\x00\x01\x02" * 10)
+    refused(lambda: results.load_results("x", results_dir=tmp_path), "binary data (a NUL byte at offset 14)")
+    (tmp_path / "x.csv").write_bytes(b"env_id,\xff\xfe\n")
+    refused(lambda: results.load_results("x", results_dir=tmp_path), "not UTF-8 text (byte 7)")
+    (tmp_path / "x.csv").write_text(SUMMARY_HEADER + "\n" + GOOD_ROWS[0].replace("abc", "a" * 200_000) + "\n")
+    refused(lambda: results.load_results("x", results_dir=tmp_path), "after line 1: not a readable CSV (field larger")
+    (tmp_path / "x.csv").write_text("")
+    refused(lambda: results.load_results("x", results_dir=tmp_path), "is empty")
+    (tmp_path / "x.csv").unlink()
+    (tmp_path / "x.csv").mkdir()
+    refused(lambda: results.load_results("x", results_dir=tmp_path), "x.csv is a folder, not a CSV file")
+    (tmp_path / "loop.csv").symlink_to(tmp_path / "loop.csv")
+    refused(lambda: results.load_results("loop", results_dir=tmp_path), "Too many levels of symbolic links")
+    with open(tmp_path / "big.csv", "wb") as f:
+        f.truncate(results.MAX_RESULTS_BYTES + 1)
+    refused(lambda: results.load_results("big", results_dir=tmp_path), "larger than 67,108,864 bytes")
+
+
+def test_a_duplicated_row_no_longer_doubles_the_verdicts(tmp_path):
+    from minirt import results
+
+    summary_file(tmp_path, GOOD_ROWS + [GOOD_ROWS[1]])  # the case: PPO compared with PPO
+    refused(lambda: results.load_results("x", results_dir=tmp_path), "repeats line 3")
+
+
+def test_damaged_curves_and_evaluations_are_refused_too(tmp_path):
+    from minirt import results
+
+    header = "env_id,variant,delta,env_steps,n_seeds,return_mean,return_se,seeds"
+    (tmp_path / "x_curves.csv").write_text(f"{header}\nE,PPO,1,10,0,nan,nan,0 1\nE,PPO,1,10,2,1.0,0.5,0 1\n")
+    refused(lambda: results.load_curves("x", results_dir=tmp_path), "line 3 repeats line 2")
+    (tmp_path / "x_curves.csv").write_text(f"{header}\nE,PPO,1,10,0,nan,nan,0 1\n")
+    assert math.isnan(results.load_curves("x", results_dir=tmp_path)[0]["return_mean"])  # an empty bin: missing
+    (tmp_path / "eval.csv").write_text("agent_steps,episodes,return_mean,return_se,length_mean,unfinished\n"
+                                       "100,-4,1.5,0.5,10.0,1\n")
+    refused(lambda: results.read_eval(tmp_path), "column episodes: '-4' is not a whole number >= 0")
+
+
+def test_a_full_disk_is_named_by_the_file_it_stopped(tmp_path, capsys, monkeypatch):
+    # /dev/full answers every write with ENOSPC, as a full disk does: the checkpoint's writes go there
+    from minirt import provenance
+    from minirt.__main__ import main
+
+    real_open = open
+
+    def full_for_checkpoints(path, mode="r", *args, **kwargs):
+        if "checkpoint" in str(path) and "w" in mode:
+            return real_open("/dev/full", mode, *args, **kwargs)
+        return real_open(path, mode, *args, **kwargs)
+
+    monkeypatch.setattr(provenance, "open", full_for_checkpoints, raising=False)
+    out = tmp_path / "run"
+    with within(60), pytest.raises(SystemExit) as ended:
+        main(["train", "--algo", "ppo", "--env", "CartPole-v1", "--steps", "1024", "--out", str(out)])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert ended.value.code == 2 and err[-1] == f"error: [Errno 28] No space left on device: '{out / 'checkpoint.pt'}'"
+    assert not list(out.glob("*.tmp"))  # the half-written checkpoint is gone

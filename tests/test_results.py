@@ -107,8 +107,10 @@ def test_seed_table_shows_every_seed_and_reads_back(tmp_path):
     assert lines[0].split("  ")[-3:] == ["seed 0", "seed 1", "seed 2"] and len(lines) == 4
     assert lines[2].split()[-3:] == ["0.00", "0.75", "0.75"]
     assert lines[3].split()[-3:] == ["0.50", "-", "0.00"]  # seed 1 was not run
-    (tmp_path / "x.csv").write_text("env_id,variant,delta,seeds,final_returns,final_return_mean\n"
-                                    "E,PPO,1,0 1,0 27.5,13.75\nE,CNN,1,,,nan\n")
+    (tmp_path / "x.csv").write_text("env_id,variant,delta,n_seeds,seeds,steps,final_returns,final_return_mean,"
+                                    "final_return_se,eval_return_mean,eval_return_se,minirt_commit\n"
+                                    "E,PPO,1,2,0 1,100,0 27.5,13.75,13.75,nan,nan,abc\n"
+                                    "E,CNN,1,0,,100,,nan,nan,nan,nan,abc\n")
     rows = results.load_results("x", results_dir=tmp_path)
     assert rows[0]["final_returns"] == [0.0, 27.5] and rows[1]["final_returns"] == ""
     assert "27.5" in str(results.seed_table(rows))

@@ -33,7 +33,7 @@ except ImportError:  # Windows: no advisory locks, and no check
     fcntl = None
 
 from ..envs import env_family, make_env
-from ..provenance import (atomic_write, check_writable, command_line, git_commit, record, remove_stale_temps,
+from ..provenance import (atomic_write, check_writable, command_line, git_commit, naming, record, remove_stale_temps,
                           write_json)
 from ..skips import SKIPS, check_skip
 from .agent import AGENTS, agent_kind
@@ -375,7 +375,7 @@ def episode_rows(episodes):
 
 def append_csv(path: Path, fields, rows) -> None:
     new = not path.exists()
-    with path.open("a", newline="") as f:
+    with naming(path), path.open("a", newline="") as f:
         writer = csv.DictWriter(f, fieldnames=fields)
         if new:
             writer.writeheader()
