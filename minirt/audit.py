@@ -441,6 +441,7 @@ class AuditReport:
     moves_with: list[int] = field(default_factory=list)
     action_moves_with: list[int] = field(default_factory=list)
     disagreements: list[str] = field(default_factory=list)
+    action_limits: dict[int, int] = field(default_factory=dict)   # lag -> most layers allowed from a_(t-lag)
 
     @property
     def ok(self) -> bool:
@@ -455,7 +456,8 @@ class AuditReport:
         lines = []
         for name, paths, bad in (("s", self.paths, self.violations), ("a", self.action_paths, self.action_violations)):
             for k, depths in paths.items():
-                limit = allowed_layers(k, self.delta)
+                limit = self.action_limits.get(k, allowed_layers(k, self.delta)) if name == "a" else \
+                    allowed_layers(k, self.delta)
                 flag = "" if not any(lag == k for lag, _ in bad) else "   <-- breaks L <= floor(k/δ)"
                 if k == 0 and name == "s":
                     flag = "   <-- sees s_t"
@@ -464,8 +466,10 @@ class AuditReport:
         shown = {(k, d) for k, ds in self.paths.items() for d in ds}
         for name, bad in (("s", self.violations), ("a", self.action_violations)):
             for k, d in bad:
-                if name == "a" or (k, d) not in shown:
-                    lines.append(f"{name}_(t-{k}): through {d} layers at another tick or mode (allowed <= "
+                if name == "a":   # its limit depends on the tick where ticks end between steps
+                    lines.append(f"a_(t-{k}): through {d} layers at some tick or mode   <-- breaks L <= floor(age/δ)")
+                elif (k, d) not in shown:
+                    lines.append(f"s_(t-{k}): through {d} layers at another tick or mode (allowed <= "
                                  f"{allowed_layers(k, self.delta)})   <-- breaks L <= floor(k/δ)")
         lines += self.disagreements
         if self.mismatch:
@@ -519,6 +523,16 @@ class _Clock:
         seen = math.floor(tau * self.tick) if kind == "s" else self.action_step(tau - 1 - p)
         return self.action_step(call) - seen
 
+    def allowed(self, source, call: int) -> int:
+        """The most layers between ``source`` and the output of ``call``: floor(k/δ) for an observation
+        s_(t-k); for a last action, floor(age/δ) with its age counted from when its call finished (the
+        DAG's :meth:`~minirt.PipelineDAG.action_age`: k itself unless ticks end between steps)."""
+        kind, tau, p = source
+        if kind == "s":
+            return allowed_layers(self.lag(source, call), self.delta)
+        made = (tau - 2 - p) * self.tick + self.last
+        return math.floor((self.action_step(call) - made) / self.delta)
+
 
 def audit(net: nn.Module, horizon: int | None = None, dag: PipelineDAG | None = None,
           raise_on_failure: bool = True, delta=None, seed: int = 0) -> AuditReport:
@@ -527,11 +541,12 @@ def audit(net: nn.Module, horizon: int | None = None, dag: PipelineDAG | None = 
     Reads the module twice (see the module docstring), in train mode and in eval mode, at every
     tick 0..``horizon``: which observations and last actions its output moves with, and the paths
     from them with their numbers of layers (:func:`measure_paths`). It checks that no output
-    moves with ``s_t``, that ``L(s_{t-k}, a_t) <= floor(k/δ)`` and ``L(a_{t-k}, a_t) <= floor(k/δ)``,
-    that the two readings agree, and compares the lags and depths at the last tick with ``dag``
-    (default: ``PipelineDAG.from_net(net, delta=delta)``; pass ``dag=False`` to skip). Raises
-    :class:`minirt.DelayConstraintError` on any violation or difference unless
-    ``raise_on_failure=False``.
+    moves with ``s_t``, that ``L(s_{t-k}, a_t) <= floor(k/δ)`` and ``L(a_{t-k}, a_t) <= floor(age/δ)``
+    (the age of ``a_{t-k}`` counted from when its tick finished: k itself where ticks end on a step,
+    see :meth:`minirt.PipelineDAG.action_age`), that the two readings agree, and compares the lags and
+    depths at the last tick with ``dag`` (default: ``PipelineDAG.from_net(net, delta=delta)``; pass
+    ``dag=False`` to skip). Raises :class:`minirt.DelayConstraintError` on any violation or difference
+    unless ``raise_on_failure=False``.
 
     ``delta``: the neural execution time the net runs at, default that of ``dag`` if given, else
     1/``net.layers_per_tick``. A net of one layer per tick may run at any δ >= 1 (a tick lasts δ env
@@ -572,8 +587,8 @@ def audit(net: nn.Module, horizon: int | None = None, dag: PipelineDAG | None = 
         bad = set()
         for (source, tick), depths in found.items():
             if source[0] == kind:
-                k = clock.lag(source, tick)
-                bad |= {(k, d) for d in depths if k == 0 or d > allowed_layers(k, delta)}
+                k, limit = clock.lag(source, tick), clock.allowed(source, tick)
+                bad |= {(k, d) for d in depths if k == 0 or d > limit}
         return bad
 
     def at_end(found, kind):
@@ -589,6 +604,7 @@ def audit(net: nn.Module, horizon: int | None = None, dag: PipelineDAG | None = 
         moved = _dependence_reading(net, h, seed, train=mode == "train")
         if mode == "eval":
             paths, action_paths = at_end(linear, "s"), at_end(linear, "a")
+            action_sources = [key for key in linear if key[0][0] == "a"]
         violations |= over(linear, "s")
         action_violations |= over(linear, "a")
         disagreements += _compare(linear, moved, mode, clock)
@@ -612,8 +628,11 @@ def audit(net: nn.Module, horizon: int | None = None, dag: PipelineDAG | None = 
                      for k in sorted(set(module_found) | set(dag_found)) if module_found.get(k) != dag_found.get(k)]
         if diff:
             mismatch = f"module and {dag!r} disagree: " + "; ".join(diff)
+    action_limits = {clock.lag(source, h): clock.allowed(source, h) for source, tick in action_sources
+                     if tick == h and _counted(source, h)}
     report = AuditReport(paths, dag_paths, delta, sorted(violations), mismatch, action_paths, dag_action_paths,
-                         sorted(action_violations), moved_lags("s"), moved_lags("a"), disagreements)
+                         sorted(action_violations), moved_lags("s"), moved_lags("a"), disagreements,
+                         {k: action_limits[k] for k in sorted(action_limits)})
     if raise_on_failure and not report.ok:
         raise DelayConstraintError(f"audit of {type(net).__name__} failed:\n{report.summary()}")
     return report

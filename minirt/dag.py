@@ -346,8 +346,26 @@ class PipelineDAG:
         return self._violations(self.path_depths)
 
     def action_violations(self) -> list[tuple[int, int, int]]:
-        """The same as :meth:`violations`, on the paths from the agent's own last actions."""
-        return self._violations(self.action_path_depths)
+        """The same as :meth:`violations`, on the paths from the agent's own last actions: ``(step,
+        lag, layers)`` with layers > floor(age / delta), the age of ``a_{t-k}`` counted from the time
+        its tick finished (:meth:`action_age`). That is k itself where ticks finish on a step (integer
+        δ; δ = 1/m with N a multiple of m); at δ = 3/2 an action is computed half a step before the
+        step it is applied in, and a layer may start on it then."""
+        return [v[:3] for v in self._action_violations()]
+
+    def _action_violations(self) -> list[tuple[int, int, int, Fraction]]:
+        bad = []
+        for row in self.timeline():
+            if row.actor == "agent":
+                for sigma, depths in self._action_reach[(self.num_layers, row.tick)].items():
+                    age = self.action_age(row.step, sigma)
+                    bad += [(row.step, row.step - self.action_step(sigma), d, age)
+                            for d in sorted(depths) if d > math.floor(age / self.delta)]
+        return bad
+
+    def action_age(self, step: int, tick: int) -> Fraction:
+        """Env time from the end of ``tick`` (when its action exists) to the end of env ``step``."""
+        return step - self.finish_time(self.num_layers, tick)
 
     def _violations(self, depths_at):
         bad = []
@@ -360,11 +378,13 @@ class PipelineDAG:
 
     def check(self) -> bool:
         """Return True if every path, from an observation or from one of the agent's last actions,
-        satisfies L <= floor(k/delta); otherwise raise :class:`DelayConstraintError` naming the paths."""
-        bad = [("s", *v) for v in self.violations()] + [("a", *v) for v in self.action_violations()]
+        satisfies L <= floor(k/delta) (for an action, k its age: :meth:`action_age`); otherwise raise :class:`DelayConstraintError` naming the paths."""
+        # an action's age counts from when its tick finished (action_age), an observation's from its step
+        bad = [("s", t, k, d, k) for t, k, d in self.violations()] + [("a", *v) for v in self._action_violations()]
         if bad:
-            shown = "; ".join(f"step {t}: {x}_(t-{k}) through {d} layer{'s' if d != 1 else ''} > floor({k}/{self.delta})"
-                              for x, t, k, d in bad[:5])
+            delta = f"({self.delta})" if self.delta.denominator != 1 else f"{self.delta}"
+            shown = "; ".join(f"step {t}: {x}_(t-{k}) through {d} layer{'s' if d != 1 else ''} > "
+                              f"floor({age}/{delta})" for x, t, k, d, age in bad[:5])
             raise DelayConstraintError(f"{len(bad)} paths break the delay constraint ({self!r}): {shown}")
         return True
 

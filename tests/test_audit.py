@@ -1,4 +1,5 @@
 import itertools
+from fractions import Fraction
 
 import pytest
 import torch
@@ -6,6 +7,7 @@ from torch import nn
 
 import minirt
 from minirt import DelayConstraintError, PipelineDAG, PipelinedCNN, PipelinedMLP
+from minirt.timing import allowed_layers
 
 SMALL_CNN = dict(channels=(3, 4, 4), hidden=8)
 
@@ -277,14 +279,30 @@ def test_audit_at_a_fractional_delta_follows_the_dag_timing(skip, kind):
     assert report.ok and report.paths == report.dag_paths and 0 not in report.paths
 
 
-def test_action_inputs_at_a_fractional_delta_fail_as_their_dag_does():
-    # the output of a tick is stamped with the step it finishes in, later than it exists, so a_(t-1)
-    # read through one layer has a lag of 1 step < δ: the DAG's own check fails it, and the audit agrees
-    net = PipelinedMLP(3, 2, hidden=6, num_layers=3, last_action_dim=2)
-    report = minirt.audit(net, delta="3/2", raise_on_failure=False)
-    assert report.action_paths == report.dag_action_paths and (1, 1) in report.action_violations
-    with pytest.raises(DelayConstraintError):
-        PipelineDAG.from_net(net, delta="3/2").check()
+@pytest.mark.parametrize("skip", minirt.SKIPS)
+def test_action_inputs_at_a_fractional_delta_pass_by_their_age(skip):
+    # δ = 3/2: the output of a tick exists half a step before the step it is applied in, and the next
+    # tick's first layer starts on it then: a_(t-1) through one layer is 1.5 steps old, floor(1.5/δ) = 1
+    net = PipelinedMLP(3, 2, hidden=6, num_layers=3, skip=skip, last_action_dim=2, num_last_actions=2)
+    report = minirt.audit(net, delta="3/2", horizon=8)
+    assert report.ok and report.action_paths == report.dag_action_paths and 1 in report.action_paths
+    dag = PipelineDAG.from_net(net, delta="3/2")
+    assert dag.check() and report.action_limits[1] == 1 > allowed_layers(1, Fraction(3, 2))
+    # where ticks end on a step, the age is the lag: floor(k/δ) as for an observation
+    for delta in (Fraction(1), Fraction(2), Fraction(3)):
+        report = minirt.audit(net, delta=delta)
+        assert report.action_limits == {k: allowed_layers(k, delta) for k in report.action_paths}
+
+
+def test_an_action_through_more_layers_than_its_age_allows_fails():
+    # a leaky DAG (a layer reads the one below in the same tick) carries a_(t-1) through three layers
+    # in one tick at δ = 3/2: refused, with the age it used
+    assert PipelineDAG(3, delta="3/2", action_layers=(1,), num_last_actions=1).check()
+    bad = PipelineDAG(3, delta="3/2", action_layers=(1,), num_last_actions=1, reads="same-tick")
+    assert bad.action_violations()[0] == (3, 1, 3)       # step 3: a_(t-1), 1.5 steps old, 3 layers
+    assert bad.action_age(3, 0) == Fraction(3, 2)        # tick 0 ends at 1.5, its action applied at step 2
+    with pytest.raises(DelayConstraintError, match=r"floor\(2/\(3/2\)\)"):
+        bad.check()
 
 
 # --------------------------------------------------------------------------- nets that hide a dependence

@@ -520,8 +520,9 @@ def test_a_resume_with_another_algorithm_says_so_in_a_short_line(tmp_path, capsy
     assert main(["train", "--algo", "ppo", "--env", "CartPole-v1", "--steps", "512", "--num-envs", "4",
                  "--num-steps", "64", "--eval-episodes", "1", "--out", str(out)]) == 0
     capsys.readouterr()
+    # (on CartPole SAC refuses the action space first: the config check is reached with another env id)
     with pytest.raises(SystemExit) as ended:
-        main(["train", "--algo", "sac", "--env", "CartPole-v1", "--steps", "512", "--out", str(out), "--resume"])
+        main(["train", "--algo", "sac", "--env", "Pendulum-v1", "--steps", "512", "--out", str(out), "--resume"])
     err = capsys.readouterr().err.strip().splitlines()
     assert ended.value.code == 2 and len(err) == 1 and err[0].startswith("error:") and len(err[0]) < 400, err
 
