@@ -136,11 +136,16 @@ def test_action_inputs_in_the_dag():
     assert PipelineDAG(3).action_path_depths() == {}
     # delta = 2 (one tick per two env steps): lags double, layers stay
     assert PipelineDAG(3, delta=2, action_layers=(3,), num_last_actions=2).action_path_depths() == {2: (1,), 4: (1,)}
-    # one layer per tick at delta = 2/5: the previous tick's output is the same env step's action, so
-    # feeding it back breaks the constraint, and check() says so
-    leaky = PipelineDAG(5, delta="2/5", action_layers=(4, 5), num_last_actions=1)
-    assert not leaky.violations() and (1, 0, 1) in leaky.action_violations()
-    with pytest.raises(minirt.DelayConstraintError, match="a_\\(t-0\\)"):
+    # one layer per tick at delta = 2/5: the previous tick's output may carry the same env step's stamp
+    # (lag 0), but it exists a tick earlier, and an action's age counts from then: at step 19 the
+    # output of tick 45 (done at 18.4) is 0.6 steps old, enough for one layer of 0.4
+    fed_back = PipelineDAG(5, delta="2/5", action_layers=(4, 5), num_last_actions=1)
+    assert fed_back.action_path_depths() == {0: (1,), 1: (2,)}
+    assert fed_back.action_age(19, 45) == Fraction(3, 5) and fed_back.check()
+    # what no age allows: a layer that reads, in the same tick, the layer below it that read the action
+    leaky = PipelineDAG(5, delta="2/5", action_layers=(4, 5), num_last_actions=1, reads="same-tick")
+    assert (1, 0, 2) in leaky.action_violations()
+    with pytest.raises(minirt.DelayConstraintError):
         leaky.check()
     with pytest.raises(ValueError, match="go together"):
         PipelineDAG(3, action_layers=(3,))
