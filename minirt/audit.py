@@ -466,10 +466,11 @@ class AuditReport:
         shown = {(k, d) for k, ds in self.paths.items() for d in ds}
         for name, bad in (("s", self.violations), ("a", self.action_violations)):
             for k, d in bad:
+                layers = "layer" if d == 1 else "layers"
                 if name == "a":   # its limit depends on the tick where ticks end between steps
-                    lines.append(f"a_(t-{k}): through {d} layers at some tick or mode   <-- breaks L <= floor(age/δ)")
+                    lines.append(f"a_(t-{k}): through {d} {layers} at some tick or mode   <-- breaks L <= floor(age/δ)")
                 elif (k, d) not in shown:
-                    lines.append(f"s_(t-{k}): through {d} layers at another tick or mode (allowed <= "
+                    lines.append(f"s_(t-{k}): through {d} {layers} at another tick or mode (allowed <= "
                                  f"{allowed_layers(k, self.delta)})   <-- breaks L <= floor(k/δ)")
         lines += self.disagreements
         if self.mismatch:

@@ -3,13 +3,16 @@
 Copied from the tables of "Handling Delay in Real-Time Reinforcement Learning"
 (ICLR 2025; LaTeX source labels in ``source``): mean and standard error over ``n_seeds`` seeds,
 at the paper's scale (``scale``). The seed counts are the tables' captions: 3 everywhere but
-table 8 (``table:mujoco_mean``), whose agents without augmentation (three layers, w/
-proj-from-obs) have 10. Tables: ``minigrid`` is the paper's table 11, ``minatari`` table 10,
-``mujoco_mean`` table 8, ``mujoco-sticky`` table 6 (appendices); :data:`SKIP_ABLATION` is table 1 (section 5).
-Only the rows that minirt's sweep files also run are kept.
-Variant names are those of the sweep files (``configs/*.yaml``). At delta = 2 the paper's
-undelayed SAC row is "SAC-repeat-2" (each action repeated twice), which is what minirt's
-instantaneous agent does at delta = 2. Table 10's "CNN w/ skip & aug" is the public code's PPO with
+tables 8 and 9 (``table:mujoco_mean``, ``table:mujoco_mean2``, its continuation), whose agents
+without augmentation (two layers, three layers, w/ proj-from-obs) have 10. Tables: ``minigrid`` is
+the paper's table 11, ``minatari`` table 10, ``mujoco_mean`` table 8 (delta 1 and 2),
+``mujoco_mean2`` table 9 (delta 3 and 4), ``mujoco-sticky`` table 6 (appendices);
+:data:`SKIP_ABLATION` is table 1 (section 5.2). Every row of those tables that a stored sweep
+(``configs/*.yaml`` with ``results/<name>.csv``) runs is kept, and only those (a test checks both).
+Variant names are those of the sweep files. At delta = 2 and 3 the SAC rows are the paper's
+"SAC-repeat-2" and "SAC-repeat-3" (each action repeated), which is what minirt's instantaneous agent
+does at that delta; the paper has no SAC-repeat-4, and it normalises by SAC without delay (delta 1)
+at every delta. Table 10's "CNN w/ skip & aug" is the public code's PPO with
 ``add_last_action``: the previous action fed into the actor's fully connected layers, undelayed, which
 is minirt's ``last_actions_input="actor"`` with one action; its rows are kept under minirt's name for
 that variant, "CNN w/ skip & exact aug", and its "CNN w/ skip & aug & lstm" under
@@ -64,6 +67,15 @@ table:mujoco-sticky,Hopper-v4,SAC,2,3520,140,1M states,3
 table:mujoco_mean,Hopper-v4,three layers,2,2538,281,1M states,10
 table:mujoco_mean,Hopper-v4,three layers w/ proj-from-obs,2,3569,63,1M states,10
 table:mujoco_mean,Hopper-v4,three layers w/ proj-from-obs & aug,2,3665,9,1M states,3
+table:mujoco-sticky,Hopper-v4,SAC,3,3517,94,1M states,3
+table:mujoco_mean2,Hopper-v4,three layers,3,1171,79,1M states,10
+table:mujoco_mean2,Hopper-v4,three layers w/ proj-from-obs,3,3505,43,1M states,10
+table:mujoco_mean2,Hopper-v4,three layers w/ proj-from-obs & aug,3,3504,90,1M states,3
+table:mujoco_mean2,Hopper-v4,two layers,4,1263,91,1M states,10
+table:mujoco_mean2,Hopper-v4,three layers,4,1041,21,1M states,10
+table:mujoco_mean2,Hopper-v4,three layers w/ proj-from-obs,4,2990,209,1M states,10
+table:mujoco_mean2,Hopper-v4,two layers w/ proj-from-obs & aug,4,3215,26,1M states,3
+table:mujoco_mean2,Hopper-v4,three layers w/ proj-from-obs & aug,4,3369,53,1M states,3
 table:mujoco_mean,Walker2d-v4,SAC,1,4415,227,1M states,3
 table:mujoco_mean,Walker2d-v4,three layers,1,4459,176,1M states,10
 table:mujoco_mean,Walker2d-v4,three layers w/ proj-from-obs,1,4497,140,1M states,10
@@ -113,3 +125,26 @@ def paper_result(env_id: str, variant: str, delta: str = "1") -> dict | None:
         if (row["env_id"], row["variant"], row["delta"]) == (env_id, variant, str(delta)):
             return row
     return None
+
+
+DEFAULT_SKIP = {"MuJoCo": "proj-from-obs", "MinAtar": "proj-to-action-res", "MiniGrid": "proj-to-action-res"}
+"""The skip connection the paper calls "skip connections" in each domain after its ablation (section 5.2: "we
+adopt proj-from-obs for Mujoco environments and proj-to-action & res for MinAtar and MiniGrid"), the one its
+figure 1b and tables 8 to 11 mean by "w/ skip"."""
+
+MUJOCO_ENVS = ("HalfCheetah", "Walker2d", "Ant", "Hopper")
+
+
+def domain(env_id: str) -> str:
+    """``"MuJoCo"``, ``"MinAtar"``, ``"MiniGrid"`` for an env id of the paper's domains, else ``"other"``."""
+    if env_id.startswith("MinAtar/"):
+        return "MinAtar"
+    if env_id.startswith("MiniGrid-"):
+        return "MiniGrid"
+    return "MuJoCo" if env_id.split("-")[0] in MUJOCO_ENVS else "other"
+
+
+def default_skip(env_id: str) -> str | None:
+    """The paper's default skip for ``env_id``'s domain (:data:`DEFAULT_SKIP`); None outside its domains."""
+    return DEFAULT_SKIP.get(domain(env_id))
+

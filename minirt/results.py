@@ -5,12 +5,18 @@ from __future__ import annotations
 
 import csv
 import io
-import itertools
 import math
 import stat
 from pathlib import Path
 
+# the comparisons live in minirt.compare; their names stay here, where the chapters and courses first met them
+from .compare import (  # noqa: F401
+    ALPHA, ORDERING_TEST, EXACT_TEST, NORMALISATION, ORDER_WORDS, metric, welch, versus_exact,
+    family, normalised, average_by_family, tested_order, order, tested_text, order_text, stats,
+    agreement, budgets_differ, ordering_verdicts, family_verdicts, leaders, difference,
+)
 from .paper import paper_result
+
 
 def _checkout_results() -> Path | None:
     from .provenance import checkout_root
@@ -201,222 +207,6 @@ def with_paper(rows: list[dict]) -> list[dict]:
                     "paper_n_seeds": ref["n_seeds"] if ref else None,
                     "paper_scale": ref["scale"] if ref else None, "paper_source": ref["source"] if ref else None})
     return out
-
-
-ALPHA = 0.05
-ORDERING_TEST = (f"Welch's t-test on the seed means, two-sided, at alpha = {ALPHA}, from each row's mean, "
-                 "standard error and number of seeds (the paper's and ours alike)")
-"""The one test every ordering on the book's pages uses."""
-
-
-def metric(env_id: str) -> str:
-    """The metric the paper reports for an environment's table: the evaluation return of the mean
-    action for MuJoCo (table 8's caption), the average training return elsewhere. Returns the
-    prefix of the summary columns: ``"eval_return"`` or ``"final_return"``."""
-    return "eval_return" if env_id.split("-")[0] in ("Hopper", "Walker2d", "HalfCheetah", "Ant") else "final_return"
-
-
-def welch(mean_a: float, se_a: float, n_a: int, mean_b: float, se_b: float, n_b: int) -> float:
-    """Two-sided p-value of Welch's t-test that two means over seeds are equal, from summaries.
-
-    ``se`` is the standard error of the mean over ``n`` seeds; the degrees of freedom are
-    Welch-Satterthwaite's. Zero standard errors on both sides: 0 if the means differ, else 1.
-    """
-    from scipy import stats
-
-    if min(n_a, n_b) < 2:
-        raise ValueError(f"a t-test needs at least 2 seeds per side; got {n_a} and {n_b}")
-    var_a, var_b = se_a ** 2, se_b ** 2
-    total = var_a + var_b
-    if total == 0:
-        return 0.0 if mean_a != mean_b else 1.0
-    t = (mean_a - mean_b) / math.sqrt(total)
-    df = total ** 2 / (var_a ** 2 / (n_a - 1) + var_b ** 2 / (n_b - 1))
-    return float(2 * stats.t.sf(abs(t), df))
-
-
-EXACT_TEST = (f"a one-sample t-test of the seed mean against the exact value, two-sided, at alpha = {ALPHA}, "
-              "with n - 1 degrees of freedom")
-"""The one test every learned-against-exact comparison on the book's pages uses."""
-
-
-def versus_exact(mean: float, se: float, n: int, exact: float, alpha: float = ALPHA) -> tuple[float, str]:
-    """A learned value over ``n`` seeds (``mean`` and its standard error ``se``) against an exact one,
-    by :data:`EXACT_TEST`: ``(p, verdict)``, the verdict ``"below"`` or ``"above"`` when the test
-    tells them apart, else ``"undecided"`` (the seeds cannot tell the two apart: they may still
-    differ by less than the noise)."""
-    from scipy import stats
-
-    if n < 2:
-        raise ValueError(f"a t-test needs at least 2 seeds; got {n}")
-    if se == 0:  # every seed the same: equal unless they differ beyond rounding
-        p = 0.0 if abs(mean - exact) > 1e-9 * max(1.0, abs(exact)) else 1.0
-    else:
-        p = float(2 * stats.t.sf(abs(mean - exact) / se, n - 1))
-    return p, ("undecided" if p >= alpha else ("below" if mean < exact else "above"))
-
-
-NORMALISATION = ("each variant's return divided by that of the undelayed agent (PPO or SAC, agent "
-                 "'instantaneous') on the same env and delta, as the paper's section 5 normalises its figure 1b; "
-                 "the standard error of a ratio by the delta method; a kind's score the average over its n entries (one "
-                 "per variant of that kind in each env and delta), with SE sqrt(sum of squared SEs) / n")
-"""How :func:`normalised` and :func:`average_by_family` compute the paper's figure-1b score."""
-
-
-def family(cfg) -> str:
-    """The kind of agent a run config is, by its settings (not its name in a sweep file):
-    ``"undelayed"``, ``"vanilla"``, ``"skip"``, and ``" & aug"`` (last actions or frames appended to
-    the observation) or ``" & exact aug"`` (the agent's own last actions fed to the actor) after
-    either, ``" & lstm"`` before those for an actor with an LSTM stage; ``"sequential"`` for the
-    sequential agent."""
-    if cfg.agent == "instantaneous":
-        return "undelayed"
-    base = "sequential" if cfg.agent == "sequential" else ("vanilla" if cfg.skip == "none" else "skip")
-    if cfg.lstm:
-        base += " & lstm"
-    if cfg.last_actions and cfg.last_actions_input == "actor":
-        return base + " & exact aug"
-    if cfg.last_actions or cfg.frames > 1:
-        return base + " & aug"
-    return base
-
-
-def normalised(rows: list[dict], configs: dict) -> list[dict]:
-    """Summary rows divided by their undelayed agent (:data:`NORMALISATION`), on the metric the paper
-    reports for each env (:func:`metric`). ``configs`` maps ``(variant, delta)`` to the run config
-    (``minirt.sweep.expand``). Each item: ``env_id, delta, variant, family, mean, se``; groups
-    without an undelayed agent, or whose undelayed mean is not positive, are left out."""
-    out = []
-    for row in rows:
-        cfg = configs[row["variant"], row["delta"]]
-        if family(cfg) == "undelayed":
-            continue
-        key = metric(row["env_id"])
-        refs = [r for r in rows if r["env_id"] == row["env_id"] and r["delta"] == row["delta"]
-                and family(configs[r["variant"], r["delta"]]) == "undelayed"]
-        if len(refs) != 1 or not refs[0][f"{key}_mean"] > 0:
-            continue
-        m, s = row[f"{key}_mean"], row[f"{key}_se"]
-        m0, s0 = refs[0][f"{key}_mean"], refs[0][f"{key}_se"]
-        ratio = m / m0
-        se = abs(ratio) * math.sqrt((s / m) ** 2 + (s0 / m0) ** 2) if m else s / m0
-        out.append(dict(env_id=row["env_id"], delta=row["delta"], variant=row["variant"], family=family(cfg),
-                        mean=ratio, se=se))
-    return out
-
-
-def average_by_family(items: list[dict]) -> dict[str, dict]:
-    """``{family: {"mean", "se", "entries", "tables"}}``: the normalised scores of :func:`normalised`
-    averaged over each family's entries (:data:`NORMALISATION`). An entry is one item, a variant on
-    one (env, delta): a table where several variants share a family (the skips of the paper's
-    table 1) gives that family several entries, so ``entries`` (the n of the average) can exceed
-    ``tables``, the distinct tables among them. An item's table is its ``table`` key where it has
-    one (two sweeps that run the same env and delta, each with its own undelayed agent, are two
-    tables), else its ``(env_id, delta)``."""
-    out = {}
-    for name in sorted({i["family"] for i in items}):
-        group = [i for i in items if i["family"] == name]
-        n = len(group)
-        out[name] = dict(mean=sum(i["mean"] for i in group) / n,
-                         se=math.sqrt(sum(i["se"] ** 2 for i in group)) / n, entries=n,
-                         tables=len({i.get("table", (i["env_id"], i["delta"])) for i in group}))
-    return out
-
-
-def tested_order(a: tuple, b: tuple, alpha: float = ALPHA) -> tuple[int, float]:
-    """:func:`order` of ``a`` and ``b`` and the p-value of :data:`ORDERING_TEST` that decided it;
-    each is ``(mean, se, n_seeds)``."""
-    p = welch(*a, *b)
-    if p >= alpha:
-        return 0, p
-    return (1 if a[0] > b[0] else -1), p
-
-
-def order(a: tuple, b: tuple, alpha: float = ALPHA) -> int:
-    """+1 if ``a`` is above ``b`` by :data:`ORDERING_TEST`, -1 if below, 0 if the test cannot tell
-    them apart; each is ``(mean, se, n_seeds)``."""
-    return tested_order(a, b, alpha)[0]
-
-
-ORDER_WORDS = {1: "above", -1: "below", 0: "undecided"}
-"""How the pages name an order of :func:`order`, ``a`` above ``b``, below it, or undecided."""
-
-
-def tested_text(sign: int, p: float, words: dict = ORDER_WORDS) -> str:
-    """An order of :func:`tested_order` and its p-value in words: ``"above (p = 0.011)"``;
-    ``words`` names the three orders (keys 1, -1, 0), e.g. ``{1: "ahead", -1: "behind", 0:
-    "undecided"}``."""
-    if set(words) != {1, -1, 0}:
-        raise ValueError(f"words must name the orders 1, -1 and 0, got the keys {sorted(words)}")
-    return f"{words[sign]} (p = {p:.2g})"
-
-
-def order_text(a: tuple, b: tuple, alpha: float = ALPHA) -> str:
-    """``a`` against ``b`` in words, with the p-value: e.g. ``"above (p = 0.011)"``, ``"undecided
-    (p = 0.47)"``; each is ``(mean, se, n_seeds)``."""
-    return tested_text(*tested_order(a, b, alpha))
-
-
-def stats(row: dict, key: str = "final_return") -> tuple[float, float, int]:
-    """A summary row's ``(mean, se, n_seeds)`` on the metric ``key`` (``"final_return"`` or
-    ``"eval_return"``), the argument that :func:`order` and :func:`tested_order` take."""
-    if key not in ("final_return", "eval_return"):
-        raise ValueError(f"key must be 'final_return' or 'eval_return', got {key!r}")
-    return row[f"{key}_mean"], row[f"{key}_se"], row["n_seeds"]
-
-
-def agreement(paper: int, here: int) -> str:
-    """``"agree"`` when two orders of :func:`order` are decided the same way, ``"disagree"`` when
-    both are decided and opposite, else ``"undecided"``."""
-    return "undecided" if paper == 0 or here == 0 else ("agree" if paper == here else "disagree")
-
-
-def ordering_verdicts(rows: list[dict], alpha: float = ALPHA) -> list[dict]:
-    """Every pair of variants (same env and delta) that both minirt and the paper report, tested.
-
-    ``rows`` come from :func:`with_paper`. For each pair, the paper's order and ours are each
-    decided by :data:`ORDERING_TEST` on the metric of :func:`metric` (ours: that column's mean and
-    SE over ``n_seeds``; the paper's: its mean, SE and seed count); ``verdict`` is their
-    :func:`agreement`. Each item: ``env, delta, a, b, metric, paper, here`` (+1: a above b, -1: below,
-    0: undecided), ``p_paper, p_here`` and ``verdict``.
-    """
-    out = []
-    by_group = lambda r: (r["env_id"], r["delta"])  # noqa: E731
-    for (env, delta), group in itertools.groupby(sorted(rows, key=by_group), key=by_group):
-        key = metric(env)
-        group = [r for r in group if r["paper_mean"] is not None and r[f"{key}_mean"] == r[f"{key}_mean"]
-                 and r["n_seeds"] >= 2]
-        for a, b in itertools.combinations(group, 2):
-            there = [(r["paper_mean"], r["paper_se"], r["paper_n_seeds"]) for r in (a, b)]
-            paper, p_paper = tested_order(*there, alpha)
-            ours, p_here = tested_order(stats(a, key), stats(b, key), alpha)
-            out.append(dict(env=env, delta=delta, a=a["variant"], b=b["variant"], metric=key, paper=paper, here=ours,
-                            p_paper=p_paper, p_here=p_here, verdict=agreement(paper, ours)))
-    return out
-
-
-def leaders(rows: list[dict]) -> dict[tuple[str, str], tuple[str, str]]:
-    """``{(env, delta): (best variant here, best variant in the paper)}`` for :func:`with_paper` rows,
-    by the metric the paper reports for the env (:func:`metric`).
-
-    Both are taken among the variants that have a paper number, so that the two are comparable;
-    groups where none has one are left out. Ties go to the first row. A leader by the mean may
-    not be ahead by the test: see :func:`ordering_verdicts`.
-    """
-    out = {}
-    by_group = lambda r: (r["env_id"], r["delta"])  # noqa: E731
-    for (env, delta), group in itertools.groupby(sorted(rows, key=by_group), key=by_group):
-        key = f"{metric(env)}_mean"
-        group = [r for r in group if r["paper_mean"] is not None and r[key] == r[key]]
-        if group:
-            out[env, delta] = (max(group, key=lambda r: r[key])["variant"],
-                               max(group, key=lambda r: r["paper_mean"])["variant"])
-    return out
-
-
-def difference(a: dict, b: dict, key: str = "final_return") -> tuple[float, float]:
-    """``b - a`` for two summary rows' ``<key>_mean``, and its standard error (their ``<key>_se`` combined)."""
-    return b[f"{key}_mean"] - a[f"{key}_mean"], math.hypot(a[f"{key}_se"], b[f"{key}_se"])
 
 
 def pm(mean, se, digits: int = 3) -> str:
