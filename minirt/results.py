@@ -321,3 +321,25 @@ def read_eval(run_dir) -> list[dict]:
     for row in rows:
         row["policy"] = row.get("policy") or "deterministic"  # eval.csv before the column: deterministic only
     return rows
+
+
+def seed_evals(name: str, policy: str = "deterministic", results_dir=None) -> dict[tuple[str, str, str], dict[int, float]]:
+    """The final evaluation of every run of sweep ``name``, seed by seed, from its archive
+    (``results/runs/<name>/``, the sweep file ``configs/<name>.yaml``): ``{(env_id, variant, delta):
+    {seed: mean return}}`` for ``policy`` (``"deterministic"`` or ``"sampled"``), runs without such an
+    evaluation left out. Runs of one seed in different variants play the same episodes (from commit
+    :data:`OWN_EVAL_EPISODES_SINCE` on): pair them by seed (:func:`minirt.compare.paired_order`)."""
+    from . import sweep
+
+    if policy not in ("deterministic", "sampled"):
+        raise ValueError(f"policy must be 'deterministic' or 'sampled'; got {policy!r}")
+    folder = _results_dir(results_dir)
+    config = folder.parent / "configs" / f"{name}.yaml"
+    if not config.is_file():
+        raise ValueError(f"no sweep file {config} for the stored results {name!r}")
+    out: dict[tuple[str, str, str], dict[int, float]] = {}
+    for run in sweep.expand(sweep.load_sweep(config)):
+        mean, episodes, _ = sweep.final_eval(folder / "runs" / name / run.name, policy)
+        if episodes:
+            out.setdefault((run.env_id, run.variant, str(run.delta)), {})[run.seed] = mean
+    return out
