@@ -37,6 +37,7 @@ parts:
           - file: book/api/sac
           - file: book/api/sweep
           - file: book/api/results
+          - file: book/api/compare
           - file: book/api/paper
           - file: book/api/provenance
       - file: book/references

@@ -22,8 +22,8 @@ ORDERING_TEST = (f"Welch's t-test on the seed means, two-sided, at alpha = {ALPH
 
 
 BUDGET_TOLERANCE = 0.1
-"""Env-step budgets within this fraction of each other count as equal (:func:`budgets_differ`): at the same
-agent steps, runs at delta > 1 end episodes at different env steps, a few per cent apart."""
+"""Env-step budgets within this fraction of each other count as equal (:func:`budgets_differ`), since at the
+same agent steps runs at delta > 1 end their episodes at different env steps, a few per cent apart."""
 
 FAMILY_CORRECTION = "Holm's step-down correction (Holm-Bonferroni), controlling the family-wise error rate at alpha"
 """How :func:`family_verdicts` corrects a family of tests."""
@@ -46,7 +46,7 @@ def holm(p_values) -> list[float]:
 
 
 PAIRED_TEST = "a paired t-test on the per-seed differences, two-sided"
-"""The test :func:`paired_order` uses: for two variants whose runs of one seed share their evaluation episodes."""
+"""The test :func:`paired_order` uses, for two variants whose runs of one seed share their evaluation episodes."""
 
 
 def paired_order(a_values, b_values, alpha: float = ALPHA) -> tuple[int, float]:
@@ -296,20 +296,23 @@ def family_verdicts(verdicts: list[dict], alpha: float = ALPHA) -> list[dict]:
     apart from it over the paper's, of every pair that is a verdict (pairs whose ``verdict`` is
     ``"budgets differ"`` stay out of the family and keep it). Each item is copied with
     ``p_here_holm`` and ``p_paper_holm``, and ``here``, ``paper`` and ``verdict`` decided on them;
-    the single-test ones stay in ``p_here``, ``p_paper``. The family is what the caller passes:
-    say which it is (:data:`FAMILY_CORRECTION`)."""
+    the single-test ones stay in ``p_here``, ``p_paper``. Items whose ``p_paper`` is None (the paper
+    states an order without numbers to test, :func:`pair`) keep their ``paper`` and stay out of the
+    paper's family. The family is what the caller passes: say which it is (:data:`FAMILY_CORRECTION`)."""
     tested = [v for v in verdicts if v["verdict"] != "budgets differ"]
-    ours, theirs = holm([v["p_here"] for v in tested]), holm([v["p_paper"] for v in tested])
-    adjusted = {id(v): (p, q) for v, p, q in zip(tested, ours, theirs)}
+    paper_tested = [v for v in tested if v.get("p_paper") is not None]
+    ours = dict(zip(map(id, tested), holm([v["p_here"] for v in tested])))
+    theirs = dict(zip(map(id, paper_tested), holm([v["p_paper"] for v in paper_tested])))
     out = []
     for v in verdicts:
-        if id(v) not in adjusted:
+        if id(v) not in ours:
             out.append(dict(v, p_here_holm=None, p_paper_holm=None))
             continue
-        p, q = adjusted[id(v)]
+        p, q = ours[id(v)], theirs.get(id(v))
         here = _sign(*v["means_here"]) if p < alpha else 0
-        paper = _sign(*v["means_paper"]) if q < alpha else 0
-        out.append(dict(v, here=here, paper=paper, p_here_holm=p, p_paper_holm=q, verdict=agreement(paper, here)))
+        paper = v.get("paper") if q is None else (_sign(*v["means_paper"]) if q < alpha else 0)
+        verdict = "-" if paper is None else agreement(paper, here)
+        out.append(dict(v, here=here, paper=paper, p_here_holm=p, p_paper_holm=q, verdict=verdict))
     return out
 
 
@@ -339,3 +342,239 @@ def leaders(rows: list[dict]) -> dict[tuple[str, str], tuple[str, str]]:
 def difference(a: dict, b: dict, key: str = "final_return") -> tuple[float, float]:
     """``b - a`` for two summary rows' ``<key>_mean``, and its standard error (their ``<key>_se`` combined)."""
     return b[f"{key}_mean"] - a[f"{key}_mean"], math.hypot(a[f"{key}_se"], b[f"{key}_se"])
+
+
+def pair(a: tuple, b: tuple, paper_a: tuple | None = None, paper_b: tuple | None = None, /,
+         stated: int | None = None, alpha: float = ALPHA, **labels) -> dict:
+    """One pair put to :data:`ORDERING_TEST`: ours, ``a`` against ``b``, each ``(mean, se, n_seeds)``, and the
+    paper's where it has both rows (``paper_a``, ``paper_b`` alike). Where it has not, ``stated`` is the
+    order it states in words (+1: a above b, -1 below, 0 no difference), or None where it says nothing.
+    The four tuples are positional. Returns ``labels`` (e.g. ``a="vanilla N=2"``, ``where="figure 6"``) with ``here, p_here, means_here,
+    paper, p_paper`` (None where not tested), ``means_paper`` and ``verdict`` (:func:`agreement`, ``"-"``
+    where the paper says nothing): an item that :func:`family_verdicts` corrects with the others of its
+    family and :func:`verdict_table` shows."""
+    if (paper_a is None) != (paper_b is None):
+        raise ValueError("paper_a and paper_b must both be given (the paper has both rows) or both be None")
+    if stated not in (None, 1, -1, 0):
+        raise ValueError(f"stated must be 1, -1, 0 or None; got {stated!r}")
+    here, p_here = tested_order(a, b, alpha)
+    item = dict(labels, here=here, p_here=p_here, means_here=(a[0], b[0]))
+    if paper_a is not None:
+        paper, p_paper = tested_order(paper_a, paper_b, alpha)
+        item.update(paper=paper, p_paper=p_paper, means_paper=(paper_a[0], paper_b[0]))
+    else:
+        item.update(paper=stated, p_paper=None, means_paper=None)
+    item["verdict"] = "-" if item["paper"] is None else agreement(item["paper"], here)
+    return item
+
+
+def decision_text(sign: int | None, p: float | None, p_holm: float | None = None,
+                  words: dict = ORDER_WORDS) -> str:
+    """One side of a pair in words: ``"above (p = 0.011, Holm 0.033)"``; without ``p_holm`` the single
+    test's ``"above (p = 0.011)"``; ``p`` None: an order stated, not tested (``"undecided (stated)"``);
+    ``sign`` None: ``"-"`` (no order at all)."""
+    if sign is None:
+        return "-"
+    if set(words) != {1, -1, 0}:
+        raise ValueError(f"words must name the orders 1, -1 and 0, got the keys {sorted(words)}")
+    if p is None:
+        return f"{words[sign]} (stated)"
+    return f"{words[sign]} (p = {p:.2g}" + ("" if p_holm is None else f", Holm {p_holm:.2g}") + ")"
+
+
+def short_env(env_id: str) -> str:
+    """An env's name as the tables give it: ``'MiniGrid-DoorKey-5x5-v0'`` -> ``'DoorKey-5x5'``,
+    ``'MinAtar/Breakout-v0'`` -> ``'Breakout'``."""
+    return env_id.split("/")[-1].removeprefix("MiniGrid-").removesuffix("-v0")
+
+
+def verdict_table(verdicts: list[dict], caption: str, extra: tuple = ()):
+    """The pairs of :func:`family_verdicts` (or of :func:`ordering_verdicts`, single tests) as a
+    :class:`minirt.results.Table`: ``env`` (when they span several envs), ``a``, ``b``, the ``extra``
+    columns (``(header, key)`` pairs, e.g. ``("the paper says", "where")``; ``"-"`` for an item without
+    that key), then each side's order
+    (:func:`decision_text`, with the Holm-adjusted p where the item has one) and the verdict.
+    ``caption`` names the test and the family."""
+    from .results import Table
+
+    if not verdicts:
+        raise ValueError("verdicts is empty: there is no pair to show")
+    envs = {v.get("env") for v in verdicts}
+    by_env = len(envs) > 1
+    body = []
+    for v in verdicts:
+        body.append(((short_env(v["env"]),) if by_env else ()) + (str(v["a"]), str(v["b"]))
+                    + tuple(str(v.get(key, "-")) for _, key in extra)
+                    + (decision_text(v["paper"], v["p_paper"], v.get("p_paper_holm")),
+                       decision_text(v["here"], v["p_here"], v.get("p_here_holm")), v["verdict"]))
+    return Table(("env",) * by_env + ("a", "b") + tuple(h for h, _ in extra)
+                 + ("paper: a vs b", "here: a vs b", "verdict"), body, caption=caption)
+
+
+VERDICTS = ("agree", "disagree", "undecided")
+"""The verdicts :func:`verdict_counts` counts (a pair with budgets apart, or where the paper says nothing, is none of them)."""
+
+
+def verdict_counts(verdicts: list[dict]) -> list[str]:
+    """How many pairs agree, disagree and are undecided, per env in the order met and, for several
+    envs, over all: ``["Empty-Random-5x5: 11 pairs: agree 4, disagree 0, undecided 7", ...]``."""
+    envs = list(dict.fromkeys(v["env"] for v in verdicts))
+    lines = []
+    for env in envs + (["all"] if len(envs) > 1 else []):
+        these = [v for v in verdicts if env in ("all", v["env"])]
+        counts = ", ".join(f"{k} {sum(v['verdict'] == k for v in these)}" for k in VERDICTS)
+        lines.append(f"{short_env(env) if env != 'all' else 'all'}: {len(these)} pairs: {counts}")
+    return lines
+
+
+def pairs_with(rows: list[dict], variants, alpha: float = ALPHA) -> list[dict]:
+    """Every pair of :func:`minirt.results.with_paper` ``rows`` (same env and delta) with one of
+    ``variants`` in it, tested by :func:`ordering_verdicts` and corrected as one family
+    (:func:`family_verdicts`), in the order of the rows' envs."""
+    variants = set(variants)
+    envs = list(dict.fromkeys(r["env_id"] for r in rows))
+    chosen = [v for v in ordering_verdicts(rows, alpha) if v["a"] in variants or v["b"] in variants]
+    return family_verdicts(sorted(chosen, key=lambda v: envs.index(v["env"])), alpha)
+
+
+def plain_skip(cfg) -> str | None:
+    """What the paper's table 1 compares of a run config: its skip connection for a delayed actor
+    without augmentation or LSTM (``"none"`` for the vanilla one), ``"undelayed"`` for the undelayed
+    agent, None for anything else (:func:`family`)."""
+    kind = family(cfg)
+    if kind == "undelayed":
+        return "undelayed"
+    return cfg.skip if kind in ("vanilla", "skip") else None
+
+
+def skip_ablation(domain: str, rows: list[dict], configs: dict, paper_digits: int = 3):
+    """The paper's table 1 for ``domain`` from summary ``rows`` (their ``configs`` by ``(variant,
+    delta)``): each plain skip's (:func:`plain_skip`) normalised score per env (:func:`normalised`, every
+    skip kept) and averaged over the envs (:func:`average_by_family`), beside the paper's
+    (:data:`minirt.paper.SKIP_ABLATION`, to ``paper_digits`` decimals, its own precision). Returns
+    ``(table, averaged, seeds)``: the :class:`minirt.results.Table`, ``{skip: (mean, se)}`` and the
+    fewest seeds of a row."""
+    from . import paper
+    from .results import Table, pm
+    from .skips import SKIPS
+
+    if domain not in paper.SKIP_ABLATION:
+        raise ValueError(f"domain must be one of {sorted(paper.SKIP_ABLATION)}; got {domain!r}")
+    rows = [r for r in rows if plain_skip(configs[r["variant"], r["delta"]])]
+    if not rows:
+        raise ValueError("rows hold no run of a plain skip or of the undelayed agent")
+    scores = [dict(item, family=configs[item["variant"], item["delta"]].skip)
+              for item in normalised(rows, configs, every_skip=True)]
+    averaged = {skip: (v["mean"], v["se"]) for skip, v in average_by_family(scores).items()}
+    seeds = sorted({r["n_seeds"] for r in rows})
+    steps = sorted({r["steps"] for r in rows})
+    envs = sorted({r["env_id"] for r in rows})
+    body = []
+    for skip in sorted(averaged, key=SKIPS.index):
+        by_env = {i["env_id"]: (i["mean"], i["se"]) for i in scores if i["family"] == skip}
+        ref = paper.SKIP_ABLATION[domain].get(skip)
+        body.append((skip, *(pm(*by_env[env], 3) for env in envs),
+                     *([pm(*averaged[skip], 3)] if len(envs) > 1 else []),
+                     pm(*ref, paper_digits) if ref else "-"))
+    table = Table(("skip", *map(short_env, envs), *(["average"] if len(envs) > 1 else []), "paper's table 1"),
+                  body, numeric=tuple(range(1, len(body[0]))),
+                  caption=f"{domain}, PPO, {'/'.join(f'{n:,}' for n in steps)} agent steps, δ = 1, "
+                  f"{'/'.join(map(str, seeds))} seeds; each return (training, last tenth) divided by the undelayed "
+                  "PPO's on the same env (section 5's normalisation), every skip kept, as table 1 compares them; "
+                  "the standard error of a ratio by the delta method, of the average sqrt(sum of squared SEs) / n. "
+                  f"The paper's: 10M agent steps, {paper.SKIP_ABLATION_SEEDS} seeds, "
+                  f"over its {domain} tasks.")
+    return table, averaged, min(seeds)
+
+
+def skip_pairs(domain: str, averaged: dict, seeds: int, returns: dict | None = None, alpha: float = ALPHA):
+    """Each pair of skips of :func:`skip_ablation`'s ``averaged`` (the vanilla actor aside), ordered
+    here and, where the paper's table 1 has both, there; here by the averaged scores over ``seeds``
+    seeds, or by ``returns`` (``{skip: (mean, se, n_seeds)}`` of the return itself) where given. The
+    pairs are one family, ours and the paper's each corrected by Holm. Returns ``(table, verdicts)``."""
+    from . import paper
+    from .skips import SKIPS
+
+    ref = paper.SKIP_ABLATION[domain]
+    skips = [s for s in SKIPS if s in averaged and s != "none"]
+    ordered = returns or {s: (*averaged[s], seeds) for s in skips}
+    items = []
+    for a, b in itertools.combinations(skips, 2):
+        there = ((*ref[a], paper.SKIP_ABLATION_SEEDS), (*ref[b], paper.SKIP_ABLATION_SEEDS)) \
+            if a in ref and b in ref else (None, None)
+        items.append(pair(ordered[a], ordered[b], *there, alpha=alpha, a=a, b=b, env=domain))
+    verdicts = family_verdicts(items, alpha)
+    table = verdict_table(verdicts, caption=f"Normalised {domain} score of table 1"
+                          + (", here the training return (last tenth) itself" if returns else "")
+                          + f"; {family_caption(len(items))}; '-' where the paper's table 1 has no entry.")
+    return table, verdicts
+
+
+def family_caption(n: int, test: str = ORDERING_TEST) -> str:
+    """What a caption says of ``n`` tests corrected as one family (:func:`family_verdicts`)."""
+    return (f"test: {test}; the {n} pairs one family, ours and the paper's each corrected apart "
+            f"({FAMILY_CORRECTION})")
+
+
+def paper_rows_table(domain: str, table_name: str, rows: list[dict], configs: dict, envs: list[str],
+                     digits: int = 3, paper_digits: int = 4):
+    """The summary ``rows`` on ``envs`` (in that order) that the paper's ``table_name`` also has, beside
+    its numbers (returns to ``digits`` decimals, the paper's to ``paper_digits``, its own precision), with
+    each row's kind of agent (:func:`family`; ``configs`` by ``(variant, delta)``): the training return
+    over the last tenth, the paper's metric for MinAtar and MiniGrid. Returns ``(table, rows)``, the
+    rows with the paper's numbers (:func:`minirt.results.with_paper`); one env is named in the caption."""
+    from .results import Table, pm, with_paper
+
+    if not envs:
+        raise ValueError("envs must name at least one env")
+    rows = sorted((r for r in with_paper(rows) if r["env_id"] in envs and r["paper_mean"] is not None),
+                  key=lambda r: envs.index(r["env_id"]))
+    if not rows:
+        raise ValueError(f"rows hold no row on {envs} that the paper's {table_name} has")
+    by_env = len(envs) > 1
+    steps = "/".join(f"{n:,}" for n in sorted({r["steps"] for r in rows}))
+    seeds = "/".join(str(n) for n in sorted({r["n_seeds"] for r in rows}))
+    paper_seeds = "/".join(str(n) for n in sorted({r["paper_n_seeds"] for r in rows}))
+    body = [((short_env(r["env_id"]),) if by_env else ())
+            + (r["variant"], family(configs[r["variant"], r["delta"]]),
+               pm(r["final_return_mean"], r["final_return_se"], digits), pm(r["paper_mean"], r["paper_se"], paper_digits))
+            for r in rows]
+    table = Table(("env",) * by_env + ("variant", "kind (compare.family)", "here", f"paper's {table_name}"), body,
+                  caption=f"{domain}{'' if by_env else ' ' + short_env(envs[0])}, PPO, {steps} agent steps, δ = 1, "
+                  f"{seeds} seeds: training return over the last tenth, mean ± SE; the paper's: 10M agent steps, "
+                  f"{paper_seeds} seeds.", numeric=("here", f"paper's {table_name}"))
+    return table, rows
+
+
+CLAIM_WORDS = {1: "above", -1: "below", 0: "not told apart"}
+"""How :func:`claim_table` names an order of a claim's two variants."""
+
+
+def claim_table(verdicts: list[dict], claims=None):
+    """The paper's claims (default :data:`minirt.paper.ORDERING_CLAIMS`) through the pairs of
+    :func:`family_verdicts` that test them: for each pair of ``verdicts`` whose two variants a claim
+    orders, our order and the paper's of the claim's upper variant against its lower one, in words
+    (:data:`CLAIM_WORDS`) with the single and the Holm-adjusted p; a pair of unequal budgets is no
+    verdict. Returns a :class:`minirt.results.Table` (env, delta, claim, pair, here, in the paper)."""
+    from . import paper as paper_module
+    from .results import Table
+
+    claims = paper_module.ORDERING_CLAIMS if claims is None else claims
+
+    def side(sign, p, p_holm):
+        if p_holm is None:
+            return f"no verdict (budgets differ; p = {p:.3f} alone)"
+        return f"{CLAIM_WORDS[sign]} (p = {p:.3f}, Holm {p_holm:.3f})"
+
+    body = []
+    for v in verdicts:
+        for claim, upper, lower in claims:
+            if {v["a"], v["b"]} != {upper, lower}:
+                continue
+            sign = 1 if v["a"] == upper else -1  # the verdicts order a against b
+            body.append((v["env"], str(v["delta"]), claim, f"{upper} against {lower}",
+                         side(sign * v["here"], v["p_here"], v["p_here_holm"]),
+                         side(sign * v["paper"], v["p_paper"], v["p_paper_holm"])))
+    return Table(("env", "δ", "the paper's claim", "pair", "here", "in the paper"), body,
+                 caption="the paper's claims through the test above, on our runs and on its numbers, each order "
+                 "decided on the Holm-adjusted p of the family above")

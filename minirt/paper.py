@@ -127,9 +127,22 @@ def paper_result(env_id: str, variant: str, delta: str = "1") -> dict | None:
     return None
 
 
+ORDERING_CLAIMS = (
+    ("skip beats vanilla", "CNN w/ skip", "CNN"),                                        # tables 10, 11
+    ("skip beats vanilla", "three layers w/ proj-from-obs", "three layers"),             # tables 8, 9
+    ("augmentation helps on top of skip", "CNN w/ skip & aug", "CNN w/ skip"),           # table 11
+    ("augmentation helps on top of skip", "CNN w/ skip & exact aug", "CNN w/ skip"),     # table 10 (its "& aug")
+    ("augmentation helps on top of skip", "three layers w/ proj-from-obs & aug", "three layers w/ proj-from-obs"),
+    ("undelayed PPO beats the best pipelined CNN", "PPO", "CNN w/ skip"),                # tables 10, 11
+)
+"""The orders of two variants that the paper's section 5.1 states (skip connections help, augmentation
+helps on top of them, no delayed actor reaches the undelayed one), each ``(claim, the variant it puts
+above, the one below)`` by minirt's variant names, for :func:`minirt.compare.claim_table`."""
+
+
 DEFAULT_SKIP = {"MuJoCo": "proj-from-obs", "MinAtar": "proj-to-action-res", "MiniGrid": "proj-to-action-res"}
-"""The skip connection the paper calls "skip connections" in each domain after its ablation (section 5.2: "we
-adopt proj-from-obs for Mujoco environments and proj-to-action & res for MinAtar and MiniGrid"), the one its
+"""The skip connection the paper calls "skip connections" in each domain after its ablation (section 5.2 says
+"we adopt proj-from-obs for Mujoco environments and proj-to-action & res for MinAtar and MiniGrid"), the one its
 figure 1b and tables 8 to 11 mean by "w/ skip"."""
 
 MUJOCO_ENVS = ("HalfCheetah", "Walker2d", "Ant", "Hopper")

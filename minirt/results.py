@@ -61,8 +61,8 @@ SUMMARY_COLUMNS = ("env_id", "variant", "delta", "n_seeds", "seeds", "steps", "f
 CURVE_COLUMNS = ("env_id", "variant", "delta", "env_steps", "n_seeds", "return_mean", "return_se")
 """The columns a learning-curve file (``results/<name>_curves.csv``) must have."""
 EVAL_COLUMNS = ("agent_steps", "episodes", "return_mean", "return_se", "length_mean", "unfinished")
-"""The columns a run's ``eval.csv`` must have (``policy`` came later: a file without it is the deterministic
-policy's)."""
+"""The columns a run's ``eval.csv`` must have (``policy`` came later, and a file without it is the
+deterministic policy's)."""
 MAX_RESULTS_BYTES = 64 * 2**20
 """The largest results file read (the biggest stored one is under 1 MB)."""
 
@@ -343,3 +343,28 @@ def seed_evals(name: str, policy: str = "deterministic", results_dir=None) -> di
         if episodes:
             out.setdefault((run.env_id, run.variant, str(run.delta)), {})[run.seed] = mean
     return out
+
+
+def run_configs(*names: str, results_dir=None) -> dict:
+    """``{(variant, delta): run config}`` of the sweep files ``configs/<name>.yaml`` of ``names``, from
+    each grid point's run of the first seed (a sweep's settings are the same on every env but ``env_id``: the last
+    env's is kept), as :func:`minirt.compare.normalised` and :func:`minirt.compare.family` take them."""
+    from . import sweep
+
+    folder = _results_dir(results_dir)
+    out = {}
+    for name in names:
+        config = folder.parent / "configs" / f"{name}.yaml"
+        if not config.is_file():
+            raise ValueError(f"no sweep file {config} for the stored results {name!r}")
+        runs = sweep.expand(sweep.load_sweep(config))
+        first = min(run.seed for run in runs)
+        for run in runs:
+            if run.seed == first:
+                out[run.variant, run.delta] = run.config
+    return out
+
+
+def summary_rows(*names: str, results_dir=None) -> list[dict]:
+    """The stored summary rows of the sweeps ``names`` (:func:`load_results`), one list."""
+    return [row for name in names for row in load_results(name, results_dir)]

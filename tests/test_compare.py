@@ -143,3 +143,128 @@ def test_every_paper_row_a_stored_sweep_runs_is_kept():
                 reasons = ["MinAtar: minirt's appended action"]
             assert reasons or (run.variant == "SAC" and str(run.delta) == "4"), f"no paper row for {key}"
     assert used == kept  # and no row that no stored sweep runs
+
+
+def test_a_pair_the_paper_states_without_numbers_keeps_its_stated_order():
+    # ours: 10 +- 1 against 5 +- 1 over 5 seeds, decided; the paper states "no difference" (0) in words
+    stated = compare.pair((10.0, 1.0, 5), (5.0, 1.0, 5), stated=0, a="N=4", b="N=3", where="figure 10")
+    assert stated["here"] == 1 and stated["p_paper"] is None and stated["paper"] == 0
+    assert stated["verdict"] == "undecided" and stated["where"] == "figure 10" and stated["a"] == "N=4"
+    silent = compare.pair((10.0, 1.0, 5), (5.0, 1.0, 5), a="x", b="y")
+    assert silent["paper"] is None and silent["verdict"] == "-"
+    tested = compare.pair((1.0, 0.1, 3), (2.0, 0.1, 3), (5.0, 0.1, 10), (1.0, 0.1, 10), a="x", b="y")
+    assert (tested["here"], tested["paper"], tested["verdict"]) == (-1, 1, "disagree")
+    # in a family, the stated pair stays out of the paper's correction: the tested one is a family of one
+    family = compare.family_verdicts([stated, silent, tested])
+    assert [v["p_paper_holm"] for v in family] == [None, None, tested["p_paper"]]
+    assert [v["paper"] for v in family] == [0, None, 1] and family[1]["verdict"] == "-"
+    # Holm over our three: the tested pair's p is the least (x 3), the two equal ones next (x 2, then x 1,
+    # kept monotone: both 2 p)
+    assert tested["p_here"] < stated["p_here"] == silent["p_here"]
+    assert [v["p_here_holm"] for v in family] == pytest.approx([2 * stated["p_here"]] * 2 + [3 * tested["p_here"]])
+    with pytest.raises(ValueError, match="both be given"):
+        compare.pair((1.0, 0.1, 3), (2.0, 0.1, 3), (5.0, 0.1, 10))
+    with pytest.raises(ValueError, match="stated must be"):
+        compare.pair((1.0, 0.1, 3), (2.0, 0.1, 3), stated=2)
+
+
+def test_decision_text_and_the_verdict_table():
+    assert compare.decision_text(1, 0.0114, 0.0342) == "above (p = 0.011, Holm 0.034)"
+    assert compare.decision_text(0, 0.47) == "undecided (p = 0.47)"
+    assert compare.decision_text(0, None) == "undecided (stated)" and compare.decision_text(None, None) == "-"
+    assert compare.decision_text(-1, 0.01, words={1: "ahead", -1: "behind", 0: "tied"}) == "behind (p = 0.01)"
+    with pytest.raises(ValueError, match="words must name"):
+        compare.decision_text(1, 0.1, words={1: "up"})
+    items = compare.family_verdicts([
+        compare.pair((10.0, 1.0, 5), (5.0, 1.0, 5), (2.0, 0.1, 3), (1.0, 0.1, 3), a="a1", b="b1", env="MiniGrid-Empty-5x5-v0"),
+        compare.pair((1.0, 1.0, 5), (1.0, 1.0, 5), stated=1, a="a2", b="b2", env="MinAtar/Breakout-v0", where="fig. 6"),
+    ])
+    table = compare.verdict_table(items, caption="c", extra=(("the paper says", "where"),))
+    assert table.header == ("env", "a", "b", "the paper says", "paper: a vs b", "here: a vs b", "verdict")
+    assert [row[0] for row in table.body] == ["Empty-5x5", "Breakout"]
+    assert table.body[1][3:] == ("fig. 6", "above (stated)", "undecided (p = 1, Holm 1)", "undecided")
+    one_env = compare.verdict_table(items[:1], caption="c", extra=())
+    assert one_env.header[0] == "a"  # one env: named by the caption, not a column
+    assert compare.verdict_counts(items) == [
+        "Empty-5x5: 1 pairs: agree 1, disagree 0, undecided 0",
+        "Breakout: 1 pairs: agree 0, disagree 0, undecided 1",
+        "all: 2 pairs: agree 1, disagree 0, undecided 1",
+    ]
+    with pytest.raises(ValueError, match="no pair"):
+        compare.verdict_table([], caption="c")
+
+
+def test_pairs_with_an_lstm_are_one_family():
+    rows = results.with_paper([
+        summary("CNN", 6.0, 0.1, 499712, "MinAtar/SpaceInvaders-v0"),
+        summary("LSTM", 5.0, 0.1, 499712, "MinAtar/SpaceInvaders-v0"),
+        summary("CNN w/ skip", 6.5, 0.1, 499712, "MinAtar/SpaceInvaders-v0"),
+    ])
+    verdicts = compare.pairs_with(rows, {"LSTM"})
+    assert {(v["a"], v["b"]) for v in verdicts} == {("CNN", "LSTM"), ("LSTM", "CNN w/ skip")}  # in row order
+    singles = sorted(v["p_here"] for v in verdicts)
+    assert sorted(v["p_here_holm"] for v in verdicts) == pytest.approx([2 * singles[0], max(2 * singles[0], singles[1])])
+
+
+def test_plain_skips_and_the_skip_ablation_by_hand():
+    assert compare.plain_skip(cfg(agent="instantaneous")) == "undelayed"
+    assert compare.plain_skip(cfg(skip="proj-to-action")) == "proj-to-action" and compare.plain_skip(cfg()) == "none"
+    assert compare.plain_skip(cfg(lstm=True)) is None and compare.plain_skip(cfg(frames=4)) is None
+    assert compare.plain_skip(cfg(skip="all", last_actions=1)) is None
+
+    def grid(variant, mean, env):
+        return dict(summary(variant, mean, 0.0, 49152, env), steps=49152)
+
+    envs = ("MiniGrid-Empty-Random-5x5-v0", "MiniGrid-DoorKey-5x5-v0")
+    configs = {("PPO", "1"): cfg(agent="instantaneous"), ("CNN", "1"): cfg(),
+               ("pta", "1"): cfg(skip="proj-to-action"), ("pfo", "1"): cfg(skip="proj-from-obs"),
+               ("lstm", "1"): cfg(lstm=True)}
+    rows = [grid("PPO", 1.0, envs[0]), grid("PPO", 0.5, envs[1]), grid("CNN", 0.5, envs[0]), grid("CNN", 0.1, envs[1]),
+            grid("pta", 0.8, envs[0]), grid("pta", 0.3, envs[1]), grid("pfo", 0.6, envs[0]), grid("pfo", 0.2, envs[1]),
+            grid("lstm", 0.9, envs[0]), grid("lstm", 0.4, envs[1])]
+    table, averaged, seeds = compare.skip_ablation("MiniGrid", rows, configs)
+    # pta: (0.8 / 1.0 + 0.3 / 0.5) / 2 = 0.7; pfo: (0.6 + 0.4) / 2 = 0.5; CNN: (0.5 + 0.2) / 2 = 0.35; no LSTM
+    assert averaged == {"none": pytest.approx((0.35, 0.0)), "proj-from-obs": pytest.approx((0.5, 0.0)),
+                        "proj-to-action": pytest.approx((0.7, 0.0))}
+    assert seeds == 3 and [row[0] for row in table.body] == ["none", "proj-from-obs", "proj-to-action"]
+    assert table.body[2][-1] == "0.950 ± 0.002"  # the paper's table 1, MiniGrid
+    pairs, verdicts = compare.skip_pairs("MiniGrid", averaged, seeds)
+    assert [(v["a"], v["b"]) for v in verdicts] == [("proj-from-obs", "proj-to-action")]
+    assert verdicts[0]["here"] == -1 and verdicts[0]["paper"] == -1 and verdicts[0]["verdict"] == "agree"
+    with pytest.raises(ValueError, match="domain must be one of"):
+        compare.skip_ablation("Atari", rows, configs)
+
+
+def test_the_rows_of_a_paper_table():
+    rows = [summary("PPO", 5.0, 0.5, 499712), summary("CNN w/ skip", 4.0, 0.5, 499712),
+            summary("not in the paper", 1.0, 0.1, 499712)]
+    configs = {("PPO", "1"): cfg(agent="instantaneous"), ("CNN w/ skip", "1"): cfg(skip="proj-to-action-res"),
+               ("not in the paper", "1"): cfg()}
+    table, kept = compare.paper_rows_table("MinAtar", "table 10", rows, configs, ["MinAtar/Breakout-v0"], digits=1)
+    assert [r["variant"] for r in kept] == ["PPO", "CNN w/ skip"]
+    assert table.header == ("variant", "kind (compare.family)", "here", "paper's table 10")
+    assert table.body[1][:3] == ("CNN w/ skip", "skip", "4.0 ± 0.5") and "Breakout" in table.caption
+    with pytest.raises(ValueError, match="no row on"):
+        compare.paper_rows_table("MinAtar", "table 10", rows, configs, ["MinAtar/Asterix-v0"])
+    assert compare.short_env("MiniGrid-DoorKey-5x5-v0") == "DoorKey-5x5" and compare.short_env("MinAtar/Breakout-v0") == "Breakout"
+
+
+def test_run_configs_of_stored_sweeps():
+    configs = results.run_configs("minigrid_small")
+    assert ("PPO", "1") in configs and configs["PPO", "1"].agent == "instantaneous"
+    with pytest.raises(ValueError, match="no sweep file"):
+        results.run_configs("no_such_sweep")
+
+
+def test_the_claim_table_orders_each_claim_from_its_upper_variant():
+    rows = results.with_paper([summary("CNN", 6.0, 0.1, 499712), summary("CNN w/ skip", 8.0, 0.1, 499712),
+                               summary("Sequential CNN w/ aug", 1.0, 0.1, 2415129)])
+    verdicts = compare.family_verdicts(compare.ordering_verdicts(rows))
+    claims = [("skip beats vanilla", "CNN w/ skip", "CNN"), ("never", "CNN", "Sequential CNN w/ aug")]
+    table = compare.claim_table(verdicts, claims)
+    by_claim = {row[2]: row for row in table.body}
+    assert by_claim["skip beats vanilla"][3] == "CNN w/ skip against CNN"
+    assert by_claim["skip beats vanilla"][4].startswith("above (p = 0.000, Holm ")  # 8 +- 0.1 over 6 +- 0.1
+    assert by_claim["never"][4].startswith("no verdict (budgets differ")
+    assert {c[1] for c in paper.ORDERING_CLAIMS} | {c[2] for c in paper.ORDERING_CLAIMS} <= {
+        r["variant"] for r in paper.paper_results()}  # every claimed variant is a row of the paper's tables
