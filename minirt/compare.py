@@ -259,18 +259,27 @@ def budgets_differ(a: dict, b: dict, tolerance: float = BUDGET_TOLERANCE) -> boo
     return high > 0 and (high - low) / high > tolerance
 
 
-def ordering_verdicts(rows: list[dict], alpha: float = ALPHA) -> list[dict]:
+def ordering_verdicts(rows: list[dict], alpha: float = ALPHA, fingerprints: dict | None = None,
+                      across_code: bool = False) -> list[dict]:
     """Every pair of variants (same env and delta) that both minirt and the paper report, tested.
 
     ``rows`` come from :func:`minirt.results.with_paper`. For each pair, the paper's order and ours
     are each decided by :data:`ORDERING_TEST` on the metric of :func:`metric` (ours: that column's
     mean and SE over ``n_seeds``; the paper's: its mean, SE and seed count); ``verdict`` is their
     :func:`agreement`. A pair whose runs had budgets apart (:func:`budgets_differ`) is no verdict
-    on the paper's claim: its ``verdict`` is ``"budgets differ"``. Each item: ``env, delta, a, b,
+    on the paper's claim: its ``verdict`` is ``"budgets differ"``. Nor is a pair whose runs were made by
+    code that differs (:func:`code_versions` over the two rows finds more than one version; the
+    fingerprints of ``fingerprints``, by default the stored ones, :func:`minirt.results.load_run_code`):
+    its ``verdict`` is ``"code differs"``, unless ``across_code`` declares such pairs compared on purpose
+    (the page must then say so). Each item: ``env, delta, a, b,
     metric, paper, here`` (+1: a above b, -1: below, 0: undecided), ``p_paper, p_here``,
     ``budgets`` (the two env-step budgets) and ``verdict``. These p-values are each one test's; to
     count verdicts over many pairs, correct them as one family (:func:`family_verdicts`).
     """
+    if fingerprints is None:
+        from .results import load_run_code
+
+        fingerprints = load_run_code()
     out = []
     by_group = lambda r: (r["env_id"], r["delta"])  # noqa: E731
     for (env, delta), group in itertools.groupby(sorted(rows, key=by_group), key=by_group):
@@ -281,25 +290,35 @@ def ordering_verdicts(rows: list[dict], alpha: float = ALPHA) -> list[dict]:
             there = [(r["paper_mean"], r["paper_se"], r["paper_n_seeds"]) for r in (a, b)]
             paper, p_paper = tested_order(*there, alpha)
             ours, p_here = tested_order(stats(a, key), stats(b, key), alpha)
-            verdict = "budgets differ" if budgets_differ(a, b) else agreement(paper, ours)
+            versions = len(code_versions([a, b], fingerprints))
+            if budgets_differ(a, b):
+                verdict = "budgets differ"
+            elif versions > 1 and not across_code:
+                verdict = "code differs"
+            else:
+                verdict = agreement(paper, ours)
             out.append(dict(env=env, delta=delta, a=a["variant"], b=b["variant"], metric=key, paper=paper, here=ours,
-                            p_paper=p_paper, p_here=p_here, verdict=verdict,
+                            p_paper=p_paper, p_here=p_here, verdict=verdict, code_versions=versions,
                             budgets=(a.get("env_steps") or a["steps"], b.get("env_steps") or b["steps"]),
                             means_here=(a[f"{key}_mean"], b[f"{key}_mean"]),
                             means_paper=(a["paper_mean"], b["paper_mean"])))
     return out
 
 
+NO_VERDICT = ("budgets differ", "code differs")
+"""The verdicts of pairs that say nothing of the paper's claim (:func:`ordering_verdicts`), which stay out of a family."""
+
+
 def family_verdicts(verdicts: list[dict], alpha: float = ALPHA) -> list[dict]:
     """The pairs of :func:`ordering_verdicts` (or any items with ``p_here``, ``p_paper`` and the
     means they order) decided as one family: Holm's correction (:func:`holm`) over our p-values, and
     apart from it over the paper's, of every pair that is a verdict (pairs whose ``verdict`` is
-    ``"budgets differ"`` stay out of the family and keep it). Each item is copied with
+    ``"budgets differ"`` or ``"code differs"``, :data:`NO_VERDICT`, stay out of the family and keep it). Each item is copied with
     ``p_here_holm`` and ``p_paper_holm``, and ``here``, ``paper`` and ``verdict`` decided on them;
     the single-test ones stay in ``p_here``, ``p_paper``. Items whose ``p_paper`` is None (the paper
     states an order without numbers to test, :func:`pair`) keep their ``paper`` and stay out of the
     paper's family. The family is what the caller passes: say which it is (:data:`FAMILY_CORRECTION`)."""
-    tested = [v for v in verdicts if v["verdict"] != "budgets differ"]
+    tested = [v for v in verdicts if v["verdict"] not in NO_VERDICT]
     paper_tested = [v for v in tested if v.get("p_paper") is not None]
     ours = dict(zip(map(id, tested), holm([v["p_here"] for v in tested])))
     theirs = dict(zip(map(id, paper_tested), holm([v["p_paper"] for v in paper_tested])))
@@ -427,13 +446,14 @@ def verdict_counts(verdicts: list[dict]) -> list[str]:
     return lines
 
 
-def pairs_with(rows: list[dict], variants, alpha: float = ALPHA) -> list[dict]:
+def pairs_with(rows: list[dict], variants, alpha: float = ALPHA, across_code: bool = False) -> list[dict]:
     """Every pair of :func:`minirt.results.with_paper` ``rows`` (same env and delta) with one of
-    ``variants`` in it, tested by :func:`ordering_verdicts` and corrected as one family
-    (:func:`family_verdicts`), in the order of the rows' envs."""
+    ``variants`` in it, tested by :func:`ordering_verdicts` (``across_code`` as there) and corrected as
+    one family (:func:`family_verdicts`), in the order of the rows' envs."""
     variants = set(variants)
     envs = list(dict.fromkeys(r["env_id"] for r in rows))
-    chosen = [v for v in ordering_verdicts(rows, alpha) if v["a"] in variants or v["b"] in variants]
+    chosen = [v for v in ordering_verdicts(rows, alpha, across_code=across_code)
+              if v["a"] in variants or v["b"] in variants]
     return family_verdicts(sorted(chosen, key=lambda v: envs.index(v["env"])), alpha)
 
 
@@ -554,16 +574,16 @@ def claim_table(verdicts: list[dict], claims=None):
     """The paper's claims (default :data:`minirt.paper.ORDERING_CLAIMS`) through the pairs of
     :func:`family_verdicts` that test them: for each pair of ``verdicts`` whose two variants a claim
     orders, our order and the paper's of the claim's upper variant against its lower one, in words
-    (:data:`CLAIM_WORDS`) with the single and the Holm-adjusted p; a pair of unequal budgets is no
-    verdict. Returns a :class:`minirt.results.Table` (env, delta, claim, pair, here, in the paper)."""
+    (:data:`CLAIM_WORDS`) with the single and the Holm-adjusted p; a pair of unequal budgets or of
+    differing code is no verdict. Returns a :class:`minirt.results.Table` (env, delta, claim, pair, here, in the paper)."""
     from . import paper as paper_module
     from .results import Table
 
     claims = paper_module.ORDERING_CLAIMS if claims is None else claims
 
-    def side(sign, p, p_holm):
+    def side(sign, p, p_holm, verdict):
         if p_holm is None:
-            return f"no verdict (budgets differ; p = {p:.3f} alone)"
+            return f"no verdict ({verdict}; p = {p:.3f} alone)"
         return f"{CLAIM_WORDS[sign]} (p = {p:.3f}, Holm {p_holm:.3f})"
 
     body = []
@@ -573,8 +593,84 @@ def claim_table(verdicts: list[dict], claims=None):
                 continue
             sign = 1 if v["a"] == upper else -1  # the verdicts order a against b
             body.append((v["env"], str(v["delta"]), claim, f"{upper} against {lower}",
-                         side(sign * v["here"], v["p_here"], v["p_here_holm"]),
-                         side(sign * v["paper"], v["p_paper"], v["p_paper_holm"])))
+                         side(sign * v["here"], v["p_here"], v["p_here_holm"], v["verdict"]),
+                         side(sign * v["paper"], v["p_paper"], v["p_paper_holm"], v["verdict"])))
     return Table(("env", "δ", "the paper's claim", "pair", "here", "in the paper"), body,
                  caption="the paper's claims through the test above, on our runs and on its numbers, each order "
                  "decided on the Holm-adjusted p of the family above")
+
+
+RUN_CODE_EXCLUDED = ("minirt/__main__.py", "minirt/audit.py", "minirt/bench.py", "minirt/compare.py",
+                     "minirt/paper.py", "minirt/plotting.py", "minirt/provenance.py", "minirt/results.py",
+                     "minirt/speedup.py")
+"""The modules of minirt that a training run does not execute (the command line, the audit, benchmarks,
+analysis, figures, provenance records), left out of :func:`run_code_fingerprint`."""
+
+RUN_CODE_PACKAGES = ("torch", "numpy", "gymnasium", "mujoco", "minigrid", "minatar")
+"""The pinned packages (``requirements.txt``) whose versions a run's numbers depend on."""
+
+
+def _without_docstrings(tree):
+    import ast
+
+    for node in ast.walk(tree):
+        if isinstance(node, (ast.Module, ast.FunctionDef, ast.AsyncFunctionDef, ast.ClassDef)):
+            body = node.body
+            if body and isinstance(body[0], ast.Expr) and isinstance(body[0].value, ast.Constant) \
+                    and isinstance(body[0].value.value, str):
+                node.body = body[1:] or [ast.Pass()]
+    return tree
+
+
+def run_code_fingerprint(sources: dict, requirements: str = "") -> str:
+    """A fingerprint of the code a training run executes: ``sources`` maps each path of minirt
+    (``"minirt/rl/ppo.py"``) to its text; the modules of :data:`RUN_CODE_EXCLUDED` and anything but
+    ``.py`` files are left out, and each module counts by its syntax tree without docstrings and
+    comments, so that prose changes keep it; the pins of :data:`RUN_CODE_PACKAGES` in
+    ``requirements`` count too. Two commits with the same fingerprint run the same code; different
+    fingerprints say the code differs somewhere in those modules, not that a given run changes
+    (a conservative test: a change a run never reaches counts). 12 hex digits."""
+    import ast
+    import hashlib
+    import re
+
+    digest = hashlib.sha256()
+    for path in sorted(sources):
+        if not path.endswith(".py") or path in RUN_CODE_EXCLUDED:
+            continue
+        digest.update(path.encode() + b"\0")
+        digest.update(ast.dump(_without_docstrings(ast.parse(sources[path]))).encode() + b"\0")
+    pins = sorted(line.strip().lower() for line in requirements.splitlines()
+                  if re.match(rf"^({'|'.join(RUN_CODE_PACKAGES)})==", line.strip(), re.IGNORECASE))
+    digest.update("\n".join(pins).encode())
+    return digest.hexdigest()[:12]
+
+
+def code_versions(rows: list[dict], fingerprints: dict) -> set:
+    """The run-code fingerprints (:func:`run_code_fingerprint`) of the commits that made summary
+    ``rows`` (their ``minirt_commit``, a space-separated list, ``-dirty`` for a checkout with
+    uncommitted changes); ``fingerprints`` maps commits to them (:func:`minirt.results.load_run_code`).
+    A commit it lacks, and every ``-dirty`` one (its changes are not on record), counts as a version
+    of its own; rows without ``minirt_commit`` (made by hand) add none."""
+    out = set()
+    for row in rows:
+        for commit in str(row.get("minirt_commit") or "").split():
+            known = fingerprints.get(commit) if not commit.endswith("-dirty") else None
+            out.add(known if known else f"unknown:{commit}")
+    return out
+
+
+def code_note(rows: list[dict], fingerprints: dict | None = None) -> str:
+    """What a page says of the code behind ``rows``: how many commits made them and how many versions
+    of the run code those are (:func:`code_versions`; ``fingerprints`` by default the stored ones). A
+    page that compares rows of several versions (``across_code=True``) prints it beside them."""
+    if fingerprints is None:
+        from .results import load_run_code
+
+        fingerprints = load_run_code()
+    commits = sorted({c for r in rows for c in str(r.get("minirt_commit") or "").split()})
+    versions = code_versions(rows, fingerprints)
+    text = f"{len(commits)} commit{'s' * (len(commits) != 1)}, {len(versions)} version{'s' * (len(versions) != 1)} of the run code"
+    if len(versions) > 1:
+        text += ": a pair across versions compares code as well as variants"
+    return text

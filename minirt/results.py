@@ -43,7 +43,8 @@ def own_eval_episodes(rows: list[dict]) -> str:
     ``"no run"``, ``"some runs"``, from the commits the rows name (``"unknown"`` where git cannot tell)."""
     from .provenance import commit_descends
 
-    answers = {commit_descends(c, OWN_EVAL_EPISODES_SINCE) for r in rows for c in r["minirt_commit"].split()}
+    answers = {commit_descends(c, OWN_EVAL_EPISODES_SINCE) for r in rows
+               for c in str(r.get("minirt_commit") or "").split()}
     if None in answers or not answers:
         return "unknown"
     return "all runs" if answers == {True} else "no run" if answers == {False} else "some runs"
@@ -271,22 +272,28 @@ def _shared(rows, key, fmt=str) -> str | None:
 def comparison_table(rows: list[dict], digits: int = 3) -> Table:
     """:func:`with_paper` rows as a :class:`Table`: minirt's numbers beside the paper's.
 
-    Seeds and agent steps go in the caption when every row shares them, in columns otherwise."""
+    Seeds and agent steps go in the caption when every row shares them, in columns otherwise. A row
+    whose runs were not all evaluated on episodes of their own (:func:`own_eval_episodes`: made before
+    :data:`OWN_EVAL_EPISODES_SINCE`, when runs of neighbouring seeds shared their evaluation episodes and
+    the SE over seeds came out too small) shows no evaluation return: its training return stands."""
     seeds, steps = _shared(rows, "n_seeds"), _shared(rows, "steps", lambda v: f"{v:,}")
+    shared = [own_eval_episodes([r]) in ("no run", "some runs") for r in rows]
     header = ["env", "variant", "δ"] + (["seeds"] if seeds is None else []) + (
         ["agent steps"] if steps is None else []) + ["minirt final-10% return", "minirt eval return",
                                                      "paper", "paper scale"]
     body = []
-    for r in rows:
+    for r, hidden in zip(rows, shared):
         body.append([r["env_id"], r["variant"], str(r["delta"])] + ([str(r["n_seeds"])] if seeds is None else [])
                     + ([f"{r['steps']:,}"] if steps is None else [])
                     + [pm(r["final_return_mean"], r["final_return_se"], digits),
-                       pm(r["eval_return_mean"], r["eval_return_se"], digits),
+                       "shared episodes" if hidden else pm(r["eval_return_mean"], r["eval_return_se"], digits),
                        pm(r["paper_mean"], r["paper_se"], digits), r["paper_scale"] or "-"])
     parts = ([f"{seeds} seeds per row"] if seeds is not None else []) + (
         [f"{steps} agent steps per run"] if steps is not None else [])
     caption = "minirt: mean ± SE over seeds" + (f" ({', '.join(parts)})" if parts else "") + \
-        "; the paper: its table's mean ± SE, at its own scale"
+        "; the paper: its table's mean ± SE, at its own scale" + (
+            f"; eval return: 'shared episodes' where runs of different seeds were evaluated on the same episodes "
+            f"(before commit {OWN_EVAL_EPISODES_SINCE}), which makes its SE over seeds too small to report" if any(shared) else "")
     numeric = ("seeds", "agent steps", "minirt final-10% return", "minirt eval return", "paper")
     return Table(header, body, caption, numeric=[name for name in numeric if name in header])
 
@@ -368,3 +375,37 @@ def run_configs(*names: str, results_dir=None) -> dict:
 def summary_rows(*names: str, results_dir=None) -> list[dict]:
     """The stored summary rows of the sweeps ``names`` (:func:`load_results`), one list."""
     return [row for name in names for row in load_results(name, results_dir)]
+
+
+RUN_CODE_FILE = "run_code.json"
+"""The run-code fingerprint of each commit that made a stored result (``results/run_code.json``), written
+by ``scripts/run_code.py`` from the git history (:func:`minirt.compare.run_code_fingerprint`)."""
+
+
+def load_run_code(results_dir=None) -> dict[str, str]:
+    """``{commit: fingerprint}`` from ``results/run_code.json`` (12-hex-digit commits and fingerprints,
+    as summaries name them), checked like every results file; ``{}`` where there is none (an installed
+    wheel without ``results_dir``, or a checkout without the file): then only runs of one commit count
+    as the same code (:func:`minirt.compare.code_versions`)."""
+    import json
+    import re
+
+    if results_dir is None and RESULTS_DIR is None:
+        return {}
+    path = _results_dir(results_dir) / RUN_CODE_FILE
+    if not path.exists():
+        return {}
+    try:
+        data = json.loads(_text(path))
+    except json.JSONDecodeError as error:
+        raise ValueError(f"{path}: not JSON ({error.msg} at line {error.lineno})") from None
+    table = data.get("fingerprints") if isinstance(data, dict) else None
+    if not isinstance(table, dict):
+        raise ValueError(f"{path}: must hold an object with 'fingerprints': {{commit: fingerprint}}")
+    hexes = re.compile(r"[0-9a-f]{12}")
+    for commit, value in table.items():
+        if not (isinstance(commit, str) and hexes.fullmatch(commit) and isinstance(value, str)
+                and hexes.fullmatch(value)):
+            raise ValueError(f"{path}: fingerprints must map 12-hex-digit commits to 12-hex-digit "
+                             f"fingerprints; got {str(commit)[:40]!r}: {str(value)[:40]!r}")
+    return dict(table)

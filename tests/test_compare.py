@@ -80,6 +80,7 @@ def test_the_paper_normalises_by_the_undelayed_agent_without_delay():
 
 def summary(variant, mean, se, env_steps, env="MinAtar/Breakout-v0"):
     return dict(env_id=env, variant=variant, delta="1", n_seeds=3, steps=499712, env_steps=env_steps,
+                minirt_commit="aaaaaaaaaaaa",
                 final_return_mean=mean, final_return_se=se, eval_return_mean=float("nan"),
                 eval_return_se=float("nan"))
 
@@ -268,3 +269,61 @@ def test_the_claim_table_orders_each_claim_from_its_upper_variant():
     assert by_claim["never"][4].startswith("no verdict (budgets differ")
     assert {c[1] for c in paper.ORDERING_CLAIMS} | {c[2] for c in paper.ORDERING_CLAIMS} <= {
         r["variant"] for r in paper.paper_results()}  # every claimed variant is a row of the paper's tables
+
+
+def test_the_run_code_fingerprint_counts_code_not_prose():
+    ppo = 'def train(cfg):\n    """Train."""\n    return cfg.lr * 2  # why\n'
+    base = compare.run_code_fingerprint({"minirt/rl/ppo.py": ppo}, "torch==2.13.0\npandas==2.0\n")
+    reworded = ppo.replace('"""Train."""', '"""Train PPO, as the paper does."""').replace("# why", "# because")
+    assert compare.run_code_fingerprint({"minirt/rl/ppo.py": reworded}, "torch==2.13.0\npandas==3.0\n") == base
+    changed = ppo.replace("* 2", "* 3")
+    assert compare.run_code_fingerprint({"minirt/rl/ppo.py": changed}, "torch==2.13.0\n") != base
+    assert compare.run_code_fingerprint({"minirt/rl/ppo.py": ppo}, "torch==2.14.0\n") != base  # a pinned package
+    # the analysis modules and other files are not run code
+    extra = {"minirt/rl/ppo.py": ppo, "minirt/results.py": "x = 1\n", "minirt/notes.txt": "words"}
+    assert compare.run_code_fingerprint(extra, "torch==2.13.0") == base
+
+
+def test_pairs_made_by_differing_code_are_no_verdict_unless_declared():
+    a = dict(summary("CNN", 6.0, 0.1, 499712), minirt_commit="aaaaaaaaaaaa")
+    b = dict(summary("CNN w/ skip", 8.0, 0.1, 499712), minirt_commit="bbbbbbbbbbbb cccccccccccc")
+    rows = results.with_paper([a, b])
+    same = {"aaaaaaaaaaaa": "111111111111", "bbbbbbbbbbbb": "111111111111", "cccccccccccc": "111111111111"}
+    assert compare.ordering_verdicts(rows, fingerprints=same)[0]["verdict"] == "undecided"  # the paper's p = 0.051
+    differs = dict(same, cccccccccccc="222222222222")
+    refused = compare.ordering_verdicts(rows, fingerprints=differs)[0]
+    assert refused["verdict"] == "code differs" and refused["code_versions"] == 2
+    assert compare.family_verdicts([refused])[0]["p_here_holm"] is None  # out of the family
+    declared = compare.ordering_verdicts(rows, fingerprints=differs, across_code=True)[0]
+    assert declared["verdict"] == "undecided" and declared["code_versions"] == 2
+    # unknown commits and uncommitted changes are versions of their own
+    assert compare.code_versions([dict(a, minirt_commit="aaaaaaaaaaaa-dirty")], same) == {"unknown:aaaaaaaaaaaa-dirty"}
+    assert len(compare.code_versions([a, b], {})) == 3
+
+
+def test_the_stored_run_code_fingerprints_are_the_historys():
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    if subprocess.run(["git", "-C", str(root), "rev-parse", "--git-dir"], capture_output=True).returncode:
+        pytest.skip("not a git checkout: the history is not here to read")
+    done = subprocess.run([sys.executable, str(root / "scripts" / "run_code.py"), "--check"], capture_output=True,
+                          text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    assert results.load_run_code()  # the file is there and well formed
+
+
+def test_a_damaged_run_code_file_is_refused(tmp_path):
+    (tmp_path / "run_code.json").write_text('{"fingerprints": {"abc": "import os"}}')
+    with pytest.raises(ValueError, match="12-hex-digit"):
+        results.load_run_code(tmp_path)
+    (tmp_path / "run_code.json").write_text("[1, 2")
+    with pytest.raises(ValueError, match="not JSON"):
+        results.load_run_code(tmp_path)
+    (tmp_path / "run_code.json").write_text("[]")
+    with pytest.raises(ValueError, match="must hold an object"):
+        results.load_run_code(tmp_path)
+    (tmp_path / "empty").mkdir()
+    assert results.load_run_code(tmp_path / "empty") == {}  # no file: only runs of one commit are the same code

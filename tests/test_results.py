@@ -314,3 +314,18 @@ def test_normalised_scores_by_hand():
     # the same env and delta from a second sweep, named as its own table: a third table
     other = [{**i, "table": ("second sweep", i["env_id"], i["delta"])} for i in items[:1]]
     assert average_by_family(items + other)["vanilla"]["tables"] == 3
+
+
+def test_rows_evaluated_on_shared_episodes_show_no_evaluation_return():
+    import subprocess
+
+    root = Path(__file__).resolve().parents[1]
+    if subprocess.run(["git", "-C", str(root), "cat-file", "-e", "af47ef630adb^{commit}"], capture_output=True).returncode:
+        pytest.skip("the history that dates the rows is not here")
+    old = dict(row("CNN", 0.7), eval_return_mean=0.5, eval_return_se=0.001, minirt_commit="af47ef630adb")
+    new = dict(row("PPO", 0.9), eval_return_mean=0.8, eval_return_se=0.02, minirt_commit="12526aa57e59")
+    table = results.comparison_table(results.with_paper([old, new]))
+    by_variant = {line[1]: line for line in table.body}
+    assert by_variant["CNN"][4] == "shared episodes" and by_variant["PPO"][4] == "0.800 ± 0.020"
+    assert "before commit 766c4bb" in table.caption
+    assert "shared episodes" not in results.comparison_table(results.with_paper([new])).caption
