@@ -1,7 +1,7 @@
 """Training throughput: env steps/s of minirt PPO and SAC, pipelined actor against instantaneous.
 
     python -m minirt bench-training [--algos ppo sac] [--ppo-steps 8192] [--sac-steps 3000]
-                                    [--precision fp32 bf16] [--repeats 1] [--anatomy]
+                                    [--precision fp32 bf16] [--repeats 1] [--threads 1] [--anatomy]
                                     [--out results/bench_training_cpu.json]
 
 PPO: MinAtar/Breakout-v0, the paper's CNN with proj-to-action-res, 32 envs x 32 steps.
@@ -9,7 +9,8 @@ SAC: Hopper-v4, 3-layer MLP with proj-from-obs, learning from step 1000 on.
 Each in every precision asked for (bf16: the configs' ``precision``, autocast; fast where the
 CPU has AMX).
 Both are run with the pipelined actor and, in the same process, with an instantaneous actor of
-the same size; the ratio is what to read. No ratio against the paper's public code is printed:
+the same size, with ``--threads`` torch threads (1 by default, as training runs use); the ratio is what
+to read. No ratio against the paper's public code is printed:
 its figures in ``minirt.paper.PUBLIC_CODE_STEPS_PER_S`` were measured on another day, and a
 ratio against a constant on a machine whose speed swings by 2x is not a measurement. Steps/s is
 the mean over the measured part (PPO: all iterations after the first; SAC: the steps after
@@ -26,6 +27,7 @@ nothing is arithmetic (medians of the repeats).
 """
 from __future__ import annotations
 
+import os
 import statistics
 import time
 from functools import partial
@@ -39,9 +41,9 @@ from .rl.common import PRECISIONS
 from .speedup import machine_description, measure_matmul
 
 
-def ppo_rate(agent, steps, precision="fp32"):
+def ppo_rate(agent, steps, precision="fp32", threads=1):
     cfg = ppo.PPOConfig(env_id="MinAtar/Breakout-v0", total_steps=steps, skip="proj-to-action-res", agent=agent,
-                        precision=precision)
+                        precision=precision, threads=threads)
     rows = ppo.train(cfg, progress=False)
     rates = [r["steps_per_sec"] for r in rows[1:]] or [rows[0]["steps_per_sec"]]
     return sum(rates) / len(rates)
@@ -52,9 +54,9 @@ def sac_config(**overrides):
     return sac.SACConfig(env_id="Hopper-v4", skip="proj-from-obs", **overrides)
 
 
-def sac_rate(agent, steps, precision="fp32", hidden=256):
+def sac_rate(agent, steps, precision="fp32", hidden=256, threads=1):
     cfg = sac_config(total_steps=steps, agent=agent, learning_starts=1000, log_every=500, precision=precision,
-                     hidden=hidden)
+                     hidden=hidden, threads=threads)
     rows = sac.train(cfg, progress=False)
     steps = [(b["agent_steps"] - a["agent_steps"], b["steps_per_sec"]) for a, b in zip(rows, rows[1:])
              if a["agent_steps"] >= 1000]
@@ -73,13 +75,19 @@ def sac_matmul_flop_per_step(learning_steps=20):
     return (counted(10 + learning_steps) - counted(10)) / learning_steps
 
 
-def sac_anatomy(steps, repeats, narrow_hidden=16):
+def sac_anatomy(steps, repeats, narrow_hidden=16, threads=1):
     """Where a float32 pipelined SAC step's time goes: its matrix products against the step, and the
-    step at widths ``narrow_hidden`` (measured back to back with the full-width one, repeat by repeat)."""
+    step at widths ``narrow_hidden`` (measured back to back with the full-width one, repeat by repeat);
+    the matrix-product rate and the steps with ``threads`` torch threads."""
     flop = sac_matmul_flop_per_step()
-    matmul_gflop_s = measure_matmul()
-    pairs = [(sac_rate("pipelined", steps), sac_rate("pipelined", steps, hidden=narrow_hidden))
-             for _ in range(repeats)]
+    old_threads = torch.get_num_threads()
+    torch.set_num_threads(threads)
+    try:
+        matmul_gflop_s = measure_matmul()
+    finally:
+        torch.set_num_threads(old_threads)
+    pairs = [(sac_rate("pipelined", steps, threads=threads),
+              sac_rate("pipelined", steps, hidden=narrow_hidden, threads=threads)) for _ in range(repeats)]
     full, narrow = (statistics.median(rates) for rates in zip(*pairs))
     return dict(matmul_flop_per_step=flop, matmul_gflop_per_s=round(matmul_gflop_s, 1),
                 step_ms_at_matmul_rate=round(flop / matmul_gflop_s / 1e6, 3),
@@ -99,6 +107,8 @@ def add_arguments(parser):
     parser.add_argument("--repeats", type=int, default=1,
                         help="measure each case this many times (pipelined, then instantaneous) and report medians; "
                              "a shared machine's speed drifts by tens of percent")
+    parser.add_argument("--threads", type=int, default=1,
+                        help="torch threads (default 1, as training runs use unless told otherwise)")
     parser.add_argument("--anatomy", action="store_true",
                         help="also say where a float32 SAC step's time goes (needs --algos sac and fp32)")
     parser.add_argument("--out", help="also write the results to this JSON file")
@@ -118,15 +128,20 @@ def main(args) -> int:
         raise ValueError(f"--sac-steps must be more than 1000 (learning starts at step 1000); got {args.sac_steps}")
     if args.anatomy and ("sac" not in args.algos or "fp32" not in args.precision):
         raise ValueError("--anatomy describes the float32 SAC step: it needs sac in --algos and fp32 in --precision")
+    available = os.cpu_count() or 1
+    if not (isinstance(args.threads, int) and 1 <= args.threads <= available):
+        raise ValueError(f"--threads must be an integer from 1 to this machine's {available} cores; got {args.threads}")
     machine = machine_description()
-    print(f"# {machine['cpu']}, {machine['cores']} cores, torch {machine['torch']}, {torch.get_num_threads()} threads")
+    print(f"# {machine['cpu']}, {machine['cores']} cores, torch {machine['torch']}, {args.threads} thread(s)")
     cases = []
     if "ppo" in args.algos:
         cases += [dict(algo="ppo", env_id="MinAtar/Breakout-v0", actor="CNN proj-to-action-res", precision=p,
-                       steps=args.ppo_steps, fn=partial(ppo_rate, precision=p)) for p in args.precision]
+                       steps=args.ppo_steps, fn=partial(ppo_rate, precision=p, threads=args.threads))
+                  for p in args.precision]
     if "sac" in args.algos:
         cases += [dict(algo="sac", env_id="Hopper-v4", actor="MLP proj-from-obs", precision=p,
-                       steps=args.sac_steps, fn=partial(sac_rate, precision=p)) for p in args.precision]
+                       steps=args.sac_steps, fn=partial(sac_rate, precision=p, threads=args.threads))
+                  for p in args.precision]
     t_all, results = time.perf_counter(), []
     for case in cases:
         fn = case.pop("fn")
@@ -146,14 +161,14 @@ def main(args) -> int:
     extra = {}
     if args.anatomy:
         t0 = time.perf_counter()
-        a = extra["sac_anatomy"] = sac_anatomy(args.sac_steps, args.repeats)
+        a = extra["sac_anatomy"] = sac_anatomy(args.sac_steps, args.repeats, threads=args.threads)
         print(f"SAC float32 pipelined step: matrix products {a['matmul_flop_per_step'] / 1e6:.0f} MFLOP, "
               f"{a['step_ms_at_matmul_rate']:.2f} ms at this machine's {a['matmul_gflop_per_s']:.0f} GFLOP/s "
               f"(large float32 matmuls); measured {a['step_ms']:.1f} ms per step, and "
               f"{a['narrow_step_ms']:.1f} ms with widths {a['narrow_hidden']} "
               f"({time.perf_counter() - t0:.0f} s)", flush=True)
     if args.out:
-        write_json(args.out, record(seed=0, threads=torch.get_num_threads(),
+        write_json(args.out, record(seed=0, threads=args.threads,
                                     wall_time_s=round(time.perf_counter() - t_all, 1), machine=machine,
                                     results=results, **extra))
         print(f"wrote {args.out}")

@@ -340,8 +340,8 @@ def _sign(a: float, b: float) -> int:
 
 
 def leaders(rows: list[dict]) -> dict[tuple[str, str], tuple[str, str]]:
-    """``{(env, delta): (best variant here, best variant in the paper)}`` for :func:`with_paper` rows,
-    by the metric the paper reports for the env (:func:`metric`).
+    """``{(env, delta): (best variant here, best variant in the paper)}`` for
+    :func:`minirt.results.with_paper` rows, by the metric the paper reports for the env (:func:`metric`).
 
     Both are taken among the variants that have a paper number, so that the two are comparable;
     groups where none has one are left out. Ties go to the first row. A leader by the mean may

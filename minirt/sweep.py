@@ -505,7 +505,7 @@ def _short(commit: str) -> str:
 
 def mean_se(values) -> tuple[float, float, int]:
     """``(mean, standard error, n)`` of the finite ``values`` (e.g. one number per seed), as the
-    summaries give them and :func:`minirt.results.order` takes them; the SE is nan for one value."""
+    summaries give them and :func:`minirt.compare.order` takes them; the SE is nan for one value."""
     values = np.asarray(values, dtype=float)
     values = values[np.isfinite(values)]
     if values.size == 0:

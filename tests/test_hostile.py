@@ -638,3 +638,13 @@ def test_a_full_disk_is_named_by_the_file_it_stopped(tmp_path, capsys, monkeypat
     err = capsys.readouterr().err.strip().splitlines()
     assert ended.value.code == 2 and err[-1] == f"error: [Errno 28] No space left on device: '{out / 'checkpoint.pt'}'"
     assert not list(out.glob("*.tmp"))  # the half-written checkpoint is gone
+
+
+@pytest.mark.parametrize("threads", ["0", "-1", "100000"])
+def test_bench_training_refuses_a_thread_count_it_cannot_run(threads, capsys):
+    from minirt.__main__ import main
+
+    with within(10), pytest.raises(SystemExit) as ended:
+        main(["bench-training", "--algos", "sac", "--threads", threads])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert ended.value.code == 2 and len(err) == 1 and err[0].startswith("error:") and "--threads" in err[0], err
