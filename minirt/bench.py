@@ -7,7 +7,8 @@
 PPO: MinAtar/Breakout-v0, the paper's CNN with proj-to-action-res, 32 envs x 32 steps.
 SAC: Hopper-v4, 3-layer MLP with proj-from-obs, learning from step 1000 on.
 Each in every precision asked for (bf16: the configs' ``precision``, autocast; fast where the
-CPU has AMX).
+CPU has AMX); by default float32, and bf16 too where the CPU runs it natively (the record's
+``machine.native_bf16``).
 Both are run with the pipelined actor and, in the same process, with an instantaneous actor of
 the same size, with ``--threads`` torch threads (1 by default, as training runs use); the ratio is what
 to read. No ratio against the paper's public code is printed:
@@ -37,7 +38,7 @@ from torch.utils.flop_counter import FlopCounterMode
 
 from .provenance import check_output_file, record, write_json
 from .rl import ppo, sac
-from .rl.common import PRECISIONS
+from .rl.common import PRECISIONS, native_bf16
 from .speedup import machine_description, measure_matmul
 
 
@@ -102,8 +103,9 @@ def add_arguments(parser):
                         help="algorithms to measure")
     parser.add_argument("--ppo-steps", type=int, default=8192, help="agent steps per PPO run (multiple of 1024)")
     parser.add_argument("--sac-steps", type=int, default=3000, help="agent steps per SAC run (> 1000)")
-    parser.add_argument("--precision", nargs="+", choices=PRECISIONS, default=list(PRECISIONS),
-                        help="precisions to measure, for each algorithm")
+    parser.add_argument("--precision", nargs="+", choices=PRECISIONS, default=None,
+                        help="precisions to measure, for each algorithm (default: fp32, and bf16 where the CPU "
+                             "runs it natively; emulated bf16 is many times slower)")
     parser.add_argument("--repeats", type=int, default=1,
                         help="measure each case this many times (pipelined, then instantaneous) and report medians; "
                              "a shared machine's speed drifts by tens of percent")
@@ -126,12 +128,16 @@ def main(args) -> int:
         raise ValueError(f"--ppo-steps must be at least 1024 (one PPO iteration); got {args.ppo_steps}")
     if args.sac_steps <= 1000:
         raise ValueError(f"--sac-steps must be more than 1000 (learning starts at step 1000); got {args.sac_steps}")
-    if args.anatomy and ("sac" not in args.algos or "fp32" not in args.precision):
+    if args.anatomy and ("sac" not in args.algos or (args.precision is not None and "fp32" not in args.precision)):
         raise ValueError("--anatomy describes the float32 SAC step: it needs sac in --algos and fp32 in --precision")
     available = os.cpu_count() or 1
     if not (isinstance(args.threads, int) and 1 <= args.threads <= available):
         raise ValueError(f"--threads must be an integer from 1 to this machine's {available} cores; got {args.threads}")
-    machine = machine_description()
+    machine = dict(machine_description(), native_bf16=native_bf16())
+    if args.precision is None:
+        args.precision = ["fp32", "bf16"] if machine["native_bf16"] else ["fp32"]
+        if not machine["native_bf16"]:
+            print("# bf16 left out: this CPU has no native bf16 (--precision bf16 measures torch's emulation)")
     print(f"# {machine['cpu']}, {machine['cores']} cores, torch {machine['torch']}, {args.threads} thread(s)")
     cases = []
     if "ppo" in args.algos:

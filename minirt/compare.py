@@ -674,3 +674,29 @@ def code_note(rows: list[dict], fingerprints: dict | None = None) -> str:
     if len(versions) > 1:
         text += ": a pair across versions compares code as well as variants"
     return text
+
+
+def exact_verdicts(items: list[dict], alpha: float = ALPHA) -> list[dict]:
+    """Learned values against exact ones as one family: each item has ``mean``, ``se`` and ``n`` (over
+    seeds) and ``exact``; each is copied with ``p`` (:func:`versus_exact`, :data:`EXACT_TEST`), ``p_holm``
+    (Holm over the items, :func:`holm`) and ``verdict`` on the adjusted p: ``"below"``, ``"above"`` or
+    ``"undecided"``."""
+    singles = [versus_exact(i["mean"], i["se"], i["n"], i["exact"], alpha)[0] for i in items]
+    out = []
+    for item, p, q in zip(items, singles, holm(singles)):
+        verdict = "undecided" if q >= alpha else ("below" if item["mean"] < item["exact"] else "above")
+        out.append(dict(item, p=p, p_holm=q, verdict=verdict))
+    return out
+
+
+def verdict_tally(items: list[dict], group: str, measurement=None) -> dict:
+    """``{group value: {verdict: (items, distinct measurements)}}`` for items with ``verdict`` and the key
+    ``group`` (e.g. the kind of actor). ``measurement(item)`` names what was measured (e.g. each seed's
+    evaluation): items that measured the same thing (the same greedy policy on the same episodes, in two
+    configurations) count as one measurement; without it every item is one."""
+    out: dict = {}
+    for item in items:
+        out.setdefault(item[group], {}).setdefault(item["verdict"], []).append(item)
+    key = measurement or id
+    return {g: {v: (len(these), len({key(i) for i in these})) for v, these in sorted(by.items())}
+            for g, by in out.items()}

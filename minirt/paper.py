@@ -98,15 +98,16 @@ SKIP_ABLATION_SEEDS = 3
 
 #: Training throughput of the paper's public code (github.com/avecplezir/realtime-agent, commit
 #: 4f685ed) with the pipelined actor, in env steps/s: single measurements made on one day on a 2-core
-#: CPU machine of the kind ``results/bench_training_cpu.json`` names (whose speed swings by up to 2x
-#: within minutes), PPO on MinAtar Breakout with the CNN proj-to-action & res, SAC on Hopper, float32.
+#: CPU machine (whose speed swung by up to 2x within minutes), PPO on MinAtar Breakout with the CNN proj-to-action & res, SAC on Hopper, float32.
 #: A note of what was seen, not a measurement to divide by: no ratio is printed against them.
-#: Measured side by side instead (1 thread each, same torch, paired runs), minirt's pipelined PPO
-#: Breakout ran at 1.99x the public code's steps/s and pipelined SAC Hopper at 2.03-2.08x (the project's
-#: reference notes; not stored here with provenance); the two
-#: pipelined PPO set-ups differ (the public actor has 8.5M parameters against minirt's 3.4M, its
-#: critic 1.65M against 3.34M, and it takes 4 optimiser steps per iteration against 16).
+#: No side-by-side measurement of the two is stored yet; the two pipelined PPO set-ups differ in size
+#: (:data:`PUBLIC_CODE_PPO`).
 PUBLIC_CODE_STEPS_PER_S = {"ppo": 160.0, "sac": 40.0}
+
+#: The public code's pipelined PPO for MinAtar (github.com/avecplezir/realtime-agent at 4f685ed), counted on
+#: that code: the parameters of its actor and of its critic, and its optimiser steps per iteration; the
+#: chapter prints minirt's beside them, computed (its pipelined PPO set-up differs in size).
+PUBLIC_CODE_PPO = {"actor_parameters": 8_515_402, "critic_parameters": 1_653_905, "optimiser_steps_per_iteration": 4}
 PUBLIC_CODE_SOURCE = ("single measurements of github.com/avecplezir/realtime-agent at 4f685ed, on one day, on a "
                       "2-core CPU machine like this one; not run side by side with minirt")
 

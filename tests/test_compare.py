@@ -327,3 +327,20 @@ def test_a_damaged_run_code_file_is_refused(tmp_path):
         results.load_run_code(tmp_path)
     (tmp_path / "empty").mkdir()
     assert results.load_run_code(tmp_path / "empty") == {}  # no file: only runs of one commit are the same code
+
+
+def test_learned_values_against_exact_ones_are_one_family():
+    from scipy import stats as scipy_stats
+
+    items = [dict(mean=0.70, se=0.01, n=5, exact=0.76, kind="skip", m="a"),
+             dict(mean=0.70, se=0.01, n=5, exact=0.76, kind="skip", m="a"),    # the same measurement again
+             dict(mean=0.75, se=0.01, n=5, exact=0.76, kind="vanilla", m="b")]
+    out = compare.exact_verdicts(items)
+    p_far = 2 * scipy_stats.t.sf(6.0, 4)    # (0.76 - 0.70) / 0.01 = 6 standard errors
+    p_near = 2 * scipy_stats.t.sf(1.0, 4)
+    assert [i["p"] for i in out] == pytest.approx([p_far, p_far, p_near])
+    assert [i["p_holm"] for i in out] == pytest.approx([3 * p_far, 3 * p_far, min(1.0, max(3 * p_far, p_near))])
+    assert [i["verdict"] for i in out] == ["below", "below", "undecided"]
+    assert compare.verdict_tally(out, "kind", lambda i: i["m"]) == {"skip": {"below": (2, 1)},
+                                                                    "vanilla": {"undecided": (1, 1)}}
+    assert compare.verdict_tally(out, "kind")["skip"] == {"below": (2, 2)}

@@ -200,6 +200,7 @@ def test_training_benchmark_writes_its_numbers_with_provenance(tmp_path):
     data = json.loads(out.read_text())
     assert data["command"].endswith("--out " + str(out)) and data["minirt_commit"] and data["wall_time_s"] > 0
     assert [r["precision"] for r in data["results"]] == precisions
+    assert data["threads"] == 1 and data["machine"]["native_bf16"] == native_bf16()  # as the training runs
     row = data["results"][-1]
     assert row["algo"] == "sac" and row["steps"] == 1050
     assert len(row["repeats"]) == 2
