@@ -409,3 +409,69 @@ def load_run_code(results_dir=None) -> dict[str, str]:
             raise ValueError(f"{path}: fingerprints must map 12-hex-digit commits to 12-hex-digit "
                              f"fingerprints; got {str(commit)[:40]!r}: {str(value)[:40]!r}")
     return dict(table)
+
+
+def overview(names, results_dir=None) -> tuple[dict, list[str], Table]:
+    """The stored summaries ``names`` beside the paper's numbers, and where each came from.
+
+    Returns ``(stored, missing, table)``: ``{name: rows}`` (:func:`with_paper`) of those stored, the
+    names not run yet, and a :class:`Table` of each summary's sweep file, minirt commits (listed up
+    to two, else counted), whether its runs evaluated on episodes of their own
+    (:func:`own_eval_episodes`) and its hours of training."""
+    stored, missing, body = {}, [], []
+    for name in names:
+        try:
+            stored[name] = with_paper(load_results(name, results_dir))
+        except ValueError:
+            missing.append(name)
+            continue
+        commits = sorted({c[:7] + ("-dirty" if c.endswith("-dirty") else "")
+                          for r in stored[name] for c in str(r["minirt_commit"]).split()})
+        hours = sum(r.get("wall_time_s", 0) for r in stored[name]) / 3600
+        body.append((name, str(stored[name][0].get("command", "")).removeprefix("python -m minirt sweep "),
+                     ", ".join(commits) if len(commits) <= 2 else f"{len(commits)} (the CSV's minirt_commit column)",
+                     own_eval_episodes(stored[name]), f"{hours:.1f}"))
+    table = Table(("summary", "sweep file", "minirt commits", "own evaluation episodes", "training (h)"), body,
+                  caption="the stored summaries: results/<summary>.csv, made by python -m minirt sweep <sweep "
+                  "file>, archives in results/runs/<summary>/", numeric=("training (h)",))
+    return stored, missing, table
+
+
+def constant_policy_matches(name: str, action: int, results_dir=None) -> dict:
+    """For each (env_id, variant, delta) of the sweep ``name``: ``(matches, runs)``, how many of its
+    archived runs' final greedy evaluations a constant policy (always ``action``) reproduces exactly on
+    the same episodes (each run's own, :func:`minirt.rl.common.evaluation_seed`). Where every run
+    matches, the greedy evaluation measures the episodes' layouts rather than what was learned."""
+    from functools import cache
+
+    from . import sweep
+    from .envs import make_env
+    from .rl.common import evaluation_seed
+
+    folder = _results_dir(results_dir)
+    config = folder.parent / "configs" / f"{name}.yaml"
+    if not config.is_file():
+        raise ValueError(f"no sweep file {config} for the stored results {name!r}")
+
+    @cache  # runs of one seed share their evaluation episodes in every variant
+    def constant_return(env_id, run_seed, episodes):
+        total, first = 0.0, evaluation_seed(run_seed, 0, episodes)
+        for i in range(episodes):
+            env = make_env(env_id)
+            env.reset(seed=first + i)
+            done = False
+            while not done:
+                _, reward, terminated, truncated, _ = env.step(action)
+                total, done = total + reward, terminated or truncated
+            env.close()
+        return total / episodes
+
+    out: dict = {}
+    for run in sweep.expand(sweep.load_sweep(config)):
+        greedy, episodes, _ = sweep.final_eval(folder / "runs" / name / run.name)
+        if not episodes:
+            continue
+        key = (run.env_id, run.variant, str(run.delta))
+        same, total = out.get(key, (0, 0))
+        out[key] = (same + (abs(greedy - constant_return(run.env_id, run.seed, episodes)) < 1e-12), total + 1)
+    return out

@@ -329,3 +329,20 @@ def test_rows_evaluated_on_shared_episodes_show_no_evaluation_return():
     assert by_variant["CNN"][4] == "shared episodes" and by_variant["PPO"][4] == "0.800 ± 0.020"
     assert "before commit 766c4bb" in table.caption
     assert "shared episodes" not in results.comparison_table(results.with_paper([new])).caption
+
+
+def test_the_overview_of_stored_summaries_and_the_constant_policy_check():
+    stored, missing, table = results.overview(["minigrid_small", "no_such_summary"])
+    assert list(stored) == ["minigrid_small"] and missing == ["no_such_summary"]
+    assert [row[0] for row in table.body] == ["minigrid_small"] and table.body[0][1] == "configs/minigrid_small.yaml"
+    forward = results.constant_policy_matches("minigrid_small", action=2)
+    runs = {key: total for key, (_, total) in forward.items()}
+    assert set(runs.values()) == {3} and len(runs) == len(stored["minigrid_small"])
+    # DoorKey's door is locked: stepping forward never reaches the goal and returns 0, as does every
+    # greedy evaluation that returns 0 there
+    for (env, variant, delta), (same, _) in forward.items():
+        row = next(r for r in stored["minigrid_small"] if (r["env_id"], r["variant"], r["delta"]) == (env, variant, delta))
+        if "DoorKey" in env and row["eval_return_mean"] == 0:
+            assert same == 3
+    with pytest.raises(ValueError, match="no sweep file"):
+        results.constant_policy_matches("no_such_sweep", action=2)
