@@ -216,7 +216,7 @@ def test_stored_benchmarks_say_where_they_came_from(name):
     import json
 
     data = json.loads((ROOT / "results" / f"{name}.json").read_text())
-    assert data["command"].split()[0] in ("python", "scripts/bench_training.py")
+    assert data["command"].split()[:3] == ["python", "-m", "minirt"]  # a command of the installed package
     assert len(data["minirt_commit"]) == 40 and not data["minirt_commit"].endswith("-dirty")
     assert data["wall_time_s"] > 0 and data["machine"]["cores"] >= 1 and "seed" in data
     assert data["results"]
