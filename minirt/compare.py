@@ -131,6 +131,16 @@ NORMALISATION = ("each variant's return divided by that of the undelayed agent w
 """How :func:`normalised` and :func:`average_by_family` compute the paper's figure-1b score."""
 
 
+def config_of(configs: dict, row: dict):
+    """The run config of a summary row from ``configs`` (``{(variant, delta): config}``,
+    :func:`minirt.results.run_configs`), or a ``ValueError`` naming the row that has none."""
+    try:
+        return configs[row["variant"], row["delta"]]
+    except KeyError:
+        raise ValueError(f"configs has no run config for variant {row['variant']!r} at delta {row['delta']!r}; "
+                         "pass the run configs of the sweeps the rows come from (results.run_configs)") from None
+
+
 def family(cfg) -> str:
     """The kind of agent a run config is, by its settings (not its name in a sweep file):
     ``"undelayed"``, ``"vanilla"``, ``"skip"``, and ``" & aug"`` (last actions or frames appended to
@@ -161,7 +171,7 @@ def normalised(rows: list[dict], configs: dict, every_skip: bool = False) -> lis
 
     out = []
     for row in rows:
-        cfg = configs[row["variant"], row["delta"]]
+        cfg = config_of(configs, row)
         kind = family(cfg)
         default = default_skip(row["env_id"])
         if kind == "undelayed" or (not every_skip and default is not None and kind != "sequential"
@@ -169,7 +179,7 @@ def normalised(rows: list[dict], configs: dict, every_skip: bool = False) -> lis
             continue
         key = metric(row["env_id"])
         refs = [r for r in rows if r["env_id"] == row["env_id"] and str(r["delta"]) == "1"
-                and family(configs[r["variant"], r["delta"]]) == "undelayed"]
+                and family(config_of(configs, r)) == "undelayed"]
         if len(refs) > 1:
             raise ValueError(f"rows hold {len(refs)} undelayed agents at delta 1 on {row['env_id']} "
                              f"({', '.join(r['variant'] for r in refs)}); pass one")
@@ -480,10 +490,10 @@ def skip_ablation(domain: str, rows: list[dict], configs: dict, paper_digits: in
 
     if domain not in paper.SKIP_ABLATION:
         raise ValueError(f"domain must be one of {sorted(paper.SKIP_ABLATION)}; got {domain!r}")
-    rows = [r for r in rows if plain_skip(configs[r["variant"], r["delta"]])]
+    rows = [r for r in rows if plain_skip(config_of(configs, r))]
     if not rows:
         raise ValueError("rows hold no run of a plain skip or of the undelayed agent")
-    scores = [dict(item, family=configs[item["variant"], item["delta"]].skip)
+    scores = [dict(item, family=config_of(configs, item).skip)
               for item in normalised(rows, configs, every_skip=True)]
     averaged = {skip: (v["mean"], v["se"]) for skip, v in average_by_family(scores).items()}
     seeds = sorted({r["n_seeds"] for r in rows})
@@ -556,7 +566,7 @@ def paper_rows_table(domain: str, table_name: str, rows: list[dict], configs: di
     seeds = "/".join(str(n) for n in sorted({r["n_seeds"] for r in rows}))
     paper_seeds = "/".join(str(n) for n in sorted({r["paper_n_seeds"] for r in rows}))
     body = [((short_env(r["env_id"]),) if by_env else ())
-            + (r["variant"], family(configs[r["variant"], r["delta"]]),
+            + (r["variant"], family(config_of(configs, r)),
                pm(r["final_return_mean"], r["final_return_se"], digits), pm(r["paper_mean"], r["paper_se"], paper_digits))
             for r in rows]
     table = Table(("env",) * by_env + ("variant", "kind (compare.family)", "here", f"paper's {table_name}"), body,

@@ -419,12 +419,12 @@ def overview(names, results_dir=None) -> tuple[dict, list[str], Table]:
     to two, else counted), whether its runs evaluated on episodes of their own
     (:func:`own_eval_episodes`) and its hours of training."""
     stored, missing, body = {}, [], []
+    folder = _results_dir(results_dir)
     for name in names:
-        try:
-            stored[name] = with_paper(load_results(name, results_dir))
-        except ValueError:
+        if not (folder / f"{name}.csv").exists():  # not run yet; a damaged file is refused, not skipped
             missing.append(name)
             continue
+        stored[name] = with_paper(load_results(name, results_dir))
         commits = sorted({c[:7] + ("-dirty" if c.endswith("-dirty") else "")
                           for r in stored[name] for c in str(r["minirt_commit"]).split()})
         hours = sum(r.get("wall_time_s", 0) for r in stored[name]) / 3600

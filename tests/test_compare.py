@@ -344,3 +344,9 @@ def test_learned_values_against_exact_ones_are_one_family():
     assert compare.verdict_tally(out, "kind", lambda i: i["m"]) == {"skip": {"below": (2, 1)},
                                                                     "vanilla": {"undecided": (1, 1)}}
     assert compare.verdict_tally(out, "kind")["skip"] == {"below": (2, 2)}
+
+
+def test_rows_without_their_run_config_are_refused_by_name():
+    rows = [dict(summary("CNN", 6.0, 0.1, 499712), variant="CNN")]
+    with pytest.raises(ValueError, match="no run config for variant 'CNN' at delta '1'"):
+        compare.normalised(rows, {})

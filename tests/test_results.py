@@ -346,3 +346,10 @@ def test_the_overview_of_stored_summaries_and_the_constant_policy_check():
             assert same == 3
     with pytest.raises(ValueError, match="no sweep file"):
         results.constant_policy_matches("no_such_sweep", action=2)
+
+
+def test_the_overview_refuses_a_damaged_summary_instead_of_calling_it_missing(tmp_path):
+    (tmp_path / "broken.csv").write_text("env_id,variant\n\x00\n")
+    with pytest.raises(ValueError, match="broken.csv"):
+        results.overview(["broken"], results_dir=tmp_path)
+    assert results.overview(["absent"], results_dir=tmp_path)[1] == ["absent"]
