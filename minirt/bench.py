@@ -128,16 +128,18 @@ def main(args) -> int:
         raise ValueError(f"--ppo-steps must be at least 1024 (one PPO iteration); got {args.ppo_steps}")
     if args.sac_steps <= 1000:
         raise ValueError(f"--sac-steps must be more than 1000 (learning starts at step 1000); got {args.sac_steps}")
-    if args.anatomy and ("sac" not in args.algos or (args.precision is not None and "fp32" not in args.precision)):
+    native = native_bf16()
+    left_out_bf16 = args.precision is None and not native
+    if args.precision is None:
+        args.precision = ["fp32", "bf16"] if native else ["fp32"]
+    if args.anatomy and ("sac" not in args.algos or "fp32" not in args.precision):
         raise ValueError("--anatomy describes the float32 SAC step: it needs sac in --algos and fp32 in --precision")
     available = os.cpu_count() or 1
     if not (isinstance(args.threads, int) and 1 <= args.threads <= available):
         raise ValueError(f"--threads must be an integer from 1 to this machine's {available} cores; got {args.threads}")
-    machine = dict(machine_description(), native_bf16=native_bf16())
-    if args.precision is None:
-        args.precision = ["fp32", "bf16"] if machine["native_bf16"] else ["fp32"]
-        if not machine["native_bf16"]:
-            print("# bf16 left out: this CPU has no native bf16 (--precision bf16 measures torch's emulation)")
+    machine = dict(machine_description(), native_bf16=native)
+    if left_out_bf16:
+        print("# bf16 left out: this CPU has no native bf16 (--precision bf16 measures torch's emulation)")
     print(f"# {machine['cpu']}, {machine['cores']} cores, torch {machine['torch']}, {args.threads} thread(s)")
     cases = []
     if "ppo" in args.algos:

@@ -98,7 +98,8 @@ SKIP_ABLATION_SEEDS = 3
 
 #: Training throughput of the paper's public code (github.com/avecplezir/realtime-agent, commit
 #: 4f685ed) with the pipelined actor, in env steps/s: single measurements made on one day on a 2-core
-#: CPU machine (whose speed swung by up to 2x within minutes), PPO on MinAtar Breakout with the CNN proj-to-action & res, SAC on Hopper, float32.
+#: CPU machine (whose speed swung by up to 2x within minutes), PPO on MinAtar Breakout with the CNN
+#: proj-to-action & res, SAC on Hopper, float32.
 #: A note of what was seen, not a measurement to divide by: no ratio is printed against them.
 #: No side-by-side measurement of the two is stored yet; the two pipelined PPO set-ups differ in size
 #: (:data:`PUBLIC_CODE_PPO`).

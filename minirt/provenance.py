@@ -9,6 +9,7 @@ import platform
 import subprocess
 import sys
 from contextlib import contextmanager
+from functools import lru_cache
 from pathlib import Path
 
 
@@ -37,6 +38,7 @@ def git_commit() -> str:
         return "unknown"
 
 
+@lru_cache(maxsize=None)  # a page asks it for every row of every table; a commit's history does not change
 def commit_descends(commit: str, ancestor: str) -> bool | None:
     """Whether ``commit`` (a stored id, perhaps short, perhaps ``-dirty``) contains ``ancestor`` in its
     history, asked of the minirt checkout's git; None where git cannot tell (no checkout, unknown id)."""

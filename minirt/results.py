@@ -330,6 +330,18 @@ def read_eval(run_dir) -> list[dict]:
     return rows
 
 
+def _sweep_runs(name: str, results_dir=None) -> tuple[Path, list]:
+    """The results folder and the runs of the sweep file ``configs/<name>.yaml`` beside it
+    (:func:`minirt.sweep.expand`), or a ``ValueError`` where there is no such file."""
+    from . import sweep
+
+    folder = _results_dir(results_dir)
+    config = folder.parent / "configs" / f"{name}.yaml"
+    if not config.is_file():
+        raise ValueError(f"no sweep file {config} for the stored results {name!r}")
+    return folder, sweep.expand(sweep.load_sweep(config))
+
+
 def seed_evals(name: str, policy: str = "deterministic", results_dir=None) -> dict[tuple[str, str, str], dict[int, float]]:
     """The final evaluation of every run of sweep ``name``, seed by seed, from its archive
     (``results/runs/<name>/``, the sweep file ``configs/<name>.yaml``): ``{(env_id, variant, delta):
@@ -340,12 +352,9 @@ def seed_evals(name: str, policy: str = "deterministic", results_dir=None) -> di
 
     if policy not in ("deterministic", "sampled"):
         raise ValueError(f"policy must be 'deterministic' or 'sampled'; got {policy!r}")
-    folder = _results_dir(results_dir)
-    config = folder.parent / "configs" / f"{name}.yaml"
-    if not config.is_file():
-        raise ValueError(f"no sweep file {config} for the stored results {name!r}")
+    folder, runs = _sweep_runs(name, results_dir)
     out: dict[tuple[str, str, str], dict[int, float]] = {}
-    for run in sweep.expand(sweep.load_sweep(config)):
+    for run in runs:
         mean, episodes, _ = sweep.final_eval(folder / "runs" / name / run.name, policy)
         if episodes:
             out.setdefault((run.env_id, run.variant, str(run.delta)), {})[run.seed] = mean
@@ -356,15 +365,9 @@ def run_configs(*names: str, results_dir=None) -> dict:
     """``{(variant, delta): run config}`` of the sweep files ``configs/<name>.yaml`` of ``names``, from
     each grid point's run of the first seed (a sweep's settings are the same on every env but ``env_id``: the last
     env's is kept), as :func:`minirt.compare.normalised` and :func:`minirt.compare.family` take them."""
-    from . import sweep
-
-    folder = _results_dir(results_dir)
     out = {}
     for name in names:
-        config = folder.parent / "configs" / f"{name}.yaml"
-        if not config.is_file():
-            raise ValueError(f"no sweep file {config} for the stored results {name!r}")
-        runs = sweep.expand(sweep.load_sweep(config))
+        _, runs = _sweep_runs(name, results_dir)
         first = min(run.seed for run in runs)
         for run in runs:
             if run.seed == first:
@@ -448,10 +451,7 @@ def constant_policy_matches(name: str, action: int, results_dir=None) -> dict:
     from .envs import make_env
     from .rl.common import evaluation_seed
 
-    folder = _results_dir(results_dir)
-    config = folder.parent / "configs" / f"{name}.yaml"
-    if not config.is_file():
-        raise ValueError(f"no sweep file {config} for the stored results {name!r}")
+    folder, runs = _sweep_runs(name, results_dir)
 
     @cache  # runs of one seed share their evaluation episodes in every variant
     def constant_return(env_id, run_seed, episodes):
@@ -467,7 +467,7 @@ def constant_policy_matches(name: str, action: int, results_dir=None) -> dict:
         return total / episodes
 
     out: dict = {}
-    for run in sweep.expand(sweep.load_sweep(config)):
+    for run in runs:
         greedy, episodes, _ = sweep.final_eval(folder / "runs" / name / run.name)
         if not episodes:
             continue
