@@ -6,7 +6,10 @@ Everything a chapter states about an order of two results comes from here: :func
 t-test on seed means, :data:`ORDERING_TEST`), :func:`paired_order` (a paired t-test, for runs that share
 their evaluation episodes seed by seed), :func:`versus_exact` (a learned value against an exact one),
 :func:`ordering_verdicts` and :func:`family_verdicts` (every pair of a table, ours against the paper's, then
-corrected as one family), :func:`normalised` and :func:`average_by_family` (the paper's figure-1b score).
+corrected as one family), :func:`pair` and :func:`paired_pair` (one pair, by Welch's or the paired test, for a
+family of the chapter's choosing), :func:`normalised` and :func:`average_by_family` (the paper's figure-1b
+score). :func:`run_rows` and :func:`exact_rows` set a sweep's rows beside what theory says of them (the exact
+age of each input, the exact best of each architecture on a toy env).
 :mod:`minirt.results` reads the stored files and re-exports these names.
 """
 
@@ -378,7 +381,7 @@ def pair(a: tuple, b: tuple, paper_a: tuple | None = None, paper_b: tuple | None
     """One pair put to :data:`ORDERING_TEST`: ours, ``a`` against ``b``, each ``(mean, se, n_seeds)``, and the
     paper's where it has both rows (``paper_a``, ``paper_b`` alike). Where it has not, ``stated`` is the
     order it states in words (+1: a above b, -1 below, 0 no difference), or None where it says nothing.
-    The four tuples are positional. Returns ``labels`` (e.g. ``a="vanilla N=2"``, ``where="figure 6"``) with ``here, p_here, means_here,
+    The four tuples are positional. Returns ``labels`` (e.g. ``a="vanilla N=2"``, ``where="figure 6"``) with ``test="welch"``, ``here, p_here, means_here,
     paper, p_paper`` (None where not tested), ``means_paper`` and ``verdict`` (:func:`agreement`, ``"-"``
     where the paper says nothing): an item that :func:`family_verdicts` corrects with the others of its
     family and :func:`verdict_table` shows."""
@@ -386,8 +389,9 @@ def pair(a: tuple, b: tuple, paper_a: tuple | None = None, paper_b: tuple | None
         raise ValueError("paper_a and paper_b must both be given (the paper has both rows) or both be None")
     if stated not in (None, 1, -1, 0):
         raise ValueError(f"stated must be 1, -1, 0 or None; got {stated!r}")
+    _check_labels(labels)
     here, p_here = tested_order(a, b, alpha)
-    item = dict(labels, here=here, p_here=p_here, means_here=(a[0], b[0]))
+    item = dict(labels, test="welch", here=here, p_here=p_here, means_here=(a[0], b[0]))
     if paper_a is not None:
         paper, p_paper = tested_order(paper_a, paper_b, alpha)
         item.update(paper=paper, p_paper=p_paper, means_paper=(paper_a[0], paper_b[0]))
@@ -395,6 +399,52 @@ def pair(a: tuple, b: tuple, paper_a: tuple | None = None, paper_b: tuple | None
         item.update(paper=stated, p_paper=None, means_paper=None)
     item["verdict"] = "-" if item["paper"] is None else agreement(item["paper"], here)
     return item
+
+
+ITEM_KEYS = ("test", "seeds", "here", "p_here", "means_here", "paper", "p_paper", "means_paper", "verdict",
+             "p_here_holm", "p_paper_holm")
+"""The keys of a pair item (:func:`pair`, :func:`paired_pair`, :func:`family_verdicts`), which no label may take."""
+
+
+def _check_labels(labels: dict) -> None:
+    taken = sorted(set(labels) & set(ITEM_KEYS))
+    if taken:
+        raise ValueError(f"labels must not take a pair item's own keys {taken}; the item's keys: {', '.join(ITEM_KEYS)}")
+
+
+def paired_pair(a: dict, b: dict, /, stated: int | None = None, alpha: float = ALPHA, **labels) -> dict:
+    """One pair put to :data:`PAIRED_TEST`: ``a`` and ``b`` are ``{seed: value}`` (e.g. from
+    :func:`minirt.results.seed_evals`), the runs of one seed evaluated on the same episodes; they are
+    paired over the seeds both have (at least 2). ``stated`` and ``labels`` as in :func:`pair`, whose item
+    this returns (``p_paper`` None: the paper gives no per-seed numbers), with ``test="paired"``,
+    ``seeds`` (the paired seeds) and ``means_here`` (the two means over those seeds)."""
+    if stated not in (None, 1, -1, 0):
+        raise ValueError(f"stated must be 1, -1, 0 or None; got {stated!r}")
+    _check_labels(labels)
+    seeds = sorted(set(a) & set(b))
+    if len(seeds) < 2:
+        raise ValueError(f"a and b must share at least 2 seeds to pair; they share {seeds}")
+    a_values, b_values = [a[s] for s in seeds], [b[s] for s in seeds]
+    here, p_here = paired_order(a_values, b_values, alpha)
+    means = (sum(a_values) / len(seeds), sum(b_values) / len(seeds))
+    item = dict(labels, test="paired", seeds=seeds, here=here, p_here=p_here, means_here=means,
+                paper=stated, p_paper=None, means_paper=None)
+    item["verdict"] = "-" if stated is None else agreement(stated, here)
+    return item
+
+
+def paper_stats(row: dict) -> tuple[float, float, int] | None:
+    """A :func:`minirt.results.with_paper` row's ``(mean, se, n_seeds)`` in the paper's table, or None
+    where the paper has no such row: the ``paper_a``/``paper_b`` argument of :func:`pair`."""
+    if row.get("paper_mean") is None:
+        return None
+    return row["paper_mean"], row["paper_se"], row["paper_n_seeds"]
+
+
+def code_differs(item: dict) -> dict:
+    """``item`` (of :func:`pair` or :func:`paired_pair`) marked as no verdict: its runs were made by code
+    that differs (:func:`code_versions`), so :func:`family_verdicts` leaves it out of the family."""
+    return dict(item, verdict="code differs")
 
 
 def decision_text(sign: int | None, p: float | None, p_holm: float | None = None,
@@ -421,23 +471,27 @@ def verdict_table(verdicts: list[dict], caption: str, extra: tuple = ()):
     """The pairs of :func:`family_verdicts` (or of :func:`ordering_verdicts`, single tests) as a
     :class:`minirt.results.Table`: ``env`` (when they span several envs), ``a``, ``b``, the ``extra``
     columns (``(header, key)`` pairs, e.g. ``("the paper says", "where")``; ``"-"`` for an item without
-    that key), then each side's order
-    (:func:`decision_text`, with the Holm-adjusted p where the item has one) and the verdict.
-    ``caption`` names the test and the family."""
+    that key), then each side's order (:func:`decision_text`, with the Holm-adjusted p where the item
+    has one) and the verdict. Where no pair has an order of the paper (a family of our own tests, e.g.
+    variant against variant), the paper's column is left out, and so is the verdict column when every
+    verdict is ``"-"``. ``caption`` names the test and the family."""
     from .results import Table
 
     if not verdicts:
         raise ValueError("verdicts is empty: there is no pair to show")
-    envs = {v.get("env") for v in verdicts}
-    by_env = len(envs) > 1
+    by_env = len({v.get("env") for v in verdicts}) > 1
+    with_paper = any(v["paper"] is not None for v in verdicts)
+    with_verdict = with_paper or any(v["verdict"] != "-" for v in verdicts)
     body = []
     for v in verdicts:
         body.append(((short_env(v["env"]),) if by_env else ()) + (str(v["a"]), str(v["b"]))
                     + tuple(str(v.get(key, "-")) for _, key in extra)
-                    + (decision_text(v["paper"], v["p_paper"], v.get("p_paper_holm")),
-                       decision_text(v["here"], v["p_here"], v.get("p_here_holm")), v["verdict"]))
+                    + ((decision_text(v["paper"], v["p_paper"], v.get("p_paper_holm")),) if with_paper else ())
+                    + (decision_text(v["here"], v["p_here"], v.get("p_here_holm")),)
+                    + ((v["verdict"],) if with_verdict else ()))
     return Table(("env",) * by_env + ("a", "b") + tuple(h for h, _ in extra)
-                 + ("paper: a vs b", "here: a vs b", "verdict"), body, caption=caption)
+                 + ("paper: a vs b",) * with_paper + ("here: a vs b",) + ("verdict",) * with_verdict,
+                 body, caption=caption)
 
 
 VERDICTS = ("agree", "disagree", "undecided")
@@ -710,3 +764,155 @@ def verdict_tally(items: list[dict], group: str, measurement=None) -> dict:
     key = measurement or id
     return {g: {v: (len(these), len({key(i) for i in these})) for v, these in sorted(by.items())}
             for g, by in out.items()}
+
+
+def input_ages(cfg, deepest: bool = False) -> dict:
+    """``{age in env steps: probability}`` (exact) of the freshest input of a run's MLP actor, or with
+    ``deepest`` of its deepest path's (a skip net's deepest path is the vanilla net's only one):
+    :func:`minirt.regret.age_distribution` of the run's layers (a PPO run's ``mlp_layers``, a SAC run's
+    ``num_layers``), delta, skip and agent. A CNN actor's depth is not one of its settings: refused."""
+    from .regret import age_distribution
+
+    if hasattr(cfg, "num_layers"):
+        layers = cfg.num_layers
+    elif getattr(cfg, "net", "mlp") in ("mlp", "auto") and hasattr(cfg, "mlp_layers"):
+        layers = cfg.mlp_layers
+    else:
+        raise ValueError(f"cfg must be a run config of an MLP actor (net 'mlp' or 'auto', or SAC's); "
+                         f"got net {getattr(cfg, 'net', None)!r}")
+    return age_distribution(layers, cfg.delta, "none" if deepest else cfg.skip, cfg.agent)
+
+
+def age_text(ages: dict) -> str:
+    """An age distribution of :func:`input_ages` as a table gives it: ``"3"`` for one age, ``"2-3"`` for
+    the range of several."""
+    if not ages:
+        raise ValueError("ages is empty: an age distribution has at least one age")
+    low, high = min(ages), max(ages)
+    return str(low) if low == high else f"{low}-{high}"
+
+
+def actor_kind(cfg) -> str:
+    """:func:`family` of a run config, the undelayed agent named ``"instantaneous"`` (it waits for
+    its whole pass, as the toy and CartPole chapters call it): ``"vanilla"``, ``"skip"``, ..."""
+    kind = family(cfg)
+    return "instantaneous" if kind == "undelayed" else kind
+
+
+def run_rows(*names: str, results_dir=None, key: str = "eval_return") -> list[dict]:
+    """The summary rows of the sweeps ``names`` of MLP actors (PPO's or SAC's), each with what the
+    chapters set it beside: ``row`` (the summary row), ``cfg`` (its run config), ``actor``
+    (:func:`actor_kind`), ``mean``, ``se`` and ``n`` (``key``'s mean and SE over the ``n`` seeds, as in
+    :func:`stats`), ``fresh`` and ``deep`` (:func:`input_ages` of the freshest input and of the deepest
+    path) and ``mean_age`` (the mean of ``fresh``, in env steps)."""
+    from .results import load_results, run_configs
+
+    configs = run_configs(*names, results_dir=results_dir)
+    items = []
+    for name in names:
+        for row in load_results(name, results_dir):
+            cfg = config_of(configs, row)
+            fresh = input_ages(cfg)
+            mean, se, n = stats(row, key)
+            items.append(dict(row=row, cfg=cfg, actor=actor_kind(cfg), mean=mean, se=se, n=n, fresh=fresh,
+                              deep=input_ages(cfg, deepest=True),
+                              mean_age=float(sum(age * p for age, p in fresh.items()))))
+    return items
+
+
+def exact_rows(name: str, results_dir=None, alpha: float = ALPHA) -> list[dict]:
+    """The rows of a toy sweep ``name`` (a ``minirt/...`` env of :data:`minirt.envs.TOY_ENVS`), each set
+    against the exact best of its architecture and timing, the rows one family (:func:`exact_verdicts`,
+    Holm). Each item is :func:`run_rows`' with ``mean`` and ``se`` per env step (the evaluation return
+    over the episode length), and ``exact`` (the best gain per env step of a policy memoryless on the
+    freshest input, :func:`minirt.regret.random_delay_gain`), ``transient`` (the oldest input age over the
+    episode length: how much the first steps of an episode, before any input arrives, can move the
+    mean), ``path_values`` (``[k]``: the exact best acting on the input ``k`` ticks back, ``k = 0 ..
+    layers``), ``nearest_path`` (the ``k`` whose value is nearest the learned mean), and ``p``,
+    ``p_holm``, ``verdict``."""
+    from .envs import TOY_ENVS, toy_model
+    from .regret import random_delay_gain
+    from .timing import tick_lengths
+
+    items = []
+    for item in run_rows(name, results_dir=results_dir):
+        env_id = item["row"]["env_id"]
+        if env_id not in TOY_ENVS:
+            raise ValueError(f"sweep {name!r} runs {env_id!r}; exact_rows takes the toy envs {sorted(TOY_ENVS)}")
+        mdp, episode, cfg = toy_model(env_id), TOY_ENVS[env_id]["episode_steps"], item["cfg"]
+        paths = [random_delay_gain(mdp, tick_lengths(cfg.delta).age(k)) for k in range(cfg.mlp_layers + 1)]
+        mean = item["mean"] / episode
+        items.append(dict(item, exact=random_delay_gain(mdp, item["fresh"]), mean=mean, se=item["se"] / episode,
+                          transient=max(item["fresh"]) / episode, path_values=paths,
+                          nearest_path=min(range(len(paths)), key=lambda k: abs(paths[k] - mean))))
+    return exact_verdicts(items, alpha)
+
+
+def exact_table(items: list[dict], caption: str):
+    """The items of :func:`exact_rows` as a :class:`minirt.results.Table`, one row each in the order
+    given: actor, N, δ, the exact best, the learned value (mean ± SE), the nearest path, the bound on
+    the first steps, the single and the Holm-adjusted p, and the verdict. ``caption`` names the test."""
+    from .results import Table, pm
+
+    if not items:
+        raise ValueError("items is empty: there is no row to show")
+    body = [(i["actor"], str(i["cfg"].mlp_layers), i["row"]["delta"].replace(",", ", "),  # a tick law wraps at its commas
+             f"{i['exact']:.4f}", pm(i["mean"], i["se"], 4), str(i["nearest_path"]), f"{i['transient']:.4f}",
+             f"{i['p']:.2g}", f"{i['p_holm']:.2g}", i["verdict"]) for i in items]
+    return Table(("actor", "N", "δ", "exact best", "learned", "nearest path", "first steps ≤", "p", "p, Holm",
+                  "verdict"), body, caption=caption, numeric=(1, 3, 4, 5, 6, 7, 8))
+
+
+def steps_text(rows: list[dict]) -> str:
+    """The agent steps that summary rows ran, as a caption gives them: ``"59,904"``, or
+    ``"59,904/100,352"`` for several."""
+    return "/".join(f"{n:,}" for n in sorted({r["steps"] for r in rows}))
+
+
+def run_label(item: dict) -> str:
+    """An item of :func:`run_rows` named as a sentence names it: ``"skip N=3 δ=1/2"``."""
+    return f"{item['actor']} N={item['cfg'].mlp_layers} δ={item['row']['delta']}"
+
+
+def equal_age_pairs(items: list[dict], alpha: float = ALPHA) -> tuple[dict, list[dict], list[tuple]]:
+    """The items of :func:`run_rows` grouped by the age distribution of their freshest input, and every
+    pair within a group tested (:func:`pair`, labelled :func:`run_label`, with ``rows=(a, b)``), all
+    the pairs one family (:func:`family_verdicts`, Holm). A pair whose runs' per-seed training returns
+    are equal seed for seed ran the same computation twice (two configurations that build the same
+    net): it is no evidence either way and stays out of the tests. Returns ``(groups, tested, same)``:
+    ``{ages as sorted (age, p) pairs: items}``, the tested pairs, and the ``(a, b)`` pairs of the same
+    runs."""
+    groups: dict = {}
+    for item in items:
+        groups.setdefault(tuple(sorted(item["fresh"].items())), []).append(item)
+    tested, same = [], []
+    for members in groups.values():
+        for a, b in itertools.combinations(members, 2):
+            if a["row"]["final_returns"] == b["row"]["final_returns"]:
+                same.append((a, b))
+                continue
+            tested.append(pair((a["mean"], a["se"], a["n"]), (b["mean"], b["se"], b["n"]), alpha=alpha,
+                               a=run_label(a), b=run_label(b), rows=(a, b)))
+    return groups, family_verdicts(tested, alpha), same
+
+
+def normalised_scores(groups, default_layers: int = 3, results_dir=None) -> tuple[list[dict], list[dict]]:
+    """:func:`normalised` over groups of sweeps: each group (a list of sweep names whose sweeps share
+    their undelayed agent, e.g. a sweep and its ablations) is normalised on its own, at the paper's
+    default depth only (rows of SAC actors with ``num_layers`` other than ``default_layers`` are left
+    out; PPO's nets have no such setting). Returns ``(items, rows)``: the items of :func:`normalised`,
+    each with ``table`` = ``(the group's first sweep, env_id, delta)``, as :func:`average_by_family`
+    counts tables, and the summary rows they came from."""
+    from .results import run_configs, summary_rows
+
+    items, rows = [], []
+    for names in groups:
+        names = list(names)
+        if not names:
+            raise ValueError("groups must each name at least one sweep")
+        configs = run_configs(*names, results_dir=results_dir)
+        these = [r for r in summary_rows(*names, results_dir=results_dir)
+                 if getattr(config_of(configs, r), "num_layers", default_layers) == default_layers]
+        items += [dict(i, table=(names[0], i["env_id"], i["delta"])) for i in normalised(these, configs)]
+        rows += these
+    return items, rows

@@ -10,7 +10,7 @@ import matplotlib.pyplot as plt
 from matplotlib.patches import FancyArrowPatch
 
 __all__ = ["STYLE", "SMALLEST_FONT_PT", "COLORS", "SKIP_COLORS", "use_style", "style", "draw_dag", "plot_curves",
-           "curve_grid", "LiveCurves", "slider_gallery", "show_widget"]
+           "curve_grid", "ACTOR_STYLE", "depth_panels", "family_bars", "LiveCurves", "slider_gallery", "show_widget"]
 
 STYLE = {
     "figure.dpi": 100,
@@ -221,6 +221,83 @@ def curve_grid(curves, keys, cols: int = 2, panel_size=(3.4, 2.7)):
         spare[0].legend(handles=shown, loc="center")
     else:
         fig.legend(handles=shown, loc="outside lower center", ncol=2)
+    return fig
+
+
+ACTOR_STYLE = {
+    "vanilla": dict(color=SKIP_COLORS["none"], marker="o", label="vanilla MLP"),
+    "skip": dict(color=SKIP_COLORS["proj-to-action"], marker="s", label="MLP w/ skip to the action"),
+    "instantaneous": dict(color="#2e86ab", marker="^", label="instantaneous (waits only)"),
+}
+"""Colour, marker and legend label of each kind of MLP actor (:func:`minirt.compare.actor_kind`) in the
+figures that set depth and delay against each other."""
+
+
+def depth_panels(items: list[dict], deltas, exact: bool = False, ylabel: str = "greedy evaluation return",
+                 ylim=None, layers=(1, 2, 3, 4, 6)):
+    """One panel per delta of ``deltas`` (two a row, 6.8 in wide): each kind of actor of
+    :data:`ACTOR_STYLE` over its layers N, ``mean`` ± ``se`` of the items of
+    :func:`minirt.compare.run_rows` (or :func:`~minirt.compare.exact_rows`) at that delta. The
+    instantaneous actor has one depth, drawn across the panel. With ``exact`` the items' ``exact``
+    values are drawn as dashed lines and the learned ones as points; without it, the points are joined
+    and the instantaneous actor is its mean with a band of ± SE. Returns the figure."""
+    deltas = list(deltas)
+    if not deltas:
+        raise ValueError("deltas must name at least one delta")
+    cols = min(2, len(deltas))
+    rows = -(-len(deltas) // cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(6.8, 2.8 * rows), sharey=True, squeeze=False,
+                             layout="constrained")
+    for ax in list(axes.flat)[len(deltas):]:
+        ax.set_axis_off()
+    for ax, delta in zip(axes.flat, deltas):
+        for actor, look in ACTOR_STYLE.items():
+            these = sorted((i for i in items if i["row"]["delta"] == delta and i["actor"] == actor),
+                           key=lambda i: i["cfg"].mlp_layers)
+            if not these:
+                continue
+            n = [i["cfg"].mlp_layers for i in these]
+            if actor == "instantaneous":  # one depth: a line across the panel
+                level = these[0]["exact" if exact else "mean"]
+                ax.axhline(level, color=look["color"], lw=1, ls="--")
+                if not exact:
+                    ax.axhspan(level - these[0]["se"], level + these[0]["se"], color=look["color"], alpha=0.25, lw=0)
+                    continue
+            elif exact:
+                ax.plot(n, [i["exact"] for i in these], color=look["color"], lw=1, ls="--")
+            ax.errorbar(n, [i["mean"] for i in these], yerr=[i["se"] for i in these], ls="none" if exact else "-",
+                        color=look["color"], marker=look["marker"], lw=1, ms=4, capsize=2)
+        ax.set(title=f"δ = {delta}", xlabel="layers N", xticks=list(layers))
+        if ylim is not None:
+            ax.set_ylim(*ylim)
+    for ax in axes[:, 0]:
+        ax.set_ylabel(ylabel)
+    if exact:
+        handles = [plt.Line2D([], [], ls="none", **look) for look in ACTOR_STYLE.values()]
+        handles.append(plt.Line2D([], [], color="gray", ls="--", lw=1, label="exact best of the architecture"))
+    else:
+        handles = [plt.Line2D([], [], **ACTOR_STYLE[a]) for a in ("vanilla", "skip")]
+        depths = sorted({i["cfg"].mlp_layers for i in items if i["actor"] == "instantaneous"})
+        handles.append(plt.Line2D([], [], color=ACTOR_STYLE["instantaneous"]["color"], ls="--", lw=1,
+                                  label=f"instantaneous, N = {'/'.join(map(str, depths))} (band: ± SE)"))
+    fig.legend(handles=handles, loc="outside lower center", ncol=2)
+    return fig
+
+
+def family_bars(by_family: dict, xlabel: str = "return / undelayed agent's return"):
+    """The normalised score of each kind of agent (:func:`minirt.compare.average_by_family`: ``mean`` ±
+    ``se``) as horizontal bars, the vanilla and sequential agents grey and the others in the skip's
+    colour, with the undelayed agent's 1 dashed. Returns the figure."""
+    if not by_family:
+        raise ValueError("by_family is empty: there is no score to draw")
+    names = list(by_family)
+    fig, ax = plt.subplots(figsize=(6.8, max(2.4, 0.29 * len(names))), layout="constrained")
+    ax.barh(names, [by_family[n]["mean"] for n in names], xerr=[by_family[n]["se"] for n in names],
+            color=[SKIP_COLORS["none"] if n.startswith(("vanilla", "sequential")) else SKIP_COLORS["proj-to-action"]
+                   for n in names], capsize=2)
+    ax.axvline(1.0, color="gray", lw=1, ls="--")
+    ax.set(xlabel=xlabel, ylim=(-0.6, len(names) - 0.4))
+    ax.invert_yaxis()
     return fig
 
 

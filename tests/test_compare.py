@@ -1,5 +1,6 @@
 """minirt.compare by hand: Holm's correction, the paired test, the paper's normalisation, budgets."""
 import math
+from fractions import Fraction
 from types import SimpleNamespace
 
 import pytest
@@ -350,3 +351,118 @@ def test_rows_without_their_run_config_are_refused_by_name():
     rows = [dict(summary("CNN", 6.0, 0.1, 499712), variant="CNN")]
     with pytest.raises(ValueError, match="no run config for variant 'CNN' at delta '1'"):
         compare.normalised(rows, {})
+
+
+def test_a_paired_pair_by_hand_and_as_one_of_a_family():
+    a, b = {0: 1.0, 1: 2.0, 2: 3.0, 7: 9.0}, {0: 0.0, 1: 1.5, 2: 2.2}  # seed 7 has no partner
+    item = compare.paired_pair(a, b, a="deep cut", b="skip cut", delta="1")
+    assert item["seeds"] == [0, 1, 2] and item["test"] == "paired"
+    assert (item["here"], item["p_here"]) == compare.paired_order([1.0, 2.0, 3.0], [0.0, 1.5, 2.2])
+    assert item["means_here"] == pytest.approx((2.0, 3.7 / 3))
+    assert item["paper"] is None and item["p_paper"] is None and item["verdict"] == "-"
+    stated = compare.paired_pair(a, b, stated=-1)
+    assert stated["verdict"] == "disagree" if stated["here"] == 1 else "undecided"
+    # in a family of two, Holm doubles the smaller p; the stated order stays the paper's
+    other = compare.pair((1.0, 0.5, 3), (1.0, 0.5, 3), a="x", b="y")
+    out = compare.family_verdicts([stated, other])
+    assert out[0]["p_here_holm"] == pytest.approx(min(1.0, 2 * stated["p_here"]))
+    assert out[0]["paper"] == -1 and other["test"] == "welch"
+    with pytest.raises(ValueError, match="share at least 2 seeds"):
+        compare.paired_pair({0: 1.0, 1: 2.0}, {1: 1.0, 2: 2.0})
+    with pytest.raises(ValueError, match="stated must be"):
+        compare.paired_pair(a, b, stated=2)
+    for bad in ({"here": 1}, {"seeds": [0]}, {"verdict": "agree"}):
+        with pytest.raises(ValueError, match="labels must not take"):
+            compare.paired_pair(a, b, **bad)
+        with pytest.raises(ValueError, match="labels must not take"):
+            compare.pair((1.0, 0.1, 3), (0.0, 0.1, 3), **bad)
+
+
+def test_pairs_of_differing_code_stay_out_and_a_family_without_the_paper_shows_no_paper_column():
+    ours = [compare.pair((1.0, 0.01, 5), (0.0, 0.01, 5), env="e", a="x", b="y", metric="m1"),
+            compare.code_differs(compare.pair((0.9, 0.01, 5), (0.0, 0.01, 5), env="e", a="x", b="z", metric="m2"))]
+    out = compare.family_verdicts(ours)
+    assert out[0]["p_here_holm"] == pytest.approx(ours[0]["p_here"])  # a family of one
+    assert out[1]["p_here_holm"] is None and out[1]["verdict"] == "code differs"
+    table = compare.verdict_table(out, "c", extra=(("metric", "metric"),))
+    assert table.header == ("a", "b", "metric", "here: a vs b", "verdict")
+    assert table.body[1][-1] == "code differs"
+    alone = compare.verdict_table(out[:1], "c")
+    assert alone.header == ("a", "b", "here: a vs b")   # no paper, no verdict: neither column
+    assert compare.paper_stats({"paper_mean": None}) is None
+    assert compare.paper_stats({"paper_mean": 3.0, "paper_se": 0.5, "paper_n_seeds": 4}) == (3.0, 0.5, 4)
+
+
+def test_input_ages_of_run_configs_and_their_text():
+    from minirt import regret
+
+    ppo_cfg = SimpleNamespace(net="auto", mlp_layers=3, delta="1/2", skip="proj-to-action", agent="pipelined")
+    assert compare.input_ages(ppo_cfg) == regret.age_distribution(3, "1/2", "proj-to-action", "pipelined")
+    assert compare.input_ages(ppo_cfg, deepest=True) == regret.age_distribution(3, "1/2", "none", "pipelined")
+    sac_cfg = SimpleNamespace(num_layers=4, delta="4", skip="none", agent="pipelined")
+    # four ticks of four env steps, at a random step of the tick the action is for
+    assert compare.input_ages(sac_cfg) == {16: Fraction(1, 4), 17: Fraction(1, 4), 18: Fraction(1, 4),
+                                           19: Fraction(1, 4)}
+    with pytest.raises(ValueError, match="MLP actor"):
+        compare.input_ages(SimpleNamespace(net="cnn", mlp_layers=3, delta="1", skip="none", agent="pipelined"))
+    assert compare.age_text({3: 1}) == "3" and compare.age_text({2: 0.5, 3: 0.5}) == "2-3"
+    with pytest.raises(ValueError, match="ages is empty"):
+        compare.age_text({})
+    assert compare.steps_text([{"steps": 100352}, {"steps": 59904}, {"steps": 59904}]) == "59,904/100,352"
+
+
+def test_exact_rows_of_the_stored_toy_sweep_by_hand():
+    from minirt import regret
+    from minirt.envs import TOY_ENVS, toy_model
+
+    rows = compare.exact_rows("depth_delay_toy")
+    mdp = toy_model("minirt/StickyGuessing-v0")
+    episode = TOY_ENVS["minirt/StickyGuessing-v0"]["episode_steps"]
+    stored = {(r["variant"], r["delta"]): r for r in results.load_results("depth_delay_toy")}
+    assert len(rows) == len(stored)
+    for r in rows:
+        row, cfg = r["row"], r["cfg"]
+        assert r["mean"] == stored[row["variant"], row["delta"]]["eval_return_mean"] / episode
+        ages = regret.age_distribution(cfg.mlp_layers, cfg.delta, cfg.skip, cfg.agent)
+        assert r["exact"] == regret.random_delay_gain(mdp, ages)
+        assert r["actor"] == ("instantaneous" if cfg.agent == "instantaneous" else compare.family(cfg))
+        assert len(r["path_values"]) == cfg.mlp_layers + 1
+        gaps = [abs(v - r["mean"]) for v in r["path_values"]]
+        assert gaps[r["nearest_path"]] == min(gaps)
+    assert [r["p_holm"] for r in rows] == pytest.approx(compare.holm([r["p"] for r in rows]))
+    table = compare.exact_table(rows[:2], "c")
+    assert table.header[:3] == ("actor", "N", "δ") and len(table.body) == 2
+    with pytest.raises(ValueError, match="toy envs"):
+        compare.exact_rows("depth_delay_cartpole")
+    with pytest.raises(ValueError, match="items is empty"):
+        compare.exact_table([], "c")
+
+
+def item(actor, layers, delta, fresh, returns, mean, se=1.0, n=3):
+    return dict(actor=actor, cfg=SimpleNamespace(mlp_layers=layers), row=dict(delta=delta, final_returns=returns),
+                fresh=fresh, mean=mean, se=se, n=n)
+
+
+def test_pairs_of_equal_input_age_are_one_family_and_repeated_runs_no_evidence():
+    items = [item("vanilla", 1, "1", {1: 1}, [1, 2, 3], 100.0),
+             item("skip", 2, "1", {1: 1}, [4, 5, 6], 200.0),          # same age as the first: tested
+             item("skip", 3, "1", {1: 1}, [4, 5, 6], 200.0),          # the second's computation again
+             item("vanilla", 2, "1", {2: 1}, [7, 8, 9], 50.0)]        # alone in its age
+    groups, tested, same = compare.equal_age_pairs(items)
+    assert [len(g) for g in groups.values()] == [3, 1]
+    assert [(a["cfg"].mlp_layers, b["cfg"].mlp_layers) for a, b in same] == [(2, 3)]
+    assert [(v["a"], v["b"]) for v in tested] == [("vanilla N=1 δ=1", "skip N=2 δ=1"),
+                                                  ("vanilla N=1 δ=1", "skip N=3 δ=1")]
+    p = compare.welch(100.0, 1.0, 3, 200.0, 1.0, 3)
+    assert [v["p_here_holm"] for v in tested] == pytest.approx([min(1.0, 2 * p)] * 2)
+    assert all(v["here"] == -1 for v in tested) and tested[0]["rows"] == (items[0], items[1])
+
+
+def test_normalised_scores_of_stored_groups_count_each_groups_tables():
+    items, rows = compare.normalised_scores([["mujoco_small", "mujoco_delta3_small", "hopper_delta4_small"]])
+    assert {i["table"][0] for i in items} == {"mujoco_small"}
+    configs = results.run_configs("mujoco_small", "mujoco_delta3_small", "hopper_delta4_small")
+    assert all(compare.config_of(configs, r).num_layers == 3 for r in rows)   # the default depth only
+    assert len({(i["env_id"], i["delta"]) for i in items}) == len({i["table"] for i in items})
+    with pytest.raises(ValueError, match="at least one sweep"):
+        compare.normalised_scores([[]])

@@ -64,3 +64,37 @@ def test_curve_grid_draws_one_legend_in_the_free_slot_or_under_the_grid():
         plt.close(fig)
         with pytest.raises(ValueError, match="keys"):
             curve_grid(curves_of(["X-v0"]), [])
+
+
+def test_depth_panels_and_family_bars_draw_what_they_are_given():
+    from types import SimpleNamespace
+
+    import matplotlib.pyplot as plt
+    import pytest
+
+    from minirt.plotting import depth_panels, family_bars
+
+    def item(actor, n, delta, mean):
+        return dict(actor=actor, cfg=SimpleNamespace(mlp_layers=n), row=dict(delta=delta), mean=mean, se=0.1,
+                    exact=mean + 0.2)
+
+    items = [item("vanilla", n, d, n) for n in (1, 2) for d in ("1", "2")] + [item("instantaneous", 3, "1", 5.0)]
+    with style():
+        fig = depth_panels(items, ["1", "2"], exact=True, ylabel="y")
+        axes = fig.axes
+        assert len(axes) == 2 and fig.get_size_inches()[0] == pytest.approx(6.8)
+        assert [line.get_ydata()[0] for line in axes[0].lines if line.get_linestyle() == "--"][-1] == 5.2
+        labels = [t.get_text() for t in fig.legends[0].get_texts()]
+        assert labels[-1] == "exact best of the architecture"
+        plt.close(fig)
+        fig = depth_panels(items, ["1", "2", "3"])   # an odd count: the spare slot is blank
+        assert not fig.axes[3].axison
+        assert "instantaneous, N = 3 (band: ± SE)" in [t.get_text() for t in fig.legends[0].get_texts()]
+        plt.close(fig)
+        fig = family_bars({"vanilla": dict(mean=0.5, se=0.1), "skip": dict(mean=0.8, se=0.1)})
+        assert [round(p.get_width(), 3) for p in fig.axes[0].patches] == [0.5, 0.8]
+        plt.close(fig)
+        with pytest.raises(ValueError, match="deltas"):
+            depth_panels(items, [])
+        with pytest.raises(ValueError, match="by_family is empty"):
+            family_bars({})
