@@ -181,3 +181,68 @@ def main(args) -> int:
                                     results=results, **extra))
         print(f"wrote {args.out}")
     return 0
+
+
+def ppo_sizes() -> dict[str, tuple[int, int]]:
+    """The benchmark's pipelined PPO (MinAtar, the CNN with proj-to-action-res) beside the public code's
+    (:data:`minirt.paper.PUBLIC_CODE_PPO`, counted on that code): ``{what: (minirt's, the public code's)}``
+    for the actor's and the critic's parameters and the optimiser steps per iteration."""
+    from .paper import PUBLIC_CODE_PPO
+
+    cfg = ppo.PPOConfig(env_id="MinAtar/Breakout-v0", skip="proj-to-action-res")
+    agent, _, _, obs_space = ppo.make_agent(cfg)
+    count = lambda module: sum(p.numel() for p in module.parameters())  # noqa: E731
+    ours = (count(agent.actor), count(ppo.make_net(cfg, obs_space, 1, actor=False)),
+            cfg.update_epochs * cfg.num_minibatches)
+    keys = ("actor_parameters", "critic_parameters", "optimiser_steps_per_iteration")
+    names = ("actor parameters", "critic parameters", "optimiser steps per iteration")
+    return {name: (a, PUBLIC_CODE_PPO[key]) for name, a, key in zip(names, ours, keys)}
+
+
+def training_report(record: dict, width: int = 88) -> tuple[list[str], list]:
+    """A stored ``bench-training`` record (``results/bench_training_cpu.json``) for a page: the lines
+    that say where and how it was measured (the machine, the commit, the repeats, the public code's
+    own figures, the SAC step's anatomy where measured), each at most ``width`` characters, and two
+    :class:`minirt.results.Table`: the pipelined PPO's sizes beside the public code's
+    (:func:`ppo_sizes`) and the throughput (each steps/s the median over the repeats, the ratio of the
+    medians, and the median and range of the repeats' own paired ratios)."""
+    import textwrap
+
+    from .paper import PUBLIC_CODE_SOURCE, PUBLIC_CODE_STEPS_PER_S
+    from .results import Table
+
+    m, threads, commit = record["machine"], record["threads"], record["minirt_commit"]
+    lines = [f"{m['cpu']}, {m['cores']} cores, torch {m['torch']}, {threads} thread{'s' * (threads != 1)}",
+             f"minirt {commit[:7]}{'-dirty' * commit.endswith('-dirty')}; medians of "
+             f"{len(record['results'][0]['repeats'])} repeats",
+             "actors: " + "; ".join(dict.fromkeys(f"{r['algo'].upper()} {r['actor']}" for r in record["results"])),
+             ""]
+    public = ", ".join(f"{algo.upper()} {rate:.0f} env steps/s" for algo, rate in PUBLIC_CODE_STEPS_PER_S.items())
+    lines += textwrap.wrap(f"the public code's pipelined agents, float32: {public} ({PUBLIC_CODE_SOURCE})", width)
+    if m.get("native_bf16") is False:
+        lines += [""] + textwrap.wrap("bf16 not measured: this CPU has no native bf16 (torch would emulate it, many times "
+                               "slower)", width)
+    if "sac_anatomy" in record:
+        a = record["sac_anatomy"]
+        lines += ["", f"SAC float32 pipelined step, measured again:  {a['step_ms']:5.1f} ms",
+                  f"  its matrix products, {a['matmul_flop_per_step'] / 1e6:.0f} MFLOP, at "
+                  f"{a['matmul_gflop_per_s']:.0f} GFLOP/s (large float32 matrices): {a['step_ms_at_matmul_rate']:5.1f} ms",
+                  f"  the same step with every width {a['narrow_hidden']}, back to back: {a['narrow_step_ms']:5.1f} ms",
+                  f"  the step takes {a['step_ms'] / a['step_ms_at_matmul_rate']:.1f} times its arithmetic at that rate"]
+    sizes = Table(("pipelined PPO, MinAtar", "minirt", "the public code"),
+                  [(name, f"{a:,}", f"{b:,}") for name, (a, b) in ppo_sizes().items()],
+                  caption="the two set-ups: minirt's counted here, the public code's on that code (minirt.paper)",
+                  numeric=(1, 2))
+    body = []
+    for r in record["results"]:
+        paired = sorted(p / i for p, i in r["repeats"])  # each repeat runs both, back to back
+        body.append((f"{r['algo'].upper()} {r['env_id'].split('/')[-1]}, {r['precision']}", str(r["steps"]),
+                     f"{r['pipelined_steps_per_s']:.0f}", f"{r['instantaneous_steps_per_s']:.0f}",
+                     f"{r['pipelined_steps_per_s'] / r['instantaneous_steps_per_s']:.2f}",
+                     f"{r['ratio']:.2f} ({paired[0]:.2f}-{paired[-1]:.2f})"))
+    throughput = Table(("case", "agent steps", "pipelined (env steps/s)", "instantaneous (env steps/s)",
+                        "ratio of the medians", "paired ratios: median (min-max)"), body,
+                       caption="Training throughput: each steps/s the median over the repeats; the ratio of the two "
+                       "medians shown; and, each repeat running both actors back to back, the median of the "
+                       "repeats' own pipelined / instantaneous ratios with their range", numeric=(1, 2, 3, 4, 5))
+    return lines, [sizes, throughput]

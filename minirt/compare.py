@@ -916,3 +916,113 @@ def normalised_scores(groups, default_layers: int = 3, results_dir=None) -> tupl
         items += [dict(i, table=(names[0], i["env_id"], i["delta"])) for i in normalised(these, configs)]
         rows += these
     return items, rows
+
+
+def statement_verdicts(rows: list[dict], statements, envs=None, names: dict | None = None, alpha: float = ALPHA,
+                       across_code: bool = False, fingerprints: dict | None = None) -> list[dict]:
+    """The paper's statements about its variants, each as an order of two rows, tested here and on the
+    paper's numbers, one family (:func:`family_verdicts`, Holm; ours and the paper's corrected apart).
+
+    ``rows`` come from :func:`minirt.results.with_paper`. ``statements`` is ``{where: (a, b)}``
+    or ``{where: (a, b, stated)}``: ``where`` names the paper's place (e.g. ``"appendix C, degrades the
+    skip"``), ``a`` and ``b`` variants, and ``stated`` the order the paper states in words (+1, -1, 0)
+    where its table lacks one of the two rows (then the stated order stands, :func:`pair`). Each is tested
+    at every (env, delta) of the rows (envs in the order of ``envs`` where given, only those), on the metric
+    of :func:`metric`. A pair
+    whose runs had budgets apart is no verdict (``"budgets differ"``), nor one made by code that differs,
+    unless ``across_code`` declares it (``fingerprints`` and the rule as in :func:`ordering_verdicts`).
+    Each item: :func:`pair`'s, labelled ``env``, ``delta``, ``where``, ``a`` and ``b`` (a variant's short name from
+    ``names``, ``{variant: name}``, where it has one)."""
+    if not isinstance(statements, dict) or not statements or any(
+            not isinstance(s, tuple) or len(s) not in (2, 3) for s in statements.values()):
+        raise ValueError("statements must be a non-empty dict {where: (a, b)} or {where: (a, b, stated)}")
+    if fingerprints is None and not across_code:
+        from .results import load_run_code
+
+        fingerprints = load_run_code()
+    by = {(r["env_id"], r["delta"], r["variant"]): r for r in rows}
+    tables = list(dict.fromkeys((r["env_id"], r["delta"]) for r in rows))
+    if envs is not None:
+        envs = list(envs)
+        tables = [(e, d) for e in envs for e2, d in tables if e2 == e]
+    items = []
+    for env, delta in tables:
+        key = metric(env)
+        for where, (a, b, *stated) in statements.items():
+            missing = [v for v in (a, b) if (env, delta, v) not in by]
+            if missing:
+                raise ValueError(f"rows have no variant {missing[0]!r} on {env} at delta {delta}; the variants "
+                                 f"there: {sorted(v for e, d, v in by if (e, d) == (env, delta))}")
+            ra, rb = by[env, delta, a], by[env, delta, b]
+            there = (paper_stats(ra), paper_stats(rb))
+            both = None not in there
+            item = pair(stats(ra, key), stats(rb, key), *(there if both else (None, None)),
+                        stated=None if both else (stated or [None])[0], alpha=alpha, env=env, delta=delta,
+                        a=(names or {}).get(a, a), b=(names or {}).get(b, b), where=where)
+            if budgets_differ(ra, rb):
+                item = dict(item, verdict="budgets differ")
+            elif not across_code and len(code_versions([ra, rb], fingerprints)) > 1:
+                item = code_differs(item)
+            items.append(item)
+    return family_verdicts(items, alpha)
+
+
+def sweep_verdicts(stored: dict, alpha: float = ALPHA) -> list[dict]:
+    """Every pair of every sweep's rows that the paper also reports (:func:`ordering_verdicts`, each item
+    labelled ``summary`` with its sweep's name), all of them one family (:func:`family_verdicts`: ours and
+    the paper's each corrected by Holm apart; pairs of unequal budgets or differing code stay out).
+    ``stored`` is ``{sweep name: its with_paper rows}``, e.g. :func:`minirt.results.overview`'s first
+    value."""
+    return family_verdicts([dict(v, summary=name) for name, rows in stored.items()
+                            for v in ordering_verdicts(rows, alpha)], alpha)
+
+
+def verdict_count_table(verdicts: list[dict], alpha: float = ALPHA):
+    """The items of :func:`sweep_verdicts` counted per sweep as a :class:`minirt.results.Table`: its pairs,
+    those with budgets apart or differing code (no verdict), agree, disagree and undecided (on the
+    adjusted p-values), and how many of our pairs the single test (unadjusted p below ``alpha``) would
+    decide."""
+    from .results import Table
+
+    names = list(dict.fromkeys(v["summary"] for v in verdicts))
+    body = []
+    for name in names:
+        these = [v for v in verdicts if v["summary"] == name]
+        count = lambda verdict: str(sum(v["verdict"] == verdict for v in these))  # noqa: E731
+        body.append((name, str(len(these)), *map(count, NO_VERDICT + VERDICTS),
+                     str(sum(v["p_here"] < alpha for v in these))))
+    n_family = sum(v["p_here_holm"] is not None for v in verdicts)
+    return Table(("summary", "pairs", *NO_VERDICT, *VERDICTS, "decided alone"), body,
+                 caption=f"test: {ORDERING_TEST}; one family of the {n_family} pairs with equal budgets and code, "
+                 f"{FAMILY_CORRECTION}; agree, disagree, undecided: on the adjusted p-values; decided alone: our "
+                 "pairs with an unadjusted p below alpha", numeric=tuple(range(1, 8)))
+
+
+def leaders_table(stored: dict):
+    """:func:`leaders` of every sweep of ``stored`` (``{name: with_paper rows}``) as a
+    :class:`minirt.results.Table`: env, delta, the best variant by the mean here and in the paper."""
+    from .results import Table
+
+    return Table(("env", "δ", "best mean here", "best mean in the paper"),
+                 [(env, str(delta), here, there) for rows in stored.values()
+                  for (env, delta), (here, there) in leaders(rows).items()],
+                 caption="the leader of each environment, among the variants the paper reports")
+
+
+def disagreement_table(verdicts: list[dict], alpha: float = ALPHA):
+    """The pairs of :func:`sweep_verdicts` that disagree with the paper, and those kept out of the family
+    (budgets or code apart) that their single test would decide, as a :class:`minirt.results.Table` (the
+    higher and the lower variant here, the p-values, the verdict), or None where there is none."""
+    from .results import Table
+
+    body = []
+    for v in verdicts:
+        if v["verdict"] == "disagree" or (v["p_here_holm"] is None and v["p_here"] < alpha):
+            above, below = (v["a"], v["b"]) if v["means_here"][0] > v["means_here"][1] else (v["b"], v["a"])
+            body.append((v["env"], above, below, f"{v['p_here']:.3f}",
+                         "-" if v["p_here_holm"] is None else f"{v['p_here_holm']:.3f}", v["verdict"]))
+    if not body:
+        return None
+    return Table(("env", "higher here", "lower here", "p", "p, Holm", "verdict"), body,
+                 caption="the pairs that disagree with the paper, and those set out of the family that their "
+                 "single test would decide", numeric=("p", "p, Holm"))

@@ -466,3 +466,77 @@ def test_normalised_scores_of_stored_groups_count_each_groups_tables():
     assert len({(i["env_id"], i["delta"]) for i in items}) == len({i["table"] for i in items})
     with pytest.raises(ValueError, match="at least one sweep"):
         compare.normalised_scores([[]])
+
+
+def with_numbers(row, paper=None):
+    """A summary row with the paper's columns set by hand: ``paper`` is (mean, se, seeds) or None."""
+    mean, se, n = paper or (None, None, None)
+    return dict(row, paper_mean=mean, paper_se=se, paper_n_seeds=n)
+
+
+def test_statements_are_tested_here_and_on_the_papers_numbers_as_one_family():
+    rows = [with_numbers(summary("LSTM", 8.0, 0.1, 499712), (10.0, 0.1, 3)),
+            with_numbers(summary("CNN", 6.0, 0.1, 499712), (5.0, 0.1, 3)),
+            with_numbers(summary("CNN w/ skip", 6.1, 0.5, 499712)),       # not in the paper's table
+            with_numbers(summary("Sequential", 9.0, 0.1, 2415129), (9.0, 0.1, 3))]
+    statements = {"5.1, the LSTM helps": ("LSTM", "CNN"), "C, the skip helps": ("CNN w/ skip", "CNN", 1),
+                  "budgets": ("Sequential", "CNN")}
+    out = compare.statement_verdicts(rows, statements, names={"CNN": "vanilla"}, fingerprints={})
+    by = {v["where"]: v for v in out}
+    lstm = by["5.1, the LSTM helps"]
+    assert (lstm["a"], lstm["b"], lstm["env"], lstm["delta"]) == ("LSTM", "vanilla", "MinAtar/Breakout-v0", "1")
+    assert lstm["p_here"] == compare.welch(8.0, 0.1, 3, 6.0, 0.1, 3)
+    assert lstm["p_paper"] == compare.welch(10.0, 0.1, 3, 5.0, 0.1, 3)
+    assert (lstm["here"], lstm["paper"], lstm["verdict"]) == (1, 1, "agree")
+    skip = by["C, the skip helps"]
+    assert skip["p_paper"] is None and skip["paper"] == 1 and skip["here"] == 0   # the stated order stands
+    assert by["budgets"]["verdict"] == "budgets differ" and by["budgets"]["p_here_holm"] is None
+    # the family: the two statements with a verdict, ours corrected over two
+    assert [lstm["p_here_holm"], skip["p_here_holm"]] == pytest.approx(compare.holm([lstm["p_here"], skip["p_here"]]))
+    # rows at one commit are one version; a row at another commit is another, and its pairs are out unless declared
+    assert compare.statement_verdicts(rows, statements, fingerprints={"aaaaaaaaaaaa": "1"})[0]["verdict"] == "agree"
+    two_commits = [dict(rows[0], minirt_commit="bbbbbbbbbbbb")] + rows[1:]
+    refused = compare.statement_verdicts(two_commits, statements, fingerprints={"aaaaaaaaaaaa": "1"})
+    assert refused[0]["verdict"] == "code differs"
+    declared = compare.statement_verdicts(two_commits, statements, across_code=True)
+    assert declared[0]["verdict"] == "agree"
+    with pytest.raises(ValueError, match="no variant 'LSTM w/ aug'"):
+        compare.statement_verdicts(rows, {"x": ("LSTM w/ aug", "CNN")}, fingerprints={})
+    for bad in ({}, [("x", "LSTM", "CNN")], {"x": ("LSTM",)}):
+        with pytest.raises(ValueError, match="statements must be"):
+            compare.statement_verdicts(rows, bad, fingerprints={})
+
+
+def test_the_verdicts_of_every_sweep_counted_and_the_pairs_that_disagree():
+    rows = [with_numbers(summary("CNN", 8.0, 0.1, 499712), (5.0, 0.1, 3)),
+            with_numbers(summary("CNN w/ skip", 6.0, 0.1, 499712), (10.0, 0.1, 3)),   # reversed: disagree
+            with_numbers(summary("Sequential", 9.0, 0.1, 2415129), (9.0, 0.1, 3))]
+    stored = {"minatar_small": rows}
+    verdicts = compare.sweep_verdicts(stored)
+    assert {v["summary"] for v in verdicts} == {"minatar_small"} and len(verdicts) == 3
+    table = compare.verdict_count_table(verdicts)
+    assert table.header == ("summary", "pairs", "budgets differ", "code differs", "agree", "disagree",
+                            "undecided", "decided alone")
+    assert table.body == [("minatar_small", "3", "2", "0", "0", "1", "0", "3")]
+    leaders = compare.leaders_table(stored)
+    assert leaders.body == [("MinAtar/Breakout-v0", "1", "Sequential", "CNN w/ skip")]
+    disagreeing = compare.disagreement_table(verdicts)
+    assert [row[1:3] for row in disagreeing.body][0] == ("CNN", "CNN w/ skip")
+    assert [row[-1] for row in disagreeing.body] == ["disagree", "budgets differ", "budgets differ"]
+    assert compare.disagreement_table([v for v in verdicts if v["verdict"] == "undecided"]) is None
+
+
+def test_the_training_benchmark_report_reads_the_stored_record():
+    import json
+
+    from minirt import bench
+
+    record = json.loads((results.RESULTS_DIR / "bench_training_cpu.json").read_text())
+    lines, (sizes, throughput) = bench.training_report(record, width=88)
+    assert all(len(line) <= 88 for line in lines)
+    assert lines[0].startswith(record["machine"]["cpu"]) and record["minirt_commit"][:7] in lines[1]
+    assert [row[0] for row in sizes.body] == list(bench.ppo_sizes())
+    assert sizes.body[0][2] == f"{paper.PUBLIC_CODE_PPO['actor_parameters']:,}"
+    assert len(throughput.body) == len(record["results"])
+    first = record["results"][0]
+    assert throughput.body[0][4] == f"{first['pipelined_steps_per_s'] / first['instantaneous_steps_per_s']:.2f}"
