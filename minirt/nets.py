@@ -43,7 +43,7 @@ MAX_STATE_VALUES = 2**31  # about 8 GB of float32 latches: a batch beyond it is 
 """The largest network minirt builds (weights of its main path). Larger ones are refused at once
 instead of allocating until memory runs out."""
 
-__all__ = ["PipelinedMLP", "PipelinedCNN", "PipelineLayer", "PipelineLSTMLayer", "SKIPS"]
+__all__ = ["PipelinedMLP", "PipelinedCNN", "PipelineLayer", "PipelineLSTMLayer", "SKIPS", "greedy_table"]
 
 State = dict[str, torch.Tensor]
 
@@ -668,3 +668,24 @@ def _as_bool_mask(mask, name: str, batch_size: int | None = None, dims: int = 1)
         want = "(batch,)" if dims == 1 else "(time, batch)"
         raise ValueError(f"{name} must have shape {want} with batch {batch_size}; got {tuple(mask.shape)}")
     return mask
+
+
+@torch.no_grad()
+def greedy_table(net: nn.Module, num_states: int) -> "list[list[int]]":
+    """``table[i][j]``: the greedy action (the argmax of the output) of a pipelined net on a toy env whose
+    observation is the one-hot state, when ``s_(t-2) = j`` and ``s_(t-1) = i``: the net is fed state ``j``,
+    then ``i``, then state 0 at tick ``t`` (which it cannot see; the audit proves it), from
+    ``initial_state(1)``, and read at tick ``t``. Such a table is a policy for
+    :func:`minirt.regret.two_lag_gain`."""
+    check_positive_int("num_states", num_states)
+    if getattr(net, "obs_dim", num_states) != num_states:
+        raise ValueError(f"num_states must be the net's obs_dim ({net.obs_dim}), its one-hot observation; got {num_states}")
+    eye = torch.eye(num_states, dtype=next(net.parameters()).dtype)
+    table = []
+    for i in range(num_states):
+        row = []
+        for j in range(num_states):
+            out, _ = net.unroll(eye[[j, i, 0]].unsqueeze(1), net.initial_state(1))
+            row.append(int(out[2, 0].argmax()))
+        table.append(row)
+    return table

@@ -10,7 +10,8 @@ import matplotlib.pyplot as plt
 from matplotlib.patches import FancyArrowPatch
 
 __all__ = ["STYLE", "SMALLEST_FONT_PT", "COLORS", "SKIP_COLORS", "use_style", "style", "draw_dag", "plot_curves",
-           "curve_grid", "ACTOR_STYLE", "depth_panels", "family_bars", "LiveCurves", "slider_gallery", "show_widget"]
+           "curve_grid", "ACTOR_STYLE", "depth_panels", "SAC_KIND_STYLE", "layers_figure",
+           "family_bars", "LiveCurves", "slider_gallery", "show_widget"]
 
 STYLE = {
     "figure.dpi": 100,
@@ -281,6 +282,37 @@ def depth_panels(items: list[dict], deltas, exact: bool = False, ylabel: str = "
         handles.append(plt.Line2D([], [], color=ACTOR_STYLE["instantaneous"]["color"], ls="--", lw=1,
                                   label=f"instantaneous, N = {'/'.join(map(str, depths))} (band: ± SE)"))
     fig.legend(handles=handles, loc="outside lower center", ncol=2)
+    return fig
+
+
+SAC_KIND_STYLE = {
+    "vanilla": dict(color=SKIP_COLORS["none"], marker="o", mfc=SKIP_COLORS["none"], label="vanilla MLP"),
+    "skip": dict(color=SKIP_COLORS["proj-from-obs"], marker="D", mfc="white", label="MLP w/ proj-from-obs"),
+    "skip & aug": dict(color=SKIP_COLORS["proj-from-obs"], marker="s", mfc=SKIP_COLORS["proj-from-obs"],
+                       label="MLP w/ proj-from-obs & aug"),
+}
+"""Colour, marker, marker face and legend label of the SAC actors that :func:`layers_figure` draws, by kind."""
+
+
+def layers_figure(items: list[dict], band=None, band_label: str = "instantaneous SAC (band: ± SE)",
+                  title: str = "", ylabel: str = "evaluation return (mean action)", styles: dict = SAC_KIND_STYLE):
+    """Return against the number of layers N, one line per kind of actor of ``styles``: ``items`` have
+    ``kind``, ``n`` (layers), ``mean`` and ``se``; ``band`` is ``(mean, se)`` of an agent drawn across the
+    axes (dashed, with a band of ± SE), e.g. the undelayed SAC. 5.6 in wide. Returns the figure."""
+    if not items:
+        raise ValueError("items is empty: there is no actor to draw")
+    fig, ax = plt.subplots(figsize=(5.6, 3.6), layout="constrained")
+    for kind, look in styles.items():
+        these = sorted((i for i in items if i["kind"] == kind), key=lambda i: i["n"])
+        if these:
+            ax.errorbar([i["n"] for i in these], [i["mean"] for i in these], yerr=[i["se"] for i in these],
+                        lw=1, ms=4, capsize=2, **look)
+    if band is not None:
+        mean, se = band
+        ax.axhline(mean, color="#2e86ab", ls="--", lw=1)
+        ax.axhspan(mean - se, mean + se, color="#2e86ab", alpha=0.25, lw=0, label=band_label)
+    ax.set(xlabel="layers N", xticks=sorted({i["n"] for i in items}), ylabel=ylabel, ylim=(0, None), title=title)
+    fig.legend(loc="outside lower center", ncol=2)
     return fig
 
 

@@ -610,6 +610,25 @@ def memoryless_gain(mdp: TabularMDP, delay: int, policy, max_chain: int = 1024, 
     return _MemorylessChain(mdp, d, prehistory_action, max_chain).gain(policy)
 
 
+def two_lag_gain(mdp: TabularMDP, table) -> float:
+    """The exact gain (reward per step, in the long run) of acting ``table[s_(t-1), s_(t-2)]``: a
+    deterministic policy on the last two states, never on ``s_t``, as a pipelined actor whose skip reads
+    ``s_(t-1)`` and whose deep path reads ``s_(t-2)`` acts. ``table`` is ``(S, S)`` of actions. Only for
+    chains the actions do not move (every action's transitions the same, as in :func:`sticky_guessing`):
+    the states then run from the chain's stationary law whatever is done; others are refused."""
+    table = np.asarray(table)
+    S = mdp.num_states
+    if table.shape != (S, S) or not np.issubdtype(table.dtype, np.integer) or not (
+            (table >= 0).all() and (table < mdp.num_actions).all()):
+        raise ValueError(f"table must be an ({S}, {S}) array of actions in 0..{mdp.num_actions - 1}")
+    if not np.allclose(mdp.P, mdp.P[:, :1, :], rtol=0, atol=1e-12):
+        raise ValueError("two_lag_gain takes chains the actions do not move (every action's transitions the same)")
+    chain = mdp.P[:, 0, :]
+    mu = _cesaro_limit(chain[None], 1e-13)[0].mean(axis=0)  # the stationary law, from a uniform start
+    # s_(t-2) = j from mu, then s_(t-1) = i, then s_t = s: the action table[i, j] is scored at s
+    return float(np.einsum("j,ji,is,sij->", mu, chain, chain, mdp.R[:, table]))
+
+
 def delay_regret(mdp: TabularMDP, delay: int, augment_actions: bool = True, **kwargs) -> float:
     """Per-step delay regret: instantaneous optimum minus the best delay-d agent."""
     return optimal_gain(mdp) - delayed_gain(mdp, delay, augment_actions, **kwargs)

@@ -293,3 +293,24 @@ def test_zero_source_cuts_one_connection_of_the_output_layer():
     cnn = PipelinedCNN((10, 10, 3), 4, skip="proj-to-action", channels=(4, 4), strides=(1, 1), hidden=8)
     with pytest.raises(ValueError, match="fully connected"):
         cnn.zero_source(1, 0)
+
+
+def test_greedy_table_reads_the_action_from_the_two_older_states():
+    from minirt.nets import greedy_table
+
+    net = PipelinedMLP(3, 3, hidden=8, num_layers=2, skip="proj-to-action")
+    assert net.sources[1] == (1, 0)   # the output layer reads layer 1 (8 wide), then the observation
+    with torch.no_grad():
+        for p in net.parameters():
+            p.zero_()
+        net.layers[1].op.weight[:, 8:11] = torch.eye(3)   # the skip: the observation of tick t-1
+    assert greedy_table(net, 3) == [[i] * 3 for i in range(3)]            # names s_(t-1)
+    with torch.no_grad():
+        net.layers[1].op.weight.zero_()
+        net.layers[0].op.weight[:3] = torch.eye(3)        # layer 1 copies the observation ...
+        net.layers[1].op.weight[:, :3] = torch.eye(3)     # ... and the output reads it a tick later
+    assert greedy_table(net, 3) == [[0, 1, 2]] * 3                         # names s_(t-2)
+    with pytest.raises(ValueError, match="obs_dim"):
+        greedy_table(net, 4)
+    with pytest.raises(ValueError, match="num_states"):
+        greedy_table(net, 0)

@@ -332,3 +332,20 @@ def test_other_validation():
         rg.transition_given_delayed_state(rg.action_chain(), 1, np.ones((9, 2)), False)
     with pytest.raises(ValueError, match="horizon"):
         rg.solve_finite(rg.action_chain(), -1)
+
+
+def test_two_lag_gain_by_hand_and_against_the_memoryless_values():
+    mdp = rg.sticky_guessing(3, 0.8)
+    follow_last = np.tile(np.arange(3)[:, None], (1, 3))     # name s_(t-1)
+    follow_older = np.tile(np.arange(3)[None, :], (3, 1))    # name s_(t-2)
+    # naming the state k steps back scores P(s_t = s_(t-k)): 0.8 + 0.2/3 one step back, then
+    # 0.8^2 + (1 - 0.8^2)/3 two steps back
+    assert rg.two_lag_gain(mdp, follow_last) == pytest.approx(0.8 + 0.2 / 3)
+    assert rg.two_lag_gain(mdp, follow_older) == pytest.approx(0.64 + 0.36 / 3)
+    assert rg.two_lag_gain(mdp, follow_last) == pytest.approx(rg.random_delay_gain(mdp, {1: 1}))
+    assert rg.two_lag_gain(mdp, np.zeros((3, 3), int)) == pytest.approx(1 / 3)
+    for bad in (np.zeros((2, 3), int), np.full((3, 3), 3), np.zeros((3, 3))):
+        with pytest.raises(ValueError, match="table must be"):
+            rg.two_lag_gain(mdp, bad)
+    with pytest.raises(ValueError, match="do not move"):
+        rg.two_lag_gain(rg.action_chain(3), np.zeros((9, 9), int))
