@@ -536,10 +536,11 @@ def skip_ablation(domain: str, rows: list[dict], configs: dict, paper_digits: in
     delta)``): each plain skip's (:func:`plain_skip`) normalised score per env (:func:`normalised`, every
     skip kept) and averaged over the envs (:func:`average_by_family`), beside the paper's
     (:data:`minirt.paper.SKIP_ABLATION`, to ``paper_digits`` decimals, its own precision). Returns
-    ``(table, averaged, seeds)``: the :class:`minirt.results.Table`, ``{skip: (mean, se)}`` and the
-    fewest seeds of a row."""
+    ``(table, averaged, seeds, versions)``: the :class:`minirt.results.Table`, ``{skip: (mean, se)}``, the
+    fewest seeds of a row, and ``{skip: its rows' versions of the run code}`` (:func:`code_versions`, the
+    stored fingerprints; the undelayed agent's under ``"undelayed"``), which :func:`skip_pairs` checks."""
     from . import paper
-    from .results import Table, pm
+    from .results import Table, load_run_code, pm
     from .skips import SKIPS
 
     if domain not in paper.SKIP_ABLATION:
@@ -568,14 +569,21 @@ def skip_ablation(domain: str, rows: list[dict], configs: dict, paper_digits: in
                   "the standard error of a ratio by the delta method, of the average sqrt(sum of squared SEs) / n. "
                   f"The paper's: 10M agent steps, {paper.SKIP_ABLATION_SEEDS} seeds, "
                   f"over its {domain} tasks.")
-    return table, averaged, min(seeds)
+    fingerprints = load_run_code()
+    versions = {skip: code_versions([r for r in rows if plain_skip(config_of(configs, r)) == skip], fingerprints)
+                for skip in [*averaged, "undelayed"]}
+    return table, averaged, min(seeds), versions
 
 
-def skip_pairs(domain: str, averaged: dict, seeds: int, returns: dict | None = None, alpha: float = ALPHA):
+def skip_pairs(domain: str, averaged: dict, seeds: int, versions: dict, /, returns: dict | None = None,
+               alpha: float = ALPHA, across_code: bool = False):
     """Each pair of skips of :func:`skip_ablation`'s ``averaged`` (the vanilla actor aside), ordered
     here and, where the paper's table 1 has both, there; here by the averaged scores over ``seeds``
     seeds, or by ``returns`` (``{skip: (mean, se, n_seeds)}`` of the return itself) where given. The
-    pairs are one family, ours and the paper's each corrected by Holm. Returns ``(table, verdicts)``."""
+    pairs are one family, ours and the paper's each corrected by Holm. A pair whose rows (with the
+    undelayed agent's that divide the scores, where no ``returns`` are given) span several versions of
+    the run code (``versions``, :func:`skip_ablation`'s fourth value) is no verdict (``"code differs"``),
+    unless ``across_code`` declares it (the page must then say so). Returns ``(table, verdicts)``."""
     from . import paper
     from .skips import SKIPS
 
@@ -586,7 +594,9 @@ def skip_pairs(domain: str, averaged: dict, seeds: int, returns: dict | None = N
     for a, b in itertools.combinations(skips, 2):
         there = ((*ref[a], paper.SKIP_ABLATION_SEEDS), (*ref[b], paper.SKIP_ABLATION_SEEDS)) \
             if a in ref and b in ref else (None, None)
-        items.append(pair(ordered[a], ordered[b], *there, alpha=alpha, a=a, b=b, env=domain))
+        item = pair(ordered[a], ordered[b], *there, alpha=alpha, a=a, b=b, env=domain)
+        used = versions[a] | versions[b] | (set() if returns else versions["undelayed"])
+        items.append(code_differs(item) if len(used) > 1 and not across_code else item)
     verdicts = family_verdicts(items, alpha)
     table = verdict_table(verdicts, caption=f"Normalised {domain} score of table 1"
                           + (", here the training return (last tenth) itself" if returns else "")
@@ -874,14 +884,21 @@ def run_label(item: dict) -> str:
     return f"{item['actor']} N={item['cfg'].mlp_layers} δ={item['row']['delta']}"
 
 
-def equal_age_pairs(items: list[dict], alpha: float = ALPHA) -> tuple[dict, list[dict], list[tuple]]:
+def equal_age_pairs(items: list[dict], alpha: float = ALPHA, across_code: bool = False,
+                    fingerprints: dict | None = None) -> tuple[dict, list[dict], list[tuple]]:
     """The items of :func:`run_rows` grouped by the age distribution of their freshest input, and every
     pair within a group tested (:func:`pair`, labelled :func:`run_label`, with ``rows=(a, b)``), all
     the pairs one family (:func:`family_verdicts`, Holm). A pair whose runs' per-seed training returns
     are equal seed for seed ran the same computation twice (two configurations that build the same
-    net): it is no evidence either way and stays out of the tests. Returns ``(groups, tested, same)``:
+    net): it is no evidence either way and stays out of the tests. A pair of runs made by code that
+    differs is no verdict (``"code differs"``, out of the family) unless ``across_code`` declares it
+    (``fingerprints`` as in :func:`ordering_verdicts`). Returns ``(groups, tested, same)``:
     ``{ages as sorted (age, p) pairs: items}``, the tested pairs, and the ``(a, b)`` pairs of the same
     runs."""
+    if fingerprints is None and not across_code:
+        from .results import load_run_code
+
+        fingerprints = load_run_code()
     groups: dict = {}
     for item in items:
         groups.setdefault(tuple(sorted(item["fresh"].items())), []).append(item)
@@ -891,8 +908,11 @@ def equal_age_pairs(items: list[dict], alpha: float = ALPHA) -> tuple[dict, list
             if a["row"]["final_returns"] == b["row"]["final_returns"]:
                 same.append((a, b))
                 continue
-            tested.append(pair((a["mean"], a["se"], a["n"]), (b["mean"], b["se"], b["n"]), alpha=alpha,
-                               a=run_label(a), b=run_label(b), rows=(a, b)))
+            item = pair((a["mean"], a["se"], a["n"]), (b["mean"], b["se"], b["n"]), alpha=alpha,
+                        a=run_label(a), b=run_label(b), rows=(a, b))
+            if not across_code and len(code_versions([a["row"], b["row"]], fingerprints)) > 1:
+                item = code_differs(item)
+            tested.append(item)
     return groups, family_verdicts(tested, alpha), same
 
 

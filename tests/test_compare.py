@@ -224,15 +224,22 @@ def test_plain_skips_and_the_skip_ablation_by_hand():
     rows = [grid("PPO", 1.0, envs[0]), grid("PPO", 0.5, envs[1]), grid("CNN", 0.5, envs[0]), grid("CNN", 0.1, envs[1]),
             grid("pta", 0.8, envs[0]), grid("pta", 0.3, envs[1]), grid("pfo", 0.6, envs[0]), grid("pfo", 0.2, envs[1]),
             grid("lstm", 0.9, envs[0]), grid("lstm", 0.4, envs[1])]
-    table, averaged, seeds = compare.skip_ablation("MiniGrid", rows, configs)
+    table, averaged, seeds, versions = compare.skip_ablation("MiniGrid", rows, configs)
+    assert versions == {k: {"unknown:aaaaaaaaaaaa"} for k in ("none", "proj-from-obs", "proj-to-action", "undelayed")}
     # pta: (0.8 / 1.0 + 0.3 / 0.5) / 2 = 0.7; pfo: (0.6 + 0.4) / 2 = 0.5; CNN: (0.5 + 0.2) / 2 = 0.35; no LSTM
     assert averaged == {"none": pytest.approx((0.35, 0.0)), "proj-from-obs": pytest.approx((0.5, 0.0)),
                         "proj-to-action": pytest.approx((0.7, 0.0))}
     assert seeds == 3 and [row[0] for row in table.body] == ["none", "proj-from-obs", "proj-to-action"]
     assert table.body[2][-1] == "0.950 ± 0.002"  # the paper's table 1, MiniGrid
-    pairs, verdicts = compare.skip_pairs("MiniGrid", averaged, seeds)
+    pairs, verdicts = compare.skip_pairs("MiniGrid", averaged, seeds, versions)
     assert [(v["a"], v["b"]) for v in verdicts] == [("proj-from-obs", "proj-to-action")]
     assert verdicts[0]["here"] == -1 and verdicts[0]["paper"] == -1 and verdicts[0]["verdict"] == "agree"
+    # the undelayed agent that divides the scores ran other code: no verdict, unless declared
+    apart = dict(versions, undelayed={"unknown:bbbbbbbbbbbb"})
+    assert compare.skip_pairs("MiniGrid", averaged, seeds, apart)[1][0]["verdict"] == "code differs"
+    assert compare.skip_pairs("MiniGrid", averaged, seeds, apart, across_code=True)[1][0]["verdict"] == "agree"
+    returns = {"proj-from-obs": (0.5, 0.01, 3), "proj-to-action": (0.7, 0.01, 3)}   # the returns: no division
+    assert compare.skip_pairs("MiniGrid", averaged, seeds, apart, returns=returns)[1][0]["verdict"] == "agree"
     with pytest.raises(ValueError, match="domain must be one of"):
         compare.skip_ablation("Atari", rows, configs)
 
@@ -439,8 +446,8 @@ def test_exact_rows_of_the_stored_toy_sweep_by_hand():
 
 
 def item(actor, layers, delta, fresh, returns, mean, se=1.0, n=3):
-    return dict(actor=actor, cfg=SimpleNamespace(mlp_layers=layers), row=dict(delta=delta, final_returns=returns),
-                fresh=fresh, mean=mean, se=se, n=n)
+    return dict(actor=actor, cfg=SimpleNamespace(mlp_layers=layers), fresh=fresh, mean=mean, se=se, n=n,
+                row=dict(delta=delta, final_returns=returns, minirt_commit="aaaaaaaaaaaa"))
 
 
 def test_pairs_of_equal_input_age_are_one_family_and_repeated_runs_no_evidence():
@@ -456,6 +463,13 @@ def test_pairs_of_equal_input_age_are_one_family_and_repeated_runs_no_evidence()
     p = compare.welch(100.0, 1.0, 3, 200.0, 1.0, 3)
     assert [v["p_here_holm"] for v in tested] == pytest.approx([min(1.0, 2 * p)] * 2)
     assert all(v["here"] == -1 for v in tested) and tested[0]["rows"] == (items[0], items[1])
+    # a run of other code: its pair is no verdict, unless declared
+    items[1]["row"] = dict(items[1]["row"], minirt_commit="bbbbbbbbbbbb")
+    _, tested, _ = compare.equal_age_pairs(items, fingerprints={})
+    assert [v["verdict"] for v in tested] == ["code differs", "-"]
+    assert tested[1]["p_here_holm"] == pytest.approx(p)   # a family of one
+    _, declared, _ = compare.equal_age_pairs(items, across_code=True)
+    assert [v["verdict"] for v in declared] == ["-", "-"] and declared[0]["p_here_holm"] is not None
 
 
 def test_normalised_scores_of_stored_groups_count_each_groups_tables():
