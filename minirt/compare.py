@@ -648,7 +648,7 @@ def claim_table(verdicts: list[dict], claims=None):
     """The paper's claims (default :data:`minirt.paper.ORDERING_CLAIMS`) through the pairs of
     :func:`family_verdicts` that test them: for each pair of ``verdicts`` whose two variants a claim
     orders, our order and the paper's of the claim's upper variant against its lower one, in words
-    (:data:`CLAIM_WORDS`) with the single and the Holm-adjusted p; a pair of unequal budgets or of
+    (:data:`CLAIM_WORDS`, :func:`decision_text`) with the single and the Holm-adjusted p; a pair of unequal budgets or of
     differing code is no verdict. Returns a :class:`minirt.results.Table` (env, delta, claim, pair, here, in the paper)."""
     from . import paper as paper_module
     from .results import Table
@@ -657,8 +657,8 @@ def claim_table(verdicts: list[dict], claims=None):
 
     def side(sign, p, p_holm, verdict):
         if p_holm is None:
-            return f"no verdict ({verdict}; p = {p:.3f} alone)"
-        return f"{CLAIM_WORDS[sign]} (p = {p:.3f}, Holm {p_holm:.3f})"
+            return f"no verdict ({verdict}; p = {p:.2g} alone)"
+        return decision_text(sign, p, p_holm, CLAIM_WORDS)
 
     body = []
     for v in verdicts:

@@ -273,7 +273,8 @@ def test_the_claim_table_orders_each_claim_from_its_upper_variant():
     table = compare.claim_table(verdicts, claims)
     by_claim = {row[2]: row for row in table.body}
     assert by_claim["skip beats vanilla"][3] == "CNN w/ skip against CNN"
-    assert by_claim["skip beats vanilla"][4].startswith("above (p = 0.000, Holm ")  # 8 +- 0.1 over 6 +- 0.1
+    p = compare.welch(8.0, 0.1, 3, 6.0, 0.1, 3)   # 8 +- 0.1 over 6 +- 0.1; the only pair of equal budgets
+    assert by_claim["skip beats vanilla"][4] == f"above (p = {p:.2g}, Holm {p:.2g})"
     assert by_claim["never"][4].startswith("no verdict (budgets differ")
     assert {c[1] for c in paper.ORDERING_CLAIMS} | {c[2] for c in paper.ORDERING_CLAIMS} <= {
         r["variant"] for r in paper.paper_results()}  # every claimed variant is a row of the paper's tables
