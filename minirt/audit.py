@@ -10,7 +10,10 @@ tick (or one action slot at one tick) drawn again. Every run starts from a fresh
 module with torch's random generator seeded alike, so dropout or any other draw repeats. The
 output of tick t depends on the source of tick tau where it changes at all. A second reading:
 autograd gradients of every output with respect to every earlier input, on a float64 copy, in
-both modes. A dependence is counted where either reading sees one.
+both modes. A dependence is counted where either reading sees one. A minirt net acts through its
+stacked tick (``fast_tick``: one batched product per group of equal layers, at batch 1 without
+gradients), which the perturbation reading therefore runs; the gradient reading and the depths below
+run its per-layer path, and the audit fails where the two paths compute different outputs.
 
 **Through how many layers** (the depths). The module is copied to float64 and made linear:
 
@@ -190,6 +193,8 @@ def _measure(net, horizon, budget, seed, train=False):
     or None if a path went deeper."""
     copies, ticks = budget + 2, horizon + 1
     model = copy.deepcopy(net).double().train(train)
+    if getattr(model, "fast_tick", False):  # layers are counted through their modules: the per-layer path
+        model.fast_tick = False
     overflow = []
     watch = _LayerOpsOutsideLayers()
 
@@ -283,10 +288,12 @@ GRADIENT_SAMPLES = 16
 """Samples of the gradient reading, drawn at scales 1/4 ... 4 (a path closed by ReLUs at one input is open at others)."""
 
 
-def _dependence_reading(net, horizon, seed=0, train=False) -> set:
+def _dependence_reading(net, horizon, seed=0, train=False) -> tuple[set, list[str]]:
     """``{(source, tick)}`` where the output of ``tick`` moves with ``source``: the union of the perturbation
     reading (the module in its own dtype, batch 1, one run per source) and the gradient reading (a float64
-    copy); see the module docstring."""
+    copy); see the module docstring. Also a list of what differs between a net's stacked tick
+    (``fast_tick``, how it acts; the perturbation reading runs it) and its per-layer path (which the
+    gradient reading and the linear reading run), empty where they agree."""
     ticks = horizon + 1
     obs_shape, la_dim, slots, width = _interface(net)
     sources = _sources(ticks, slots)
@@ -313,8 +320,10 @@ def _dependence_reading(net, horizon, seed=0, train=False) -> set:
             kwargs["reset"] = torch.tensor([t == 0])
         return x, kwargs
 
-    def run(changed):
+    def run(changed, fast=True):
         model = copy.deepcopy(net).train(train)
+        if not fast:
+            model.fast_tick = False
         outs = []
         with torch.random.fork_rng(devices=[]), torch.no_grad():
             torch.manual_seed(seed)
@@ -326,6 +335,15 @@ def _dependence_reading(net, horizon, seed=0, train=False) -> set:
         return outs
 
     base = run(None)
+    paths_differ = []
+    if getattr(net, "fast_tick", False):
+        # the module acts through its stacked tick (as the agents act) while the linear reading counts
+        # layers on its per-layer path: the two must compute the same outputs
+        for t, (fast, slow) in enumerate(zip(base, run(None, fast=False))):
+            if not torch.allclose(fast, slow, rtol=1e-4, atol=1e-6 * (1 + float(slow.abs().max())), equal_nan=True):
+                paths_differ.append(f"{'train' if train else 'eval'} mode: the stacked tick and the per-layer path "
+                                    f"disagree at tick {t} (by up to {float((fast - slow).abs().max()):.3g})")
+                break
     moved = set()
     for source in sources:
         outs = run(source)
@@ -369,7 +387,7 @@ def _dependence_reading(net, horizon, seed=0, train=False) -> set:
                     g = g[:, p * width:(p + 1) * width]
                 if g is not None and bool((g != 0).any()):
                     moved.add((source, t))
-    return moved
+    return moved, paths_differ
 
 
 MAX_HORIZON = 512
@@ -602,7 +620,8 @@ def audit(net: nn.Module, horizon: int | None = None, dag: PipelineDAG | None = 
     violations, action_violations, disagreements, moves = set(), set(), [], set()
     for mode in ("eval", "train"):
         linear = _linear_reading(net, h, seed, train=mode == "train")
-        moved = _dependence_reading(net, h, seed, train=mode == "train")
+        moved, paths_differ = _dependence_reading(net, h, seed, train=mode == "train")
+        disagreements += paths_differ
         if mode == "eval":
             paths, action_paths = at_end(linear, "s"), at_end(linear, "a")
             action_sources = [key for key in linear if key[0][0] == "a"]

@@ -47,6 +47,18 @@ __all__ = ["PipelinedMLP", "PipelinedCNN", "PipelineLayer", "PipelineLSTMLayer",
 
 State = dict[str, torch.Tensor]
 
+# Counts the parameters and submodules registered anywhere (torch's global registration hooks): a
+# stacked tick re-reads which Parameters its layers hold only when this moved, not at every tick.
+_REGISTRATIONS = [0]
+
+
+def _registered(*_):
+    _REGISTRATIONS[0] += 1
+
+
+nn.modules.module.register_module_parameter_registration_hook(_registered)
+nn.modules.module.register_module_module_registration_hook(_registered)
+
 
 class PipelineLayer(nn.Module):
     """One pipeline stage: adapt each source, concatenate, apply ``op`` and activation.
@@ -168,6 +180,10 @@ class _PipelinedNet(nn.Module):
         self.layers = nn.ModuleList(layers)
         self.residual_layers = tuple(residual)
         self._fc_layers = tuple(j for j in range(1, n + 1) if kinds[j - 1] != "conv")
+        self._latch_keys = ("obs",) + tuple(f"h{j}" for j in range(1, n))  # the latches, by the layer that writes
+        # whether _stacked_tick can run the net: fully connected layers only, one layer per tick (every
+        # layer reads the latches of the previous tick), no recurrent stage
+        self._stackable = self.layers_per_tick == 1 and not self.recurrent_layers and len(self._fc_layers) == n
         self.action_layers = self._fc_layers if self.last_action_dim else ()
 
     @property
@@ -212,8 +228,15 @@ class _PipelinedNet(nn.Module):
         op.weight[:, start:start + self.shapes[source][0]] = 0
 
     # ------------------------------------------------------------------ state
+    def _first_weight(self) -> torch.Tensor:
+        """The first layer's weight (plain dict reads: a tick asks for its dtype and device)."""
+        try:
+            return self._modules["layers"]._modules["0"]._modules["op"]._parameters["weight"]
+        except (KeyError, AttributeError):  # an LSTM first layer, or a net changed by hand
+            return next(self.parameters())
+
     def _dtype(self) -> torch.dtype:
-        return next(self.parameters()).dtype
+        return self._first_weight().dtype
 
     def _compute_dtype(self, device: torch.device) -> torch.dtype:
         """The dtype activations flow in: the module's, or autocast's lower one inside an autocast region.
@@ -229,7 +252,7 @@ class _PipelinedNet(nn.Module):
         return dt
 
     def _device(self) -> torch.device:
-        return next(self.parameters()).device
+        return self._first_weight().device
 
     def state_keys(self) -> list[str]:
         """Names of the tensors in ``state``, in order."""
@@ -326,6 +349,11 @@ class _PipelinedNet(nn.Module):
             ``(out, state)`` with ``out`` of shape ``(B, out_dim)``.
         """
         obs = _as_tensor(obs, "obs")
+        if self._fast(obs):
+            x = self._prepare(obs, batch_dims=1)
+            if self._state_ready(state, x):
+                keep = None if reset is None else self._keep(_as_bool_mask(reset, "reset", batch_size=x.shape[0]), x)
+                return self._stacked_tick(x, state, keep, self._last_action(last_action, x, keep))
         self._check_obs(obs, 1)  # before the time axis is added, so that an error names the shape given
         if reset is not None:
             reset = _as_bool_mask(reset, "reset", batch_size=obs.shape[0])
@@ -347,7 +375,12 @@ class _PipelinedNet(nn.Module):
         Returns:
             ``(outs, state)`` with ``outs`` of shape ``(T, B, out_dim)``.
         """
-        x, keep, acts = self._check_inputs(obs_seq, state, resets, last_actions)
+        fast = isinstance(obs_seq, torch.Tensor) and obs_seq.dim() > 0 and obs_seq.shape[0] == 1 and self._fast(obs_seq)
+        x, keep, acts, stacked = self._check_inputs(obs_seq, state, resets, last_actions, fast=fast)
+        if stacked:
+            out, new_state = self._stacked_tick(x[0], state, None if keep is None else keep[0],
+                                                None if acts is None else acts[0])
+            return out.unsqueeze(0), new_state
         T = x.shape[0]
         seqs, new_cells = self._run(x, state, keep, acts, {j: (0, T) for j in range(1, self.num_layers + 1)})
         new_state = {self._key(i): seqs[i][-1] for i in range(self.num_layers)}
@@ -363,7 +396,7 @@ class _PipelinedNet(nn.Module):
         target need from a replayed sub-trajectory. Same arguments as :meth:`unroll`;
         returns ``(B, out_dim)``.
         """
-        x, keep, acts = self._check_inputs(obs_seq, state, resets, last_actions)
+        x, keep, acts, _ = self._check_inputs(obs_seq, state, resets, last_actions)
         T, n = x.shape[0], self.num_layers
         windows = {n: (T - 1, T)}  # layer -> [lo, hi): the ticks it is evaluated at
         for i in range(n - 1, 0, -1):
@@ -398,15 +431,58 @@ class _PipelinedNet(nn.Module):
                 got = tuple(state[key].shape) if isinstance(state[key], torch.Tensor) else type(state[key]).__name__
                 raise ValueError(f"state[{key!r}] has shape {got}; this net's {key} is {want} for batch size {batch}")
 
-    def _check_inputs(self, obs_seq, state, resets, last_actions):
+    def _fast(self, obs: torch.Tensor) -> bool:
+        """Whether a tick on ``obs`` may run :meth:`_stacked_tick`: :attr:`fast_tick`, a net it can run
+        (:attr:`_stackable`), no gradients and no autocast (as the agents act)."""
+        return (self.fast_tick and self._stackable and not torch.is_grad_enabled()
+                and not torch.is_autocast_enabled(obs.device.type))
+
+    def _state_ready(self, state, x: torch.Tensor) -> bool:
+        """Check ``state`` for a tick on ``x (B, ...)``, prepared (a ``ValueError`` where it is not this
+        net's, :meth:`_check_state`), and say whether :meth:`_stacked_tick` can read it: its latches in
+        ``x``'s dtype and on its device. The state the last stacked tick of this net returned, the same
+        dict holding the same tensors, is not checked again."""
+        ticked = self.__dict__.get("_ticked")
+        if (ticked is not None and ticked[0] is state and ticked[2] == (x.shape[0], x.dtype, x.device)
+                and len(state) == len(ticked[1]) and all(v is w for v, w in zip(state.values(), ticked[1]))):
+            return True
+        self._check_state(state, x.shape[0])
+        return all(v.dtype == x.dtype and v.device == x.device for v in state.values())
+
+    @staticmethod
+    def _keep(reset: torch.Tensor, x: torch.Tensor) -> torch.Tensor | None:
+        """``(B,)`` 0 where ``reset`` (bool) starts an episode, else 1, in ``x``'s dtype; None where nothing
+        is reset (checked on CPU only, where reading the flag does not wait for a device)."""
+        if reset.device.type == "cpu" and not bool(reset.any()):
+            return None
+        return (~reset).to(x.dtype)
+
+    def _last_action(self, last_action, x: torch.Tensor, keep: torch.Tensor | None) -> torch.Tensor | None:
+        """:meth:`forward`'s ``last_action`` checked against the net, in ``x``'s dtype, zeroed at resets."""
+        if not self.last_action_dim:
+            if last_action is not None:
+                raise ValueError("last_action given, but the net was built with last_action_dim=0")
+            return None
+        want = (x.shape[0], self.last_action_dim)
+        if not isinstance(last_action, torch.Tensor) or tuple(last_action.shape) != want:
+            got = tuple(last_action.shape) if isinstance(last_action, torch.Tensor) else last_action
+            raise ValueError(f"last_action must have shape (B, last_action_dim) = {want}; got {got}")
+        act = last_action.to(x.dtype)
+        return act if keep is None else act * keep.unsqueeze(-1)
+
+    def _check_inputs(self, obs_seq, state, resets, last_actions, fast: bool = False):
         """Validate :meth:`unroll`'s arguments; return ``x (T, B, ...)``, ``keep (T, B)`` or None,
-        and the last actions ``(T, B, A)`` (zeroed at resets) or None."""
+        the last actions ``(T, B, A)`` (zeroed at resets) or None, and whether the stacked tick may run
+        (``fast``, and the state's latches in the dtype and on the device it computes in). With ``fast``,
+        the state the last stacked tick returned, unchanged, is not checked again (:meth:`_state_ready`)."""
         x = self._prepare(_as_tensor(obs_seq, "obs_seq"), batch_dims=2)
         T, B = x.shape[:2]
         if T == 0:
             raise ValueError("obs_seq must hold at least one tick (T >= 1); got shape "
                              f"{tuple(obs_seq.shape)}")
-        self._check_state(state, B)
+        stacked = fast and self._state_ready(state, x[0])
+        if not fast:
+            self._check_state(state, B)
         keep = None
         if resets is not None:
             resets = _as_bool_mask(resets, "resets", dims=2)
@@ -427,7 +503,7 @@ class _PipelinedNet(nn.Module):
                 acts = acts * keep.unsqueeze(-1)
         elif last_actions is not None:
             raise ValueError("last_actions given, but the net was built with last_action_dim=0")
-        return x, keep, acts
+        return x, keep, acts, stacked
 
     def _run(self, x, state, keep, acts, windows):
         """Evaluate layer j at the ticks ``windows[j] = (lo, hi)``; ``x`` is ``(T, B, ...)``.
@@ -488,6 +564,96 @@ class _PipelinedNet(nn.Module):
             hs.append(h)
         return torch.stack(hs), c
 
+    # ------------------------------------------------------------------ the stacked tick
+    fast_tick = True
+    """Whether a single tick without gradients (:meth:`forward`, or :meth:`unroll` of one tick, under
+    ``torch.no_grad()`` and outside autocast: how the agents act) runs :meth:`_stacked_tick`, where the net
+    has one (:attr:`_stackable`). False: every tick runs the per-layer reference path :meth:`_run`, which
+    computes the same numbers (tested equal). The dependence audit counts layers on the reference path
+    and checks that the two agree."""
+
+
+    def _stack_groups(self) -> list[tuple]:
+        """The groups of :meth:`_stacked_tick`: the layers that read sources of the same widths and write the
+        same width, each group's weights kept in one tensor ``(K, out, in)`` (and its biases in one ``(K,
+        out)``), which the layers' own ``Linear`` weights are views of, so that an optimizer's step, a
+        loaded state dict or a cut connection changes both. Where a weight is no longer such a view (the
+        net was moved to another dtype or device, or a weight replaced), the group is stacked again from
+        the layers' current weights, which become views of the new stack. Each group: ``(layers,
+        weights.transpose(1, 2), biases (K, 1, out), parts, relu, residual)``, where ``parts`` says how to
+        build its input ``(K, B, in)`` (``(True, i)``: latch i, the same for every layer, e.g. the
+        observation; ``(False, (i, ...))``: one latch per layer, stacked), ``relu`` how many of its layers
+        (the first) have one, and ``residual`` the ``(k, j)`` whose main source is added."""
+        plan = getattr(self, "_plan", None)
+        if plan is None:
+            by_shape: dict = {}
+            for j in range(1, self.num_layers + 1):
+                sig = (tuple(self.shapes[i][0] for i in self.sources[j - 1]), self.shapes[j][0])
+                by_shape.setdefault(sig, []).append(j)
+            plan = self._plan = []
+            for layers in by_shape.values():
+                layers = tuple(layers)
+                parts = []
+                for p in range(len(self.sources[layers[0] - 1])):
+                    read = tuple(self.sources[j - 1][p] for j in layers)
+                    parts.append((True, read[0]) if len(set(read)) == 1 else (False, read))
+                static = (tuple(parts), sum(j < self.num_layers for j in layers),
+                          tuple((k, j) for k, j in enumerate(layers) if j in self.residual_layers))
+                # [its layers' keys in self.layers, its layers, the static part, the group, its weights'
+                # addresses, the Parameters]
+                plan.append([tuple(str(j - 1) for j in layers), layers, static, None, (), ()])
+        stamp = _REGISTRATIONS[0]
+        if getattr(self, "_plan_stamp", None) != stamp:  # a Parameter or a layer may have been replaced
+            layer_modules = self._modules["layers"]._modules
+            for entry in plan:
+                params = []
+                for key in entry[0]:
+                    held = layer_modules[key]._modules["op"]._parameters
+                    params += (held["weight"], held["bias"])
+                entry[5] = tuple(params)
+            self._plan_stamp = stamp
+        for entry in plan:
+            keys, layers, static, group, pointers, params = entry
+            if group is not None and all(t.data_ptr() == ptr for t, ptr in zip(params, pointers)):
+                continue
+            with torch.no_grad():
+                weights, biases = torch.stack(params[0::2]), torch.stack(params[1::2])
+                for k in range(len(layers)):  # the Parameters stay (an optimizer holds them); their data moves
+                    params[2 * k].data, params[2 * k + 1].data = weights[k], biases[k]
+            entry[3] = (layers, weights.transpose(1, 2), biases.unsqueeze(1), *static)
+            entry[4] = tuple(t.data_ptr() for t in params)
+        return [entry[3] for entry in plan]
+
+    def _stacked_tick(self, x: torch.Tensor, state: State, keep: torch.Tensor | None,
+                      act: torch.Tensor | None):
+        """One tick with each group of :meth:`_stack_groups` in one batched product (``torch.baddbmm`` on
+        the stacked weights): ``x (B, obs_dim)`` prepared, ``state`` checked, ``keep (B,)`` or None,
+        ``act (B, A)`` (zeroed at resets) or None. The same numbers as :meth:`_run` over one tick: each
+        layer reads its sources latched at the previous tick (zero where ``keep`` is 0) and the last
+        actions, concatenated in the order of its weight's columns, then ReLU (not on the output) and the
+        residual. Returns ``(out (B, out_dim), state)``."""
+        latches = [state[key] for key in self._latch_keys]
+        if keep is not None:
+            keep = keep.unsqueeze(-1)
+            latches = [v * keep for v in latches]
+        out = [x] + [None] * self.num_layers  # the observation of this tick, latched for the next
+        for layers, weights_t, biases, parts, relu, residual in self._stack_groups():
+            K = len(layers)
+            inputs = [latches[read].expand(K, *latches[read].shape) if shared else
+                      torch.stack([latches[i] for i in read]) for shared, read in parts]
+            if act is not None:
+                inputs.append(act.expand(K, *act.shape))
+            y = torch.baddbmm(biases, torch.cat(inputs, dim=2) if len(inputs) > 1 else inputs[0], weights_t)
+            if relu:
+                (y[:relu] if relu < K else y).relu_()
+            for j, value in zip(layers, y.unbind(0)):
+                out[j] = value
+            for _, j in residual:
+                out[j] = out[j] + latches[j - 1]
+        new_state = dict(zip(self._latch_keys, out))
+        self.__dict__["_ticked"] = (new_state, tuple(out[:-1]), (x.shape[0], x.dtype, x.device))  # see _state_ready
+        return out[-1], new_state
+
     def extra_repr(self) -> str:
         return (f"num_layers={self.num_layers}, skip={self.skip!r}, layers_per_tick={self.layers_per_tick}, "
                 f"residual_layers={self.residual_layers}, recurrent_layers={self.recurrent_layers}, "
@@ -540,7 +706,8 @@ class PipelinedMLP(_PipelinedNet):
 
     def _prepare(self, obs, batch_dims):
         self._check_obs(obs, batch_dims)
-        return obs.to(self._compute_dtype(obs.device))
+        dtype = self._compute_dtype(obs.device)
+        return obs if obs.dtype == dtype else obs.to(dtype)
 
 
 class PipelinedCNN(_PipelinedNet):

@@ -37,14 +37,19 @@ import torch
 from .provenance import record, write_json
 from .skips import check_positive_int
 
-METHODS = ("sequential", "stacked", "blockdiag", "blocksparse")
+METHODS = ("sequential", "stacked", "blockdiag", "blocksparse", "net_tick", "net_pass")
+"""The methods timed: the four kernels, then minirt's own :class:`minirt.PipelinedMLP` (the class the agents
+act through) with the same weights: ``net_tick`` one tick of ``net(obs, state)`` (its stacked tick, as the
+agents act: no gradients), ``net_pass`` its ordinary forward pass ``net.instantaneous(obs)``."""
+NET_METHODS = ("net_tick", "net_pass")
 MAX_BLOCK_ELEMENTS = 2 ** 26
 """Block methods are skipped (recorded as null) when the (N*H)^2 block matrix has more elements
 than this (256 MB in float32): at H=256 that is N > 32."""
 SPEEDUP_SKIPS = ("none", "proj-to-action")
 
 __all__ = ["METHODS", "PipelineWeights", "machine_description", "measure_bandwidth", "measure_matmul",
-           "run_method", "time_method", "benchmark", "summary_table", "write_results"]
+           "run_method", "time_method", "time_methods", "net_from_weights", "benchmark", "summary_table", "net_table",
+           "write_results"]
 
 
 @dataclass
@@ -107,6 +112,23 @@ class PipelineWeights:
             for i in range(N - 1):  # output layer reads latch i (0 = observation, i = hidden i)
                 M[(N - 1) * H:, i * H:(i + 1) * H] += self.P[i]
         return M
+
+
+def net_from_weights(w: PipelineWeights):
+    """The :class:`minirt.PipelinedMLP` of width H (observation, hidden layers and output alike) with
+    ``w``'s weights: its outputs are those of the four methods (tested)."""
+    from .nets import PipelinedMLP
+
+    N, H = w.num_layers, w.hidden
+    net = PipelinedMLP(H, H, hidden=H, num_layers=N, skip=w.skip).to(device=w.W.device, dtype=w.W.dtype)
+    with torch.no_grad():
+        for j, layer in enumerate(net.layers):
+            layer.op.weight.zero_()
+            layer.op.weight[:, :H] = w.W[j]
+            layer.op.bias.copy_(w.b[j])
+        if w.P is not None:  # the output layer reads h_(N-1), then the observation and h1..h_(N-2)
+            net.layers[-1].op.weight[:, H:] = w.P.permute(1, 0, 2).reshape(H, (N - 1) * H)
+    return net
 
 
 # ----------------------------------------------------------------------------- the four methods
@@ -196,8 +218,8 @@ def run_method(w: PipelineWeights, method: str, latches: torch.Tensor, prepared=
     Pipelined methods return the tick's new outputs ``(N, B, H)`` (h1..h_{N-1}, then the action);
     ``sequential`` returns the action ``(1, B, H)`` of a full forward pass on ``latches[:1]``.
     """
-    if method not in METHODS:
-        raise ValueError(f"method must be one of {METHODS}; got {method!r}")
+    if method not in METHODS or method in NET_METHODS:
+        raise ValueError(f"method must be one of {METHODS[:4]} (the nets are timed by time_method); got {method!r}")
     prepared = prepare(w, method) if prepared is None else prepared
     if method == "sequential":
         return sequential_action(w, latches[:1], prepared)
@@ -246,29 +268,72 @@ def measure_matmul(device="cpu", size: int = 1024, repeats: int = 5) -> float:
     return 2 * size ** 3 / min(times) / 1e9
 
 
-def time_method(w: PipelineWeights, method: str, batch: int, repeats: int = 7, min_time: float = 0.05,
-                cuda_graph: bool = False) -> list[float]:
-    """Seconds per action of ``method`` (a list, one per repeat)."""
+def _method_fn(w: PipelineWeights, method: str, batch: int, cuda_graph: bool = False):
+    """A call of ``method`` at ``batch``, ready to time: its inputs and layouts made beforehand."""
     device = w.W.device
     N, H = w.num_layers, w.hidden
     latches = torch.randn(N, batch, H, device=device, dtype=w.W.dtype)
-    prepared = prepare(w, method)
-    with torch.no_grad():
-        if method == "sequential":  # its input is the observation alone, made ready like the tick's latches
-            observation = latches[:1].contiguous()
-            fn = lambda: sequential_action(w, observation, prepared)  # noqa: E731
-        elif method == "stacked":  # called directly too: neither side pays run_method's dispatch
-            fn = lambda: stacked_tick(w, latches, prepared)  # noqa: E731
+    prepared = None if method in NET_METHODS else prepare(w, method)
+    if method in NET_METHODS:  # minirt's own net, called as the agents call it (no gradients)
+        net, observation = net_from_weights(w), latches[0]
+        if method == "net_pass":
+            def fn():
+                with torch.no_grad():
+                    return net.instantaneous(observation)
         else:
-            fn = lambda: run_method(w, method, latches, prepared)  # noqa: E731
-        if cuda_graph and device.type == "cuda":
-            for _ in range(3):
-                fn()
-            graph = torch.cuda.CUDAGraph()
-            with torch.cuda.graph(graph):
-                fn()
-            fn = graph.replay
-        return _timeit(fn, repeats, min_time)
+            held = [net.initial_state(batch)]
+
+            def fn():
+                with torch.no_grad():
+                    out, held[0] = net(observation, held[0])
+                return out
+    elif method == "sequential":  # its input is the observation alone, made ready like the tick's latches
+        observation = latches[:1].contiguous()
+
+        def fn():
+            with torch.no_grad():
+                return sequential_action(w, observation, prepared)
+    elif method == "stacked":  # called directly too: neither side pays run_method's dispatch
+        def fn():
+            with torch.no_grad():
+                return stacked_tick(w, latches, prepared)
+    else:
+        def fn():
+            with torch.no_grad():
+                return run_method(w, method, latches, prepared)
+    if cuda_graph and device.type == "cuda" and method not in NET_METHODS:
+        for _ in range(3):
+            fn()
+        graph = torch.cuda.CUDAGraph()
+        with torch.cuda.graph(graph):
+            fn()
+        fn = graph.replay
+    return fn
+
+
+def time_method(w: PipelineWeights, method: str, batch: int, repeats: int = 7, min_time: float = 0.05,
+                cuda_graph: bool = False) -> list[float]:
+    """Seconds per action of ``method`` (a list, one per repeat)."""
+    return _timeit(_method_fn(w, method, batch, cuda_graph), repeats, min_time)
+
+
+def time_methods(w: PipelineWeights, methods, batch: int, repeats: int = 7, min_time: float = 0.05,
+                 cuda_graph: bool = False) -> dict[str, list[float]]:
+    """``{method: seconds per action, one per repeat}``, the methods interleaved: each repeat times every
+    method once, in turn, so that the repeats of two methods are pairs taken moments apart (their ratio,
+    repeat by repeat, cancels what the machine's speed did in between)."""
+    fns = {m: _method_fn(w, m, batch, cuda_graph) for m in methods}
+    times: dict[str, list[float]] = {m: [] for m in methods}
+    for _ in range(repeats):
+        for m, fn in fns.items():
+            times[m] += _timeit(fn, 1, min_time)
+    return times
+
+
+PAIRED_RATIOS = {"net_tick_over_stacked": ("net_tick", "stacked"), "net_pass_over_net_tick": ("net_pass", "net_tick"),
+                 "sequential_over_stacked": ("sequential", "stacked")}
+"""The ratios of two methods' times that :func:`benchmark` records repeat by repeat (``a / b``): how much
+slower minirt's net is than the lean tick, and how much faster its tick is than its own forward pass."""
 
 
 MAX_WEIGHT_BYTES = 4 * 2**30
@@ -328,12 +393,18 @@ def benchmark(layers=(1, 2, 3, 5, 10, 20, 30, 50, 100), batches=(1, 64), threads
             least = max(weight_bytes / (roof[t]["bandwidth_gbs"] * 1e9), flops / (roof[t]["matmul_gflops"] * 1e9))
             row = {"threads": t, "batch": b, "layers": n, "hidden": hidden, "skip": skip,
                    "roofline_tick_s": least, "weight_bytes": weight_bytes}
+            timed = [m for m in methods if not (m.startswith("block") and (n * hidden) ** 2 > MAX_BLOCK_ELEMENTS)]
+            times = time_methods(w, timed, b, repeats=repeats, min_time=min_time, cuda_graph=cuda_graph)
             for m in methods:
-                if m.startswith("block") and (n * hidden) ** 2 > MAX_BLOCK_ELEMENTS:
+                if m not in times:
                     row[m] = None  # the block matrix would not fit comfortably
                     continue
-                times = time_method(w, m, b, repeats=repeats, min_time=min_time, cuda_graph=cuda_graph)
-                row[m] = {"median_s": statistics.median(times), "min_s": min(times), "max_s": max(times)}
+                row[m] = {"median_s": statistics.median(times[m]), "min_s": min(times[m]), "max_s": max(times[m]),
+                          "repeats_s": times[m]}
+            for name, (a, c) in PAIRED_RATIOS.items():
+                if a in times and c in times:
+                    ratios = sorted(x / y for x, y in zip(times[a], times[c]))
+                    row[name] = {"median": statistics.median(ratios), "min": ratios[0], "max": ratios[-1]}
             t_seq = row["sequential"]["median_s"] if row.get("sequential") else None
             for m in methods:
                 if row[m] is None:
@@ -358,16 +429,39 @@ def summary_table(data: dict, layers=(3, 10, 30, 100), batch: int = 1, threads: 
     stacked tick's speed-up over the sequential pass, the ideal one and the roofline, for the chosen rows."""
     from .results import Table
 
-    header = ["N", *(f"{m} (us)" for m in METHODS), "stacked speed-up", "ideal speed-up", "roofline (us)"]
+    kernels = METHODS[:4]
+    header = ["N", *(f"{m} (us)" for m in kernels), "stacked speed-up", "ideal speed-up", "roofline (us)"]
     body = []
     for r in data["results"]:
         if r["layers"] in layers and r["batch"] == batch and r["threads"] == threads:
-            cells = [f"{r[m]['median_s'] * 1e6:.1f}" if r.get(m) else "-" for m in METHODS]
+            cells = [f"{r[m]['median_s'] * 1e6:.1f}" if r.get(m) else "-" for m in kernels]
             sp = r["stacked"].get("speedup_pct") if r.get("stacked") else None
             body.append([str(r["layers"]), *cells, "-" if sp is None else f"{sp:.0f}%",
                          f"{r['ideal_speedup_pct']}%", f"{r['roofline_tick_s'] * 1e6:.1f}"])
     return Table(header, body, caption=f"median time per action, batch {batch}, {threads} thread(s)",
                  numeric=header)
+
+
+def net_table(data: dict, layers=(3, 10, 30, 100), batch: int = 1, threads: int = 1):
+    """A :class:`minirt.results.Table` of minirt's own :class:`minirt.PipelinedMLP` beside the lean
+    kernels, for the chosen rows: the median time per action (us) of its tick (``net_tick``), of the lean
+    stacked tick, of its own forward pass (``net_pass``), and the paired ratios (median and range over the
+    repeats, :data:`PAIRED_RATIOS`): its tick over the lean one, its forward pass over its tick."""
+    from .results import Table
+
+    def ratio(r, name):
+        v = r.get(name)
+        return "-" if v is None else f"{v['median']:.2f} ({v['min']:.2f}-{v['max']:.2f})"
+
+    header = ["N", "net tick (us)", "stacked (us)", "net pass (us)", "net tick / stacked", "net pass / net tick"]
+    body = []
+    for r in data["results"]:
+        if r["layers"] in layers and r["batch"] == batch and r["threads"] == threads and r.get("net_tick"):
+            body.append([str(r["layers"]), *(f"{r[m]['median_s'] * 1e6:.1f}" for m in ("net_tick", "stacked", "net_pass")),
+                         ratio(r, "net_tick_over_stacked"), ratio(r, "net_pass_over_net_tick")])
+    return Table(header, body, numeric=header,
+                 caption=f"minirt.PipelinedMLP (width = hidden = output, as the kernels), batch {batch}, {threads} "
+                 "thread(s): median time per action, and the ratios of paired repeats (median, min-max)")
 
 
 def add_arguments(parser):

@@ -37,6 +37,10 @@ def test_benchmark_json_shape(tmp_path):
     assert json.loads((tmp_path / "x.json").read_text())["results"][0]["layers"] == 1
     assert not list(tmp_path.glob("*.tmp"))
     assert "stacked" in str(sp.summary_table(data, layers=(3,)))
+    for name in sp.PAIRED_RATIOS:   # ratios of paired repeats, one per repeat
+        assert row[name]["min"] <= row[name]["median"] <= row[name]["max"]
+    assert len(row["net_tick"]["repeats_s"]) == 2
+    assert sp.net_table(data, layers=(3,)).body[0][0] == "3"
 
 
 def test_bad_arguments():
@@ -53,3 +57,23 @@ def test_at_one_layer_the_sequential_pass_is_the_pipelined_tick(skip):
     w = sp.PipelineWeights.random(1, 16, skip=skip)
     latches = torch.randn(1, 4, 16)
     assert torch.equal(sp.run_method(w, "sequential", latches), sp.run_method(w, "stacked", latches))
+
+
+@pytest.mark.parametrize("skip", sp.SPEEDUP_SKIPS)
+@pytest.mark.parametrize("n", [1, 2, 5])
+def test_the_net_the_benchmark_times_computes_what_the_kernels_compute(skip, n):
+    w = sp.PipelineWeights.random(n, 8, skip=skip, dtype=torch.float64)
+    net = sp.net_from_weights(w)
+    assert net._stackable and net.layers[0].op.weight.dtype == torch.float64
+    state = {k: torch.randn_like(v) for k, v in net.initial_state(3).items()}
+    latches = torch.stack([state["obs"]] + [state[f"h{j}"] for j in range(1, n)])
+    with torch.no_grad():
+        out, new = net(torch.randn(3, 8, dtype=torch.float64), state)   # the stacked tick
+    expected = sp.run_method(w, "stacked", latches)
+    torch.testing.assert_close(torch.stack([new[f"h{j}"] for j in range(1, n)] + [out]), expected,
+                               rtol=0, atol=1e-12)
+    x = torch.randn(3, 8, dtype=torch.float64)
+    torch.testing.assert_close(net.instantaneous(x), sp.run_method(w, "sequential", x.expand(n, 3, 8))[0],
+                               rtol=0, atol=1e-12)
+    with pytest.raises(ValueError, match="timed by time_method"):
+        sp.run_method(w, "net_tick", latches)
