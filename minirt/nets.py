@@ -572,7 +572,6 @@ class _PipelinedNet(nn.Module):
     computes the same numbers (tested equal). The dependence audit counts layers on the reference path
     and checks that the two agree."""
 
-
     def _stack_groups(self) -> list[tuple]:
         """The groups of :meth:`_stacked_tick`: the layers that read sources of the same widths and write the
         same width, each group's weights kept in one tensor ``(K, out, in)`` (and its biases in one ``(K,

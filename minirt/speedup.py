@@ -37,11 +37,13 @@ import torch
 from .provenance import record, write_json
 from .skips import check_positive_int
 
-METHODS = ("sequential", "stacked", "blockdiag", "blocksparse", "net_tick", "net_pass")
-"""The methods timed: the four kernels, then minirt's own :class:`minirt.PipelinedMLP` (the class the agents
-act through) with the same weights: ``net_tick`` one tick of ``net(obs, state)`` (its stacked tick, as the
-agents act: no gradients), ``net_pass`` its ordinary forward pass ``net.instantaneous(obs)``."""
-NET_METHODS = ("net_tick", "net_pass")
+METHODS = ("sequential", "stacked", "blockdiag", "blocksparse", "net_tick", "net_layers", "net_pass")
+"""The methods timed, the four kernels first, then minirt's own :class:`minirt.PipelinedMLP` (the class the
+agents act through) with the same weights. ``net_tick`` is one tick of ``net(obs, state)`` (its stacked tick,
+as the agents act, without gradients), ``net_layers`` the same tick on its per-layer path (``fast_tick =
+False``, the reference, as every tick ran before the stacked one), ``net_pass`` its ordinary forward pass
+``net.instantaneous(obs)``."""
+NET_METHODS = ("net_tick", "net_layers", "net_pass")
 MAX_BLOCK_ELEMENTS = 2 ** 26
 """Block methods are skipped (recorded as null) when the (N*H)^2 block matrix has more elements
 than this (256 MB in float32): at H=256 that is N > 32."""
@@ -276,6 +278,7 @@ def _method_fn(w: PipelineWeights, method: str, batch: int, cuda_graph: bool = F
     prepared = None if method in NET_METHODS else prepare(w, method)
     if method in NET_METHODS:  # minirt's own net, called as the agents call it (no gradients)
         net, observation = net_from_weights(w), latches[0]
+        net.fast_tick = method != "net_layers"
         if method == "net_pass":
             def fn():
                 with torch.no_grad():
@@ -331,9 +334,11 @@ def time_methods(w: PipelineWeights, methods, batch: int, repeats: int = 7, min_
 
 
 PAIRED_RATIOS = {"net_tick_over_stacked": ("net_tick", "stacked"), "net_pass_over_net_tick": ("net_pass", "net_tick"),
+                 "net_layers_over_net_tick": ("net_layers", "net_tick"),
                  "sequential_over_stacked": ("sequential", "stacked")}
-"""The ratios of two methods' times that :func:`benchmark` records repeat by repeat (``a / b``): how much
-slower minirt's net is than the lean tick, and how much faster its tick is than its own forward pass."""
+"""The ratios ``a / b`` of two methods' times that :func:`benchmark` records repeat by repeat. They say how
+much slower minirt's net is than the lean tick, and how much faster its tick is than its own forward pass
+and than its per-layer tick."""
 
 
 MAX_WEIGHT_BYTES = 4 * 2**30
@@ -444,21 +449,24 @@ def summary_table(data: dict, layers=(3, 10, 30, 100), batch: int = 1, threads: 
 
 def net_table(data: dict, layers=(3, 10, 30, 100), batch: int = 1, threads: int = 1):
     """A :class:`minirt.results.Table` of minirt's own :class:`minirt.PipelinedMLP` beside the lean
-    kernels, for the chosen rows: the median time per action (us) of its tick (``net_tick``), of the lean
-    stacked tick, of its own forward pass (``net_pass``), and the paired ratios (median and range over the
-    repeats, :data:`PAIRED_RATIOS`): its tick over the lean one, its forward pass over its tick."""
+    kernels, for the chosen rows: the median time per action (us) of its tick (``net_tick``) and of the
+    lean stacked tick, and the paired ratios (median and range over the repeats, :data:`PAIRED_RATIOS`):
+    its tick over the lean one, its own forward pass over its tick, and its per-layer tick over its
+    stacked one."""
     from .results import Table
 
     def ratio(r, name):
         v = r.get(name)
         return "-" if v is None else f"{v['median']:.2f} ({v['min']:.2f}-{v['max']:.2f})"
 
-    header = ["N", "net tick (us)", "stacked (us)", "net pass (us)", "net tick / stacked", "net pass / net tick"]
+    header = ["N", "net tick (us)", "stacked (us)", "net tick / stacked", "net pass / net tick",
+              "per-layer tick / net tick"]
     body = []
     for r in data["results"]:
         if r["layers"] in layers and r["batch"] == batch and r["threads"] == threads and r.get("net_tick"):
-            body.append([str(r["layers"]), *(f"{r[m]['median_s'] * 1e6:.1f}" for m in ("net_tick", "stacked", "net_pass")),
-                         ratio(r, "net_tick_over_stacked"), ratio(r, "net_pass_over_net_tick")])
+            body.append([str(r["layers"]), *(f"{r[m]['median_s'] * 1e6:.1f}" for m in ("net_tick", "stacked")),
+                         ratio(r, "net_tick_over_stacked"), ratio(r, "net_pass_over_net_tick"),
+                         ratio(r, "net_layers_over_net_tick")])
     return Table(header, body, numeric=header,
                  caption=f"minirt.PipelinedMLP (width = hidden = output, as the kernels), batch {batch}, {threads} "
                  "thread(s): median time per action, and the ratios of paired repeats (median, min-max)")

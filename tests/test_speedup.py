@@ -37,7 +37,7 @@ def test_benchmark_json_shape(tmp_path):
     assert json.loads((tmp_path / "x.json").read_text())["results"][0]["layers"] == 1
     assert not list(tmp_path.glob("*.tmp"))
     assert "stacked" in str(sp.summary_table(data, layers=(3,)))
-    for name in sp.PAIRED_RATIOS:   # ratios of paired repeats, one per repeat
+    for name in sp.PAIRED_RATIOS:   # ratios of paired repeats
         assert row[name]["min"] <= row[name]["median"] <= row[name]["max"]
     assert len(row["net_tick"]["repeats_s"]) == 2
     assert sp.net_table(data, layers=(3,)).body[0][0] == "3"
