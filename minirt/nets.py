@@ -451,7 +451,7 @@ class _PipelinedNet(nn.Module):
 
     @staticmethod
     def _keep(reset: torch.Tensor, x: torch.Tensor) -> torch.Tensor | None:
-        """``(B,)`` 0 where ``reset`` (bool) starts an episode, else 1, in ``x``'s dtype; None where nothing
+        """``(B,)`` (or ``(T, B)``) 0 where ``reset`` (bool) starts an episode, else 1, in ``x``'s dtype; None where nothing
         is reset (checked on CPU only, where reading the flag does not wait for a device)."""
         if reset.device.type == "cpu" and not bool(reset.any()):
             return None
@@ -488,10 +488,7 @@ class _PipelinedNet(nn.Module):
             resets = _as_bool_mask(resets, "resets", dims=2)
             if tuple(resets.shape) != (T, B):
                 raise ValueError(f"resets must have shape (T, B) = {(T, B)}; got {tuple(resets.shape)}")
-            # no reset anywhere: skip the masks (multiplying by 1 changes nothing); checked on CPU
-            # only, where reading the flag does not wait for a device
-            if resets.device.type != "cpu" or bool(resets.any()):
-                keep = (~resets).to(x.dtype)
+            keep = self._keep(resets, x)  # None where nothing is reset: multiplying by 1 changes nothing
         acts = None
         if self.last_action_dim:
             if last_actions is None or tuple(last_actions.shape) != (T, B, self.last_action_dim):
