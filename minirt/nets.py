@@ -348,6 +348,15 @@ class _PipelinedNet(nn.Module):
         Returns:
             ``(out, state)`` with ``out`` of shape ``(B, out_dim)``.
         """
+        ticked = self.__dict__.get("_ticked")
+        if (ticked is not None and state is ticked[0] and reset is None and type(obs) is torch.Tensor
+                and self.fast_tick and not torch.is_grad_enabled() and obs.shape == ticked[3]
+                and obs.dtype == ticked[2][1] == self._dtype() and obs.device == ticked[2][2]
+                and not torch.is_autocast_enabled(obs.device.type)
+                and len(state) == len(ticked[1]) and all(v is w for v, w in zip(state.values(), ticked[1]))):
+            # the state the last stacked tick returned, unchanged, and an observation like that tick's:
+            # nothing to check again (see _state_ready)
+            return self._stacked_tick(obs, state, None, self._last_action(last_action, obs, None))
         obs = _as_tensor(obs, "obs")
         if self._fast(obs):
             x = self._prepare(obs, batch_dims=1)
@@ -647,7 +656,9 @@ class _PipelinedNet(nn.Module):
             for _, j in residual:
                 out[j] = out[j] + latches[j - 1]
         new_state = dict(zip(self._latch_keys, out))
-        self.__dict__["_ticked"] = (new_state, tuple(out[:-1]), (x.shape[0], x.dtype, x.device))  # see _state_ready
+        # see _state_ready and forward: the state returned, its tensors, and the tick's batch, dtype,
+        # device and observation shape
+        self.__dict__["_ticked"] = (new_state, tuple(out[:-1]), (x.shape[0], x.dtype, x.device), x.shape)
         return out[-1], new_state
 
     def extra_repr(self) -> str:

@@ -168,3 +168,54 @@ def test_cnn_nets_keep_the_per_layer_path():
     with torch.no_grad():
         out, _ = net(torch.rand(2, 10, 10, 4), net.initial_state(2))
     assert out.shape == (2, 3)
+
+
+@pytest.mark.parametrize("skip, last_actions", [("none", 0), ("proj-to-action", 2), ("proj-to-action-res", 0)])
+def test_ticks_chained_without_resets_take_the_short_way_and_agree_with_the_per_layer_path(skip, last_actions):
+    net, ref = pair(8, 8, 4, skip, last_actions, torch.float64, integer=True)
+    state, ref_state = net.initial_state(3), ref.initial_state(3)
+    with torch.no_grad():
+        for obs, _, kwargs in inputs(net, 6, 3, torch.float64, integer=True):
+            out, state = net(obs, state, **kwargs)
+            ref_out, ref_state = ref(obs, ref_state, **kwargs)
+            assert torch.equal(out, ref_out)
+        assert all(torch.equal(state[k], ref_state[k]) for k in ref_state)
+        if last_actions:  # the short way checks the last action as the long one does
+            with pytest.raises(ValueError, match="last_action must have shape"):
+                net(obs, state, last_action=torch.zeros(3, 2, dtype=torch.float64))
+
+
+def test_what_the_short_way_does_not_cover_takes_the_checked_way():
+    net = PipelinedMLP(4, 2, hidden=8, num_layers=3)
+    obs = torch.randn(2, 4)
+    with torch.no_grad():
+        _, state = net(obs, net.initial_state(2))
+        _, state = net(obs, state)                      # the short way
+        with pytest.raises(ValueError, match=r"batch size 3"):
+            net(torch.randn(3, 4), state)               # another batch: the state is checked
+        with pytest.raises(ValueError, match=r"obs_dim=4"):
+            net(torch.randn(2, 5), state)
+        out, _ = net(obs.numpy(), state)                # a numpy observation is converted
+        assert out.dtype == torch.float32
+        out, _ = net(obs.double(), state)               # converted to the net's dtype
+        assert out.dtype == torch.float32
+    out, _ = net(obs, state)                            # with gradients: the per-layer path
+    assert out.requires_grad
+    with torch.no_grad():
+        _, state = net(obs, state)
+        net.fast_tick = False
+        calls = []
+        original = net._stacked_tick
+        net._stacked_tick = lambda *a: calls.append(1) or original(*a)
+        net(obs, state)
+        assert not calls                                # fast_tick turned off after a tick is obeyed
+        net.fast_tick = True
+        net(obs, state)
+        assert calls
+        with torch.autocast("cpu", dtype=torch.bfloat16):
+            out, _ = net(obs, state)                    # in autocast: the per-layer path, in bfloat16
+        assert out.dtype == torch.bfloat16
+        _, state = net(obs, state)
+        net.double()                                    # the state is float32, the net float64 now
+        out, _ = net(obs, state)
+        assert out.dtype == torch.float64
