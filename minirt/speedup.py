@@ -19,9 +19,14 @@ layer: (b) adds one matmul of the concatenated latches with the stacked projecti
 A pipelined *action* is one tick (all layers at once); a sequential action is N layers one after
 the other. Speed-up % = (t_sequential / t_method - 1) * 100: the paper reports speed-ups in %
 without a formula, and this is the plain reading (the time saved per action relative to the
-pipelined time); the ideal is (N - 1) * 100 %. The roofline is the least time a tick can take on this machine: every weight
-must be read once (bytes / measured memory bandwidth) and every multiply-add done (flops /
-measured matmul throughput).
+pipelined time); the ideal is (N - 1) * 100 %.
+
+Two bounds are recorded. ``roofline_tick_s`` is the time to stream every weight from main memory (bytes /
+the bandwidth of a large copy) or to do every multiply-add (flops / measured matmul throughput), whichever
+is longer. It is no lower bound where the weights fit in the caches: a tick reads its weights again and
+again, so there they come from cache, faster; ``read_s`` is the measured time of one warm
+read of all of them (a sum), the reads no batch-1 tick avoids. It is a measured time, not a proven
+bound: a kernel could read faster than ``torch.sum`` does.
 """
 
 from __future__ import annotations
@@ -50,8 +55,8 @@ than this (256 MB in float32): at H=256 that is N > 32."""
 SPEEDUP_SKIPS = ("none", "proj-to-action")
 
 __all__ = ["METHODS", "PipelineWeights", "machine_description", "measure_bandwidth", "measure_matmul",
-           "run_method", "time_method", "time_methods", "net_from_weights", "benchmark", "summary_table", "net_table",
-           "write_results"]
+           "measure_read_bandwidth", "measure_call", "run_method", "time_method", "time_methods", "net_from_weights",
+           "benchmark", "summary_table", "net_table", "bound_table", "call_model", "write_results"]
 
 
 @dataclass
@@ -262,6 +267,27 @@ def measure_bandwidth(device="cpu", megabytes: int = 256, repeats: int = 5) -> f
     return 2 * n * 4 / min(times) / 1e9
 
 
+def measure_read_bandwidth(device="cpu", megabytes: int = 256, repeats: int = 5) -> float:
+    """Read bandwidth from main memory in GB/s: a sum over a tensor far larger than any cache (read only,
+    as a batch-1 tick reads its weights)."""
+    device = torch.device(device)
+    a = torch.ones(megabytes * 2 ** 20 // 4, device=device)
+    return a.numel() * 4 / min(_timeit(a.sum, repeats, 0.2)) / 1e9
+
+
+def measure_call(device="cpu", repeats: int = 5) -> float:
+    """Seconds of one ``torch.baddbmm`` call on one-element tensors: what a kernel call costs beyond its
+    arithmetic and its reads (dispatch, allocation; on a GPU, the launch)."""
+    device = torch.device(device)
+    a, b, c = (torch.ones(1, 1, 1, device=device) for _ in range(3))
+
+    def call():
+        with torch.no_grad():
+            return torch.baddbmm(a, b, c)
+
+    return statistics.median(_timeit(call, repeats, 0.05))
+
+
 def measure_matmul(device="cpu", size: int = 1024, repeats: int = 5) -> float:
     """Matmul throughput in GFLOP/s on ``size x size`` float32 matrices."""
     device = torch.device(device)
@@ -311,6 +337,16 @@ def _method_fn(w: PipelineWeights, method: str, batch: int, cuda_graph: bool = F
         with torch.cuda.graph(graph):
             fn()
         fn = graph.replay
+    return fn
+
+
+def _read_fn(w: PipelineWeights):
+    """A call that reads every weight of ``w`` once (a sum), the reads a batch-1 tick cannot avoid."""
+    tensors = [w.W] + ([w.P] if w.P is not None else [])
+
+    def fn():
+        with torch.no_grad():
+            return [t.sum() for t in tensors]
     return fn
 
 
@@ -391,7 +427,8 @@ def benchmark(layers=(1, 2, 3, 5, 10, 20, 30, 50, 100), batches=(1, 64), threads
         for t, b, n in grid:
             torch.set_num_threads(t)
             if t not in roof:
-                roof[t] = {"bandwidth_gbs": measure_bandwidth(device), "matmul_gflops": measure_matmul(device)}
+                roof[t] = {"bandwidth_gbs": measure_bandwidth(device), "matmul_gflops": measure_matmul(device),
+                           "read_bandwidth_gbs": measure_read_bandwidth(device), "call_s": measure_call(device)}
             w = PipelineWeights.random(n, hidden, skip=skip, device=device)
             weight_bytes = (w.W.numel() + (w.P.numel() if w.P is not None else 0)) * 4
             flops = 2 * b * (w.W.numel() + (w.P.numel() if w.P is not None else 0))
@@ -400,6 +437,9 @@ def benchmark(layers=(1, 2, 3, 5, 10, 20, 30, 50, 100), batches=(1, 64), threads
                    "roofline_tick_s": least, "weight_bytes": weight_bytes}
             timed = [m for m in methods if not (m.startswith("block") and (n * hidden) ** 2 > MAX_BLOCK_ELEMENTS)]
             times = time_methods(w, timed, b, repeats=repeats, min_time=min_time, cuda_graph=cuda_graph)
+            # every weight read once, warm (read again and again, as ticks do): the least time any tick of
+            # this net takes here, whatever its kernel, unless it reads faster than a plain sum does
+            row["read_s"] = statistics.median(_timeit(_read_fn(w), repeats, min_time))
             for m in methods:
                 if m not in times:
                     row[m] = None  # the block matrix would not fit comfortably
@@ -470,6 +510,61 @@ def net_table(data: dict, layers=(3, 10, 30, 100), batch: int = 1, threads: int 
     return Table(header, body, numeric=header,
                  caption=f"minirt.PipelinedMLP (width = hidden = output, as the kernels), batch {batch}, {threads} "
                  "thread(s): median time per action, and the ratios of paired repeats (median, min-max)")
+
+
+def _rows(data: dict, layers, batch: int, threads: int, needs=("stacked", "sequential", "read_s")):
+    return [r for r in data["results"] if r["layers"] in layers and r["batch"] == batch
+            and r["threads"] == threads and all(r.get(k) for k in needs)]
+
+
+def weight_source(row: dict, roof: dict) -> str:
+    """Where a row's weights were read from: ``"cache"`` where the warm read (``read_s``) ran more than 1.5
+    times faster than main memory's read bandwidth allows, else ``"memory"``."""
+    from_memory = row["weight_bytes"] / (roof["read_bandwidth_gbs"] * 1e9)
+    return "cache" if row["read_s"] * 1.5 < from_memory else "memory"
+
+
+def bound_table(data: dict, layers=(1, 3, 10, 30, 100), batch: int = 1, threads: int = 1):
+    """A :class:`minirt.results.Table` of the bounds of a tick beside the stacked tick: its weights (MiB),
+    the measured warm read of all of them (``read_s``, us), the time main memory's read bandwidth needs for
+    them (us), where they came from (:func:`weight_source`), the stacked tick (us) and its ratio to the warm
+    read."""
+    from .results import Table
+
+    roof = data["roofline"][str(threads)]
+    header = ["N", "weights (MiB)", "warm read (us)", "from memory (us)", "read from", "stacked (us)",
+              "stacked / warm read"]
+    body = []
+    for r in _rows(data, layers, batch, threads):
+        from_memory = r["weight_bytes"] / (roof["read_bandwidth_gbs"] * 1e9)
+        body.append([str(r["layers"]), f"{r['weight_bytes'] / 2**20:.2f}", f"{r['read_s'] * 1e6:.1f}",
+                     f"{from_memory * 1e6:.1f}", weight_source(r, roof), f"{r['stacked']['median_s'] * 1e6:.1f}",
+                     f"{r['stacked']['median_s'] / r['read_s']:.2f}"])
+    return Table(header, body, numeric=[h for h in header if h != "read from"],
+                 caption=f"the reads a tick cannot avoid, batch {batch}, {threads} thread(s); main memory reads "
+                 f"{roof['read_bandwidth_gbs']:.1f} GB/s (a sum over 256 MiB)")
+
+
+def call_model(data: dict, layers=(3, 10, 30, 100), batch: int = 1, threads: int = 1) -> dict:
+    """The per-call model of the gain, from the stored measurements.
+
+    A sequential pass makes N kernel calls, a stacked tick one; both read the same weights. With ``c`` the
+    cost of one call beyond its work (:func:`measure_call`) and ``r`` one layer's work in the stacked tick,
+    ``r = (t_stacked - c) / N``, the model says ``t_sequential = N (c + r)``, so the gain
+    ``t_sequential / t_stacked = N (c + r) / (c + N r)``, which grows with N towards ``1 + c / r``: the gain
+    is large only where a call costs much more than a layer's reads. Returns ``{"call_s": c, "rows": [{N,
+    r_s, predicted, measured, cap}]}``, ``measured`` the median of the paired ratios of the repeats."""
+    roof = data["roofline"][str(threads)]
+    c = roof["call_s"]
+    rows = []
+    for r in _rows(data, layers, batch, threads):
+        n, stacked = r["layers"], r["stacked"]["median_s"]
+        per_layer = max(stacked - c, 0.0) / n
+        measured = (r["sequential_over_stacked"]["median"] if r.get("sequential_over_stacked")
+                    else r["sequential"]["median_s"] / stacked)
+        rows.append({"layers": n, "r_s": per_layer, "predicted": n * (c + per_layer) / stacked,
+                     "measured": measured, "cap": 1 + c / per_layer if per_layer else float("inf")})
+    return {"call_s": c, "rows": rows}
 
 
 def add_arguments(parser):

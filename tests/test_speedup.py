@@ -41,6 +41,42 @@ def test_benchmark_json_shape(tmp_path):
         assert row[name]["min"] <= row[name]["median"] <= row[name]["max"]
     assert len(row["net_tick"]["repeats_s"]) == 2
     assert sp.net_table(data, layers=(3,)).body[0][0] == "3"
+    roof = data["roofline"]["1"]
+    assert roof["read_bandwidth_gbs"] > 0 and roof["call_s"] > 0 and row["read_s"] > 0
+    assert sp.bound_table(data, layers=(3,)).body[0][4] in ("cache", "memory")
+    assert [r["layers"] for r in sp.call_model(data, layers=(1, 3))["rows"]] == [1, 3]
+
+
+def _stored(layers, stacked_s, sequential_s, read_s, call_s=5e-6, read_gbs=10.0, hidden=256):
+    rows = [{"layers": n, "batch": 1, "threads": 1, "weight_bytes": n * hidden * hidden * 4, "read_s": r,
+             "stacked": {"median_s": t}, "sequential": {"median_s": q}}
+            for n, t, q, r in zip(layers, stacked_s, sequential_s, read_s)]
+    return {"roofline": {"1": {"read_bandwidth_gbs": read_gbs, "call_s": call_s}}, "results": rows}
+
+
+def test_the_call_model_is_its_formula_and_its_gain_tends_to_one_plus_c_over_r():
+    """t_stacked = c + N r and t_sequential = N (c + r): the model gives back the measured ratio where the
+    measurements follow it, and its cap is 1 + c / r."""
+    c, r = 5e-6, 10e-6
+    layers = (1, 3, 10, 100)
+    data = _stored(layers, [c + n * r for n in layers], [n * (c + r) for n in layers], [n * r for n in layers],
+                   call_s=c)
+    model = sp.call_model(data, layers=layers)
+    assert model["call_s"] == c
+    for row, n in zip(model["rows"], layers):
+        assert row["r_s"] == pytest.approx(r) and row["cap"] == pytest.approx(1.5)
+        assert row["predicted"] == pytest.approx(n * (c + r) / (c + n * r)) == pytest.approx(row["measured"])
+    assert model["rows"][0]["predicted"] == pytest.approx(1.0)  # one layer: nothing to gain
+    gains = [row["predicted"] for row in model["rows"]]
+    assert gains == sorted(gains) and gains[-1] < 1.5
+
+
+def test_the_bound_table_says_where_the_weights_came_from():
+    # 0.25 MiB at 10 GB/s takes 26 us from memory: read in 5 us it came from cache, in 25 us from memory
+    data = _stored((1, 2), [10e-6, 60e-6], [10e-6, 70e-6], [5e-6, 2 * 26.2e-6])
+    table = sp.bound_table(data, layers=(1, 2))
+    assert [row[4] for row in table.body] == ["cache", "memory"]
+    assert table.body[0][1] == "0.25" and table.body[0][6] == "2.00"
 
 
 def test_bad_arguments():
