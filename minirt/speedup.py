@@ -56,7 +56,7 @@ SPEEDUP_SKIPS = ("none", "proj-to-action")
 
 __all__ = ["METHODS", "PipelineWeights", "machine_description", "measure_bandwidth", "measure_matmul",
            "measure_read_bandwidth", "measure_call", "run_method", "time_method", "time_methods", "net_from_weights",
-           "benchmark", "summary_table", "net_table", "bound_table", "call_model", "write_results"]
+           "benchmark", "summary_table", "net_table", "bound_table", "call_model", "call_table", "cache_sizes", "fits_in", "write_results"]
 
 
 @dataclass
@@ -245,7 +245,36 @@ def machine_description() -> dict:
 
     gpu = torch.cuda.get_device_name(0) if torch.cuda.is_available() else None
     return {"cpu": cpu_model(), "cores": os.cpu_count(), "torch": torch.__version__, "gpu": gpu,
-            "platform": platform.platform(), "python": platform.python_version()}
+            "platform": platform.platform(), "python": platform.python_version(), "caches": cache_sizes()}
+
+
+def cache_sizes() -> dict[str, int]:
+    """The data caches one core of this CPU reaches, ``{"L1": bytes, "L2": bytes, "L3": bytes}``, as Linux
+    lists them for CPU 0 (``/sys/devices/system/cpu/cpu0/cache``); ``{}`` where it does not."""
+    from pathlib import Path
+
+    sizes = {}
+    units = {"K": 2**10, "M": 2**20, "G": 2**30}
+    for index in sorted(Path("/sys/devices/system/cpu/cpu0/cache").glob("index[0-9]*")):
+        try:
+            kind, level = (index / "type").read_text().strip(), (index / "level").read_text().strip()
+            size = (index / "size").read_text().strip()
+            if kind in ("Data", "Unified") and level.isdigit() and size[:-1].isdigit() and size[-1] in units:
+                sizes[f"L{level}"] = int(size[:-1]) * units[size[-1]]
+        except OSError:
+            continue
+    return sizes
+
+
+def fits_in(weight_bytes: int, caches: dict) -> str:
+    """The smallest cache of ``caches`` (:func:`cache_sizes`) that holds ``weight_bytes``, or ``"memory"``
+    (no cache holds them; ``"unknown"`` where the caches were not recorded)."""
+    if not caches:
+        return "unknown"
+    for name in sorted(caches, key=lambda n: caches[n]):
+        if weight_bytes <= caches[name]:
+            return name
+    return "memory"
 
 
 def _timeit(fn, repeats: int, min_time: float) -> list[float]:
@@ -281,11 +310,12 @@ def measure_call(device="cpu", repeats: int = 5) -> float:
     device = torch.device(device)
     a, b, c = (torch.ones(1, 1, 1, device=device) for _ in range(3))
 
-    def call():
+    def calls():  # ten calls a timing, so that the no_grad region around them is not counted
         with torch.no_grad():
-            return torch.baddbmm(a, b, c)
+            for _ in range(10):
+                torch.baddbmm(a, b, c)
 
-    return statistics.median(_timeit(call, repeats, 0.05))
+    return statistics.median(_timeit(calls, repeats, 0.05)) / 10
 
 
 def measure_matmul(device="cpu", size: int = 1024, repeats: int = 5) -> float:
@@ -517,54 +547,65 @@ def _rows(data: dict, layers, batch: int, threads: int, needs=("stacked", "seque
             and r["threads"] == threads and all(r.get(k) for k in needs)]
 
 
-def weight_source(row: dict, roof: dict) -> str:
-    """Where a row's weights were read from: ``"cache"`` where the warm read (``read_s``) ran more than 1.5
-    times faster than main memory's read bandwidth allows, else ``"memory"``."""
-    from_memory = row["weight_bytes"] / (roof["read_bandwidth_gbs"] * 1e9)
-    return "cache" if row["read_s"] * 1.5 < from_memory else "memory"
-
-
 def bound_table(data: dict, layers=(1, 3, 10, 30, 100), batch: int = 1, threads: int = 1):
-    """A :class:`minirt.results.Table` of the bounds of a tick beside the stacked tick: its weights (MiB),
-    the measured warm read of all of them (``read_s``, us), the time main memory's read bandwidth needs for
-    them (us), where they came from (:func:`weight_source`), the stacked tick (us) and its ratio to the warm
-    read."""
+    """A :class:`minirt.results.Table` of the reads a tick cannot avoid beside the stacked tick: its weights
+    (MiB), the smallest cache that holds them (:func:`fits_in`), the measured warm read of all of them
+    (``read_s``, us, and its rate in GB/s), the time main memory's read bandwidth needs for them (us), the
+    stacked tick (us) and its ratio to the warm read."""
     from .results import Table
 
     roof = data["roofline"][str(threads)]
-    header = ["N", "weights (MiB)", "warm read (us)", "from memory (us)", "read from", "stacked (us)",
-              "stacked / warm read"]
+    caches = data["machine"].get("caches", {}) if isinstance(data.get("machine"), dict) else {}
+    header = ["N", "weights (MiB)", "fits in", "warm read (us)", "warm read (GB/s)", "from memory (us)",
+              "stacked (us)", "stacked / warm read"]
     body = []
     for r in _rows(data, layers, batch, threads):
         from_memory = r["weight_bytes"] / (roof["read_bandwidth_gbs"] * 1e9)
-        body.append([str(r["layers"]), f"{r['weight_bytes'] / 2**20:.2f}", f"{r['read_s'] * 1e6:.1f}",
-                     f"{from_memory * 1e6:.1f}", weight_source(r, roof), f"{r['stacked']['median_s'] * 1e6:.1f}",
+        body.append([str(r["layers"]), f"{r['weight_bytes'] / 2**20:.2f}", fits_in(r["weight_bytes"], caches),
+                     f"{r['read_s'] * 1e6:.1f}", f"{r['weight_bytes'] / r['read_s'] / 1e9:.1f}",
+                     f"{from_memory * 1e6:.1f}", f"{r['stacked']['median_s'] * 1e6:.1f}",
                      f"{r['stacked']['median_s'] / r['read_s']:.2f}"])
-    return Table(header, body, numeric=[h for h in header if h != "read from"],
+    return Table(header, body, numeric=[h for h in header if h != "fits in"],
                  caption=f"the reads a tick cannot avoid, batch {batch}, {threads} thread(s); main memory reads "
                  f"{roof['read_bandwidth_gbs']:.1f} GB/s (a sum over 256 MiB)")
 
 
 def call_model(data: dict, layers=(3, 10, 30, 100), batch: int = 1, threads: int = 1) -> dict:
-    """The per-call model of the gain, from the stored measurements.
+    """The per-call reading of the gain, from the stored measurements.
 
-    A sequential pass makes N kernel calls, a stacked tick one; both read the same weights. With ``c`` the
-    cost of one call beyond its work (:func:`measure_call`) and ``r`` one layer's work in the stacked tick,
-    ``r = (t_stacked - c) / N``, the model says ``t_sequential = N (c + r)``, so the gain
-    ``t_sequential / t_stacked = N (c + r) / (c + N r)``, which grows with N towards ``1 + c / r``: the gain
-    is large only where a call costs much more than a layer's reads. Returns ``{"call_s": c, "rows": [{N,
-    r_s, predicted, measured, cap}]}``, ``measured`` the median of the paired ratios of the repeats."""
+    A sequential pass makes N kernel calls, a stacked tick one, and both read the same weights. Say one call
+    costs ``c`` beyond its work and one layer's work costs ``r``: then ``t_sequential = N (c + r)``,
+    ``t_stacked = c + N r``, and the gain ``N (c + r) / (c + N r)`` grows with N but stays below ``1 + c / r``
+    (for every N, where c > 0). Read from a row: the saved time per saved call ``c = (t_sequential -
+    t_stacked) / (N - 1)`` and ``r = (t_stacked - c) / N`` (the two times from the medians of the paired
+    ratios). Returns ``{"call_s": one minimal kernel call measured alone (:func:`measure_call`), "rows":
+    [{layers, c_s, r_s, gain, cap}]}``, to set the ``c`` read from the gains beside the one measured alone."""
     roof = data["roofline"][str(threads)]
-    c = roof["call_s"]
     rows = []
     for r in _rows(data, layers, batch, threads):
         n, stacked = r["layers"], r["stacked"]["median_s"]
-        per_layer = max(stacked - c, 0.0) / n
-        measured = (r["sequential_over_stacked"]["median"] if r.get("sequential_over_stacked")
-                    else r["sequential"]["median_s"] / stacked)
-        rows.append({"layers": n, "r_s": per_layer, "predicted": n * (c + per_layer) / stacked,
-                     "measured": measured, "cap": 1 + c / per_layer if per_layer else float("inf")})
-    return {"call_s": c, "rows": rows}
+        if n < 2:
+            continue
+        gain = (r["sequential_over_stacked"]["median"] if r.get("sequential_over_stacked")
+                else r["sequential"]["median_s"] / stacked)
+        c = (gain - 1) * stacked / (n - 1)
+        per_layer = (stacked - c) / n
+        rows.append({"layers": n, "c_s": c, "r_s": per_layer, "gain": gain,
+                     "cap": 1 + c / per_layer if per_layer > 0 else float("inf")})
+    return {"call_s": roof.get("call_s"), "rows": rows}
+
+
+def call_table(model: dict):
+    """:func:`call_model`'s rows as a :class:`minirt.results.Table`."""
+    from .results import Table
+
+    header = ["N", "gain t_seq / t_stacked", "c: saved per call (us)", "r: per layer (us)", "cap 1 + c/r"]
+    body = [[str(r["layers"]), f"{r['gain']:.2f}", f"{r['c_s'] * 1e6:.1f}", f"{r['r_s'] * 1e6:.1f}",
+             f"{r['cap']:.2f}"] for r in model["rows"]]
+    caption = "the gain read as calls saved, batch 1"
+    if model.get("call_s"):
+        caption += f"; one minimal kernel call measured alone: {model['call_s'] * 1e6:.1f} us"
+    return Table(header, body, numeric=header, caption=caption)
 
 
 def add_arguments(parser):

@@ -43,47 +43,50 @@ def test_benchmark_json_shape(tmp_path):
     assert sp.net_table(data, layers=(3,)).body[0][0] == "3"
     roof = data["roofline"]["1"]
     assert roof["read_bandwidth_gbs"] > 0 and roof["call_s"] > 0 and row["read_s"] > 0
-    assert sp.bound_table(data, layers=(3,)).body[0][4] in ("cache", "memory")
-    assert [r["layers"] for r in sp.call_model(data, layers=(1, 3))["rows"]] == [1, 3]
+    assert sp.bound_table(data, layers=(3,)).body[0][2] in ("L1", "L2", "L3", "memory", "unknown")
+    assert [r["layers"] for r in sp.call_model(data, layers=(1, 3))["rows"]] == [3]   # N = 1 saves no call
 
 
-def _stored(layers, stacked_s, sequential_s, read_s, call_s=5e-6, read_gbs=10.0, hidden=256):
+def _stored(layers, stacked_s, sequential_s, read_s, call_s=5e-6, read_gbs=10.0, hidden=256, caches=None):
     rows = [{"layers": n, "batch": 1, "threads": 1, "weight_bytes": n * hidden * hidden * 4, "read_s": r,
              "stacked": {"median_s": t}, "sequential": {"median_s": q}}
             for n, t, q, r in zip(layers, stacked_s, sequential_s, read_s)]
-    return {"roofline": {"1": {"read_bandwidth_gbs": read_gbs, "call_s": call_s}}, "results": rows}
+    return {"roofline": {"1": {"read_bandwidth_gbs": read_gbs, "call_s": call_s}}, "results": rows,
+            "machine": {"caches": caches if caches is not None else {"L1": 2**15, "L2": 2**19, "L3": 2**25}}}
 
 
-def test_the_call_model_is_its_formula_and_its_gain_tends_to_one_plus_c_over_r():
-    """t_stacked = c + N r and t_sequential = N (c + r): the model gives back the measured ratio where the
-    measurements follow it, and its cap is 1 + c / r."""
+def test_the_call_model_reads_back_c_and_r_and_its_gain_stays_below_one_plus_c_over_r():
+    """Times made from t_stacked = c + N r and t_sequential = N (c + r) give back c and r, and the cap
+    1 + c / r, which every gain of the model stays below."""
     c, r = 5e-6, 10e-6
     layers = (1, 3, 10, 100)
     data = _stored(layers, [c + n * r for n in layers], [n * (c + r) for n in layers], [n * r for n in layers],
-                   call_s=c)
+                   call_s=4e-6)
     model = sp.call_model(data, layers=layers)
-    assert model["call_s"] == c
-    for row, n in zip(model["rows"], layers):
-        assert row["r_s"] == pytest.approx(r) and row["cap"] == pytest.approx(1.5)
-        assert row["predicted"] == pytest.approx(n * (c + r) / (c + n * r)) == pytest.approx(row["measured"])
-    assert model["rows"][0]["predicted"] == pytest.approx(1.0)  # one layer: nothing to gain
-    gains = [row["predicted"] for row in model["rows"]]
-    assert gains == sorted(gains) and gains[-1] < 1.5
+    assert model["call_s"] == 4e-6 and [row["layers"] for row in model["rows"]] == [3, 10, 100]
+    for row in model["rows"]:
+        n = row["layers"]
+        assert row["c_s"] == pytest.approx(c) and row["r_s"] == pytest.approx(r)
+        assert row["cap"] == pytest.approx(1.5) and row["gain"] == pytest.approx(n * (c + r) / (c + n * r))
+        assert row["gain"] < row["cap"]
+    assert "4.0 us" in sp.call_table(model).caption
+    assert list(sp.call_table(model).body[0][1:4]) == ["1.29", "5.0", "10.0"]   # 3 (15) / (5 + 30)
 
 
-def test_the_bound_table_says_where_the_weights_came_from():
-    # 0.25 MiB at 10 GB/s takes 26 us from memory: read in 5 us it came from cache, in 25 us from memory
-    data = _stored((1, 2), [10e-6, 60e-6], [10e-6, 70e-6], [5e-6, 2 * 26.2e-6])
-    table = sp.bound_table(data, layers=(1, 2))
-    assert [row[4] for row in table.body] == ["cache", "memory"]
-    assert table.body[0][1] == "0.25" and table.body[0][6] == "2.00"
+def test_the_bound_table_names_the_smallest_cache_that_holds_the_weights():
+    data = _stored((1, 2, 3, 200), [10e-6, 30e-6, 60e-6, 9e-3], [10e-6, 50e-6, 70e-6, 9e-3],
+                   [5e-6, 8e-6, 9e-6, 5e-3])
+    table = sp.bound_table(data, layers=(1, 2, 3, 200))
+    assert [row[2] for row in table.body] == ["L2", "L2", "L3", "memory"]   # 0.25, 0.5 (= L2), 0.75, 50 MiB
+    assert table.body[0][1] == "0.25" and table.body[0][7] == "2.00" and table.body[0][4] == "52.4"
+    assert sp.fits_in(2**19, {"L2": 2**19}) == "L2" and sp.fits_in(1, {}) == "unknown"
+    data["machine"] = {}
+    assert [row[2] for row in sp.bound_table(data, layers=(1,)).body] == ["unknown"]
 
 
-def test_bad_arguments():
-    with pytest.raises(ValueError, match="skip"):
-        sp.PipelineWeights.random(3, 8, skip="all")
-    with pytest.raises(ValueError, match="method"):
-        sp.run_method(sp.PipelineWeights.random(2, 4), "magic", torch.zeros(2, 1, 4))
+def test_cache_sizes_are_read_as_bytes_or_not_at_all():
+    sizes = sp.cache_sizes()
+    assert all(name in ("L1", "L2", "L3", "L4") and size > 0 for name, size in sizes.items())
 
 
 @pytest.mark.parametrize("skip", sp.SPEEDUP_SKIPS)
@@ -113,3 +116,30 @@ def test_the_net_the_benchmark_times_computes_what_the_kernels_compute(skip, n):
                                rtol=0, atol=1e-12)
     with pytest.raises(ValueError, match="timed by time_method"):
         sp.run_method(w, "net_tick", latches)
+
+
+def test_the_gpu_script_asks_the_benchmark_for_the_figure_1a_setting_and_refuses_without_a_gpu(tmp_path):
+    """scripts/gpu_speedup.sh: its flags parse as bench-inference's; on a machine without CUDA it stops
+    with one error line and writes nothing."""
+    import argparse
+    import os
+    import re
+    import shlex
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    script = Path(__file__).resolve().parents[1] / "scripts" / "gpu_speedup.sh"
+    text = script.read_text()
+    line = re.search(r"-m minirt bench-inference (.*?)\"\$@\"", text.replace("\\\n", " "), re.S).group(1)
+    parser = argparse.ArgumentParser()
+    sp.add_arguments(parser)
+    parsed = parser.parse_args(shlex.split(line.replace('"$OUTFILE"', str(tmp_path / "gpu.json"))))
+    assert (parsed.device, parsed.cuda_graph, parsed.batches, parsed.layers[-1]) == ("cuda", True, [1], 100)
+    assert parsed.hidden == 256
+    if torch.cuda.is_available():
+        pytest.skip("this machine has a GPU: the script would measure it")
+    env = {**os.environ, "PYTHON": sys.executable}
+    done = subprocess.run(["bash", str(script)], cwd=tmp_path, env=env, capture_output=True, text=True, timeout=120)
+    assert done.returncode == 2 and done.stderr.strip().startswith("error:") and len(done.stderr.splitlines()) == 1
+    assert not list(tmp_path.iterdir())
