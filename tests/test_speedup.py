@@ -89,6 +89,13 @@ def test_cache_sizes_are_read_as_bytes_or_not_at_all():
     assert all(name in ("L1", "L2", "L3", "L4") and size > 0 for name, size in sizes.items())
 
 
+
+def test_bad_arguments():
+    with pytest.raises(ValueError, match="skip"):
+        sp.PipelineWeights.random(3, 8, skip="all")
+    with pytest.raises(ValueError, match="method"):
+        sp.run_method(sp.PipelineWeights.random(2, 4), "magic", torch.zeros(2, 1, 4))
+
 @pytest.mark.parametrize("skip", sp.SPEEDUP_SKIPS)
 def test_at_one_layer_the_sequential_pass_is_the_pipelined_tick(skip):
     """The baseline computes each layer with the tick's own kernel, so at N = 1 the two are the
