@@ -19,20 +19,34 @@ results beside the paper's), :mod:`minirt.speedup` (inference timing), :mod:`min
 
 __version__ = "0.1.0"
 
-from .skips import SKIPS, layer_sources
-from .nets import PipelinedMLP, PipelinedCNN
-from .dag import PipelineDAG, StepTiming, DelayConstraintError
-from .audit import AuditReport, audit, measure_paths, observation_lags
-from .envs import LastActionObservation, make_env, make_vec_env
-from . import regret, timing
-from .timing import RandomDelta
-from . import plotting
+import importlib as _importlib
 
-__all__ = [
-    "SKIPS", "layer_sources",
-    "PipelinedMLP", "PipelinedCNN",
-    "PipelineDAG", "StepTiming", "DelayConstraintError",
-    "audit", "observation_lags", "measure_paths", "AuditReport",
-    "make_env", "make_vec_env", "LastActionObservation",
-    "RandomDelta", "regret", "plotting", "timing", "__version__",
-]
+# The public names and the submodule each lives in. They are imported when first used (PEP 562), so
+# that ``import minirt.regret`` or ``minirt.dag`` costs numpy, not torch, gymnasium and matplotlib.
+_EXPORTS = {
+    "SKIPS": "skips", "layer_sources": "skips",
+    "PipelinedMLP": "nets", "PipelinedCNN": "nets",
+    "PipelineDAG": "dag", "StepTiming": "dag", "DelayConstraintError": "dag",
+    "audit": "audit", "observation_lags": "audit", "measure_paths": "audit", "AuditReport": "audit",
+    "make_env": "envs", "make_vec_env": "envs", "LastActionObservation": "envs",
+    "RandomDelta": "timing",
+}
+_SUBMODULES = ("audit", "bench", "compare", "dag", "envs", "nets", "paper", "plotting", "provenance", "regret",
+               "results", "rl", "skips", "speedup", "sweep", "timing")
+
+__all__ = [*_EXPORTS, "regret", "plotting", "timing", "__version__"]
+
+
+def __getattr__(name: str):
+    if name in _EXPORTS:
+        value = getattr(_importlib.import_module(f".{_EXPORTS[name]}", __name__), name)
+    elif name in _SUBMODULES:
+        value = _importlib.import_module(f".{name}", __name__)
+    else:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    globals()[name] = value  # imported once: later reads find it without this function
+    return value
+
+
+def __dir__():
+    return sorted({*globals(), *_EXPORTS, *_SUBMODULES})

@@ -9,6 +9,8 @@ import venv
 import zipfile
 from pathlib import Path
 
+import pytest
+
 ROOT = Path(__file__).resolve().parents[1]
 
 USE = """
@@ -78,3 +80,29 @@ def test_the_repository_address_comes_from_config_only():
                          for c in cells if c["cell_type"] == "code")
         clones = re.findall(r"git clone -q --depth 1 (\S+)", source)
         assert clones and set(clones) == {url}, nb.name
+
+
+def _imported_after(statement: str) -> set[str]:
+    """The top-level packages a fresh interpreter holds after running ``statement``."""
+    code = f"import sys\n{statement}\nprint(' '.join(sorted({{m.split('.')[0] for m in sys.modules}})))"
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=True)
+    return set(done.stdout.split())
+
+
+@pytest.mark.parametrize("statement", ["import minirt", "import minirt.regret", "import minirt.dag",
+                                       "from minirt import PipelineDAG, regret, timing"])
+def test_the_exact_modules_cost_numpy_not_torch_gymnasium_or_matplotlib(statement):
+    loaded = _imported_after(statement)
+    assert "minirt" in loaded and not loaded & {"torch", "gymnasium", "matplotlib"}
+
+
+def test_the_public_names_load_when_first_used():
+    import minirt
+
+    for name in minirt.__all__:
+        assert getattr(minirt, name) is not None
+    assert set(minirt.__all__) <= set(dir(minirt))
+    assert minirt.PipelinedMLP is minirt.nets.PipelinedMLP and minirt.speedup.METHODS
+    with pytest.raises(AttributeError, match="no attribute 'PipelinedRNN'"):
+        minirt.PipelinedRNN
+    assert "torch" in _imported_after("import minirt; minirt.PipelinedMLP")
