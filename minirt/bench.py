@@ -115,6 +115,15 @@ def add_arguments(parser):
                         help="also say where a float32 SAC step's time goes (needs --algos sac and fp32)")
     parser.add_argument("--out", help="also write the results to this JSON file")
     parser.add_argument("--overwrite", action="store_true", help="replace the file --out names if it exists")
+    side = parser.add_argument_group("beside the paper's public code (github.com/avecplezir/realtime-agent)")
+    side.add_argument("--public-code", metavar="DIR",
+                      help="a checkout of the public code: measure it and minirt side by side instead")
+    side.add_argument("--public-python", metavar="PYTHON",
+                      help="the Python the public code runs in (its own environment: torch, gymnasium 0.29, tyro, "
+                           "stable-baselines3, MinAtar, MuJoCo, numpy 1)")
+    side.add_argument("--cases", nargs="+", choices=SIDE_BY_SIDE_CASES, default=list(SIDE_BY_SIDE_CASES))
+    side.add_argument("--matched-size", action="store_true",
+                      help="minirt's pipelined PPO actor with the public one's size (its 'all' skips)")
     return main
 
 
@@ -124,6 +133,8 @@ def main(args) -> int:
         raise ValueError(f"--repeats must be at least 1; got {args.repeats}")
     if args.out:
         check_output_file(args.out, overwrite=args.overwrite)
+    if args.public_code or args.public_python:
+        return main_side_by_side(args)
     if args.ppo_steps < 1024:
         raise ValueError(f"--ppo-steps must be at least 1024 (one PPO iteration); got {args.ppo_steps}")
     if args.sac_steps <= 1000:
@@ -181,6 +192,233 @@ def main(args) -> int:
                                     results=results, **extra))
         print(f"wrote {args.out}")
     return 0
+
+
+def main_side_by_side(args) -> int:
+    """``bench-training --public-code DIR --public-python PYTHON``: :func:`side_by_side`, printed, and written
+    with ``--out`` (the public code's commit in the record)."""
+    import subprocess
+    from pathlib import Path
+
+    code, python = Path(args.public_code or ""), Path(args.public_python or "")
+    if not args.public_code or not all((code / name).is_file() for name in ("train_ppo.py", "train_sac.py")):
+        raise ValueError(f"--public-code must be a checkout of the public code (train_ppo.py and train_sac.py in it); "
+                         f"got {args.public_code!r}")
+    if not args.public_python or not (python.is_file() and os.access(python, os.X_OK)):
+        raise ValueError(f"--public-python must be an executable Python; got {args.public_python!r}")
+    try:
+        commit = subprocess.run(["git", "-C", str(code), "rev-parse", "HEAD"], capture_output=True, text=True,
+                                timeout=10).stdout.strip() or "unknown"
+    except (OSError, subprocess.SubprocessError):
+        commit = "unknown"
+    start = time.perf_counter()
+    rows = side_by_side(code.resolve(), python.absolute(), cases=args.cases, repeats=args.repeats,
+                        matched_size=args.matched_size)
+    for r in rows:
+        print(f"{r['case']}: minirt {r['minirt_steps_per_s']:.0f} env steps/s, the public code "
+              f"{r['public_steps_per_s']:.0f}: {r['speed_ratio']['median']:.2f}x (CPU-seconds per step "
+              f"{r['cpu_ratio']['median']:.2f}x less), peak memory {r['minirt_peak_mb']:.0f} MB against "
+              f"{r['public_peak_mb']:.0f} MB; target {r['target']}x: {r['verdict']}", flush=True)
+    if args.out:
+        write_json(args.out, record(seed=0, threads=1, wall_time_s=round(time.perf_counter() - start, 1),
+                                    machine=machine_description(), public_code_commit=commit,
+                                    public_python_versions=_python_versions(python), results=rows))
+        print(f"wrote {args.out}")
+    return 0
+
+
+def _python_versions(python) -> dict:
+    """The versions of the public code's Python and its main packages (as it reports them)."""
+    import json
+    import subprocess
+
+    probe = ("import json, platform, numpy, torch, gymnasium; print(json.dumps({'python': platform.python_version(), "
+             "'numpy': numpy.__version__, 'torch': torch.__version__, 'gymnasium': gymnasium.__version__}))")
+    try:
+        done = subprocess.run([str(python), "-c", probe], capture_output=True, text=True, timeout=120)
+        return json.loads(done.stdout)
+    except (OSError, subprocess.SubprocessError, ValueError):
+        return {}
+
+
+# ----------------------------------------------------------------------------- beside the public code
+SIDE_BY_SIDE_CASES = ("ppo-plain", "ppo-pipelined", "sac-plain", "sac-pipelined")
+"""The cases ``--public-code`` measures: PPO on MinAtar Breakout and SAC on Hopper, each with the plain
+(instantaneous) actor and the pipelined one, every setting matched between the two codes as far as both
+allow (:func:`side_by_side_commands`)."""
+SIDE_BY_SIDE_TARGETS = {"ppo-plain": 1.5, "ppo-pipelined": 3.0, "sac-plain": 1.5, "sac-pipelined": 3.0}
+"""The speed-up over the public code each case is held to (issue 42): 3x pipelined, 1.5x plain."""
+
+
+PUBLIC_CODE_LAUNCHER = """
+import os, runpy, sys
+import tyro
+parse = tyro.cli
+def cli(*args, **kwargs):
+    parsed = parse(*args, **kwargs)
+    if not hasattr(parsed, "train_only_last_layer"):
+        parsed.train_only_last_layer = False
+    return parsed
+tyro.cli = cli
+script = sys.argv[1]
+sys.argv = sys.argv[1:]
+sys.path.insert(0, os.path.dirname(os.path.abspath(script)))
+runpy.run_path(script, run_name="__main__")
+"""
+"""How every public-code run is started: its script run as ``__main__``, its arguments parsed by its own
+``tyro.cli``, with one attribute added where its ``Args`` lacks it: the plain SAC actor reads
+``args.train_only_last_layer``, which ``train_sac.py``'s ``Args`` does not define (at 4f685ed the run stops
+at its first learned action); False is the value under which that actor trains all its layers. Nothing else
+is changed, and no line of that code is copied here."""
+
+
+def side_by_side_commands(case: str, steps: int, public_code, public_python, out, matched_size: bool = False):
+    """``(the public code's command, minirt's command)`` for ``case`` at ``steps`` agent steps, minirt's run
+    written to ``out``. Matched: the env, one torch thread (``OMP_NUM_THREADS=1`` for the public code, which
+    sets none), no evaluation, no saved model; PPO: 32 envs x 32 steps, 4 epochs of one full-batch step each
+    (the public code's PPO takes one step per epoch), the plain actor and critic both with channels 16/32/32
+    (the public plain agent's, parameter for parameter); the pipelined actor reads its last action in its
+    fully connected layers (the public ``--add-last-action``), with proj-to-action-res, or with
+    ``matched_size`` minirt's "all" skips, whose actor (8,581,546 parameters) is within 1 % of the public one
+    (8,515,402; :data:`minirt.paper.PUBLIC_CODE_PPO`); minirt's pipelined critic keeps channels 32/64/64
+    (3,334,433 parameters against the public 1,653,905: more work on minirt's side). SAC: Hopper-v4, learning
+    from step 1000, the 3-layer actor of width 256, pipelined with the observation into every layer (the
+    public ``ActorSlowConcat``, minirt's proj-from-obs)."""
+    import sys
+    from pathlib import Path
+
+    if case not in SIDE_BY_SIDE_CASES:
+        raise ValueError(f"case must be one of {SIDE_BY_SIDE_CASES}; got {case!r}")
+    algo, actor = case.split("-")
+    code = Path(public_code)
+    ours = [sys.executable, "-m", "minirt", "train", "--algo", algo, "--steps", str(steps), "--threads", "1",
+            "--no-progress", "--out", str(out), "--eval-episodes", "0", "--checkpoint-every", "0",
+            "--agent", "pipelined" if actor == "pipelined" else "instantaneous"]
+    if algo == "ppo":
+        public = [str(public_python), "-c", PUBLIC_CODE_LAUNCHER, str(code / "train_ppo.py"), "--env-id", "MinAtar/Breakout-v0",
+                  "--total-timesteps", str(steps), "--no-cuda", "--no-eval-model", "--no-save-model"]
+        ours += ["--env", "MinAtar/Breakout-v0", "--num-minibatches", "1"]
+        if actor == "plain":
+            public += ["--agent", "AgentSeparateActorCritic"]
+            ours += ["--channels", "16", "32", "32"]
+        else:
+            public += ["--agent", "ActorSlowSkipResPPO", "--add-last-action", "--frame-skip", "1"]
+            ours += ["--skip", "all" if matched_size else "proj-to-action-res", "--last-actions", "1",
+                     "--last-actions-input", "actor"]
+    else:
+        public = [str(public_python), "-c", PUBLIC_CODE_LAUNCHER, str(code / "train_sac.py"), "--env-id", "Hopper-v4", "--total-timesteps",
+                  str(steps), "--learning-starts", "1000", "--no-cuda", "--no-eval-model", "--no-save-model"]
+        ours += ["--env", "Hopper-v4", "--learning-starts", "1000"]
+        if actor == "plain":
+            public += ["--agent", "Actor"]
+        else:
+            public += ["--trainer", "delayed", "--agent", "ActorSlowConcat", "--frame-skip", "1"]
+            ours += ["--skip", "proj-from-obs"]
+    return public, ours
+
+
+def run_child(command, cwd, timeout: float = 3600.0) -> dict:
+    """Run ``command`` in ``cwd`` with one thread; its wall time, CPU time (user + system, its own, from
+    ``os.wait4``) and peak resident memory (bytes). A failure raises ``RuntimeError`` with its last output."""
+    import os
+    import signal
+    import subprocess
+    import tempfile
+
+    env = {**os.environ, "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1", "PYTHONWARNINGS": "ignore"}
+    with tempfile.TemporaryFile() as log:
+        start = time.perf_counter()
+        child = subprocess.Popen(command, cwd=cwd, env=env, stdout=log, stderr=subprocess.STDOUT,
+                                 start_new_session=True)
+        deadline = start + timeout
+        while True:
+            pid, status, usage = os.wait4(child.pid, os.WNOHANG)
+            if pid:
+                break
+            if time.perf_counter() > deadline:
+                os.killpg(child.pid, signal.SIGKILL)
+                pid, status, usage = os.wait4(child.pid, 0)
+                break
+            time.sleep(0.05)
+        wall = time.perf_counter() - start
+        child.returncode = os.waitstatus_to_exitcode(status)
+        if child.returncode != 0:
+            log.seek(0)
+            tail = log.read().decode(errors="replace")[-2000:]
+            raise RuntimeError(f"{' '.join(map(str, command))} exited with {child.returncode}:\n{tail}")
+    return {"wall_s": wall, "cpu_s": usage.ru_utime + usage.ru_stime, "peak_bytes": usage.ru_maxrss * 1024}
+
+
+SIDE_BY_SIDE_STEPS = {"ppo": (2048, 6144), "sac": (1200, 2200)}
+"""The two budgets of agent steps each code runs a case at: the rate is the difference of the steps over the
+difference of the times, so that start-up (imports, env creation, the first iteration, SAC's random steps
+before learning) is left out on both sides."""
+
+
+def side_by_side(public_code, public_python, cases=SIDE_BY_SIDE_CASES, repeats: int = 3, matched_size=False,
+                 steps=None, progress=True) -> list[dict]:
+    """Each case run by the public code and by minirt, alternately (who goes first swaps each repeat), at the
+    two budgets of :data:`SIDE_BY_SIDE_STEPS` (or ``steps``: ``{algo: (short, long)}``). Per case: each
+    code's env steps/s, CPU-seconds per step and peak memory (MB), medians over the repeats, and the paired
+    ratios (minirt's rate over the public code's; the public code's CPU-seconds per step over minirt's),
+    repeat by repeat, with the verdict on the case's target (:func:`target_verdict`)."""
+    import tempfile
+
+    steps = {**SIDE_BY_SIDE_STEPS, **(steps or {})}
+    bar = None
+    if progress:
+        from tqdm.auto import tqdm
+
+        bar = tqdm(total=len(cases) * repeats * 4, unit="run")
+    results = []
+    try:
+        for case in cases:
+            short, long = steps[case.split("-")[0]]
+            measured = {"public": [], "minirt": []}
+            for k in range(repeats):
+                order = ("public", "minirt") if k % 2 == 0 else ("minirt", "public")
+                for who in order:
+                    runs = []
+                    for budget in (short, long):
+                        with tempfile.TemporaryDirectory() as tmp:
+                            public, ours = side_by_side_commands(case, budget, public_code, public_python,
+                                                                 f"{tmp}/run", matched_size)
+                            runs.append(run_child(public if who == "public" else ours, cwd=tmp))
+                        if bar is not None:
+                            bar.update(1)
+                    span = long - short
+                    measured[who].append({"steps_per_s": span / (runs[1]["wall_s"] - runs[0]["wall_s"]),
+                                          "cpu_s_per_step": (runs[1]["cpu_s"] - runs[0]["cpu_s"]) / span,
+                                          "peak_mb": runs[1]["peak_bytes"] / 2**20, "runs": runs})
+            pairs = list(zip(measured["minirt"], measured["public"]))
+            speed = [m["steps_per_s"] / p["steps_per_s"] for m, p in pairs]
+            cpu = [p["cpu_s_per_step"] / m["cpu_s_per_step"] for m, p in pairs]
+            row = {"case": case, "steps": [short, long], "matched_size": matched_size,
+                   "target": SIDE_BY_SIDE_TARGETS[case], "speed_ratio": _spread(speed), "cpu_ratio": _spread(cpu),
+                   "repeats": measured}
+            for who in measured:
+                for key in ("steps_per_s", "cpu_s_per_step", "peak_mb"):
+                    row[f"{who}_{key}"] = statistics.median(m[key] for m in measured[who])
+            row["verdict"] = target_verdict(speed + cpu, SIDE_BY_SIDE_TARGETS[case])
+            results.append(row)
+    finally:
+        if bar is not None:
+            bar.close()
+    return results
+
+
+def _spread(values) -> dict:
+    return {"median": statistics.median(values), "min": min(values), "max": max(values)}
+
+
+def target_verdict(ratios, target: float) -> str:
+    """``"met"`` where every paired ratio (speed and CPU time, every repeat) reaches ``target``, ``"not met"``
+    where none does, else ``"undecided"``: a rule over the repeats, not a statistical test."""
+    if all(r >= target for r in ratios):
+        return "met"
+    if all(r < target for r in ratios):
+        return "not met"
+    return "undecided"
 
 
 def ppo_sizes() -> dict[str, tuple[int, int]]:
