@@ -20,6 +20,12 @@ number is the median of the repeats (the ratio: the median of the repeats' ratio
 ``--out``, the numbers are also written as JSON (atomically), with the command, the minirt
 commit, the machine and the wall time.
 
+``--public-code DIR --public-python PYTHON`` measures the paper's public code (a checkout of
+github.com/avecplezir/realtime-agent, in its own Python) and minirt side by side instead, each run a
+child process, the settings matched (:func:`side_by_side_commands`; ``--matched-size`` gives minirt's
+pipelined PPO actor the public one's size): steps/s, CPU-seconds per step and peak memory, the ratios
+paired repeat by repeat (:func:`side_by_side`). The public code is only run, never copied.
+
 ``--anatomy`` also says where a float32 pipelined SAC step's time goes: the floating-point
 operations of its matrix products (counted by ``torch.utils.flop_counter``), the time they would
 take at this machine's float32 matmul rate on large matrices (``minirt.speedup.measure_matmul``),
@@ -419,6 +425,44 @@ def target_verdict(ratios, target: float) -> str:
     if all(r < target for r in ratios):
         return "not met"
     return "undecided"
+
+
+def side_by_side_report(record: dict, width: int = 88):
+    """A stored ``bench-training --public-code`` record for a page: the lines that say how it was measured
+    (the machine, both commits, the public code's Python, the budgets, the repeats, the verdict rule), each at
+    most ``width`` characters, and a :class:`minirt.results.Table`, a row per case: each code's env steps/s and
+    peak memory (medians over the repeats), the paired ratios (median and range) of the speed and of the
+    CPU-seconds per step, the target and the verdict (:func:`target_verdict`)."""
+    import textwrap
+
+    from .results import Table
+
+    rows = record["results"]
+    m, versions = record["machine"], record.get("public_python_versions", {})
+    repeats = len(rows[0]["repeats"]["minirt"]) if rows else 0
+    budgets = "; ".join(dict.fromkeys(f"{r['case'].split('-')[0].upper()} {r['steps'][0]:,} and "
+                                      f"{r['steps'][1]:,} agent steps" for r in rows))
+    text = (f"{m['cpu']}, {m['cores']} cores, one thread each; minirt {record['minirt_commit'][:7]}, the public code "
+            f"{record.get('public_code_commit', 'unknown')[:7]} in its own Python "
+            f"({', '.join(f'{k} {v}' for k, v in versions.items())}). Each code ran each case at two budgets "
+            f"({budgets}); a rate is the difference of the steps over the difference of the times, so that "
+            f"start-up is left out on both sides. {repeats} repeats, the two codes alternating which goes first. "
+            "Verdict: met where every paired ratio (speed and CPU time) reaches the target, not met where none "
+            "does, else undecided.")
+    lines = textwrap.wrap(text, width)
+
+    def ratio(v):
+        return f"{v['median']:.2f} ({v['min']:.2f}-{v['max']:.2f})"
+
+    body = [(r["case"] + (" (matched size)" if r.get("matched_size") and r["case"] == "ppo-pipelined" else ""),
+             f"{r['minirt_steps_per_s']:.0f}", f"{r['public_steps_per_s']:.0f}", ratio(r["speed_ratio"]),
+             ratio(r["cpu_ratio"]), f"{r['minirt_peak_mb']:.0f} / {r['public_peak_mb']:.0f}", f"{r['target']:g}x",
+             r["verdict"]) for r in rows]
+    table = Table(("case", "minirt (steps/s)", "public (steps/s)", "speed: minirt / public",
+                   "CPU s per step: public / minirt", "peak MB: minirt / public", "target", "verdict"), body,
+                  caption="minirt beside the paper's public code, measured in one run: rates and memory the medians "
+                  "over the repeats, ratios paired repeat by repeat (median, min-max)", numeric=(1, 2, 3, 4))
+    return lines, table
 
 
 def ppo_sizes() -> dict[str, tuple[int, int]]:
