@@ -20,6 +20,8 @@ results beside the paper's), :mod:`minirt.speedup` (inference timing), :mod:`min
 __version__ = "0.1.0"
 
 import importlib as _importlib
+import sys as _sys
+import types as _types
 
 # The public names and the submodule each lives in. They are imported when first used (PEP 562), so
 # that ``import minirt.regret`` or ``minirt.dag`` costs numpy, not torch, gymnasium and matplotlib.
@@ -50,3 +52,17 @@ def __getattr__(name: str):
 
 def __dir__():
     return sorted({*globals(), *_EXPORTS, *_SUBMODULES})
+
+
+class _Package(_types.ModuleType):
+    """The package's own module type. Loading the submodule ``minirt.audit`` sets the package's ``audit``
+    to that module, where ``minirt.audit`` is the function of the same name (as the eager imports had it):
+    that one attribute keeps the function."""
+
+    def __setattr__(self, name, value):
+        if name in _EXPORTS and isinstance(value, _types.ModuleType) and value.__name__ == f"{__name__}.{name}":
+            value = getattr(value, name)
+        super().__setattr__(name, value)
+
+
+_sys.modules[__name__].__class__ = _Package

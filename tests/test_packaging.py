@@ -106,3 +106,14 @@ def test_the_public_names_load_when_first_used():
     with pytest.raises(AttributeError, match="no attribute 'PipelinedRNN'"):
         minirt.PipelinedRNN
     assert "torch" in _imported_after("import minirt; minirt.PipelinedMLP")
+
+
+@pytest.mark.parametrize("first", ["import minirt.audit", "from minirt.audit import audit", "import minirt.rl.ppo",
+                                   "import minirt"])
+def test_minirt_audit_is_the_function_however_the_module_was_loaded(first):
+    import subprocess
+    import sys
+
+    code = f"{first}\nimport minirt\nimport minirt.audit as m\nprint(callable(minirt.audit), minirt.audit is m)"
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=True)
+    assert done.stdout.split() == ["True", "True"]
