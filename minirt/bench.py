@@ -456,10 +456,10 @@ def side_by_side_report(record: dict, width: int = 88):
 
     body = [(r["case"] + (" (matched size)" if r.get("matched_size") and r["case"] == "ppo-pipelined" else ""),
              f"{r['minirt_steps_per_s']:.0f}", f"{r['public_steps_per_s']:.0f}", ratio(r["speed_ratio"]),
-             ratio(r["cpu_ratio"]), f"{r['minirt_peak_mb']:.0f} / {r['public_peak_mb']:.0f}", f"{r['target']:g}x",
-             r["verdict"]) for r in rows]
+             ratio(r["cpu_ratio"]), f"{r['minirt_peak_mb']:.0f} / {r['public_peak_mb']:.0f}",
+             f"{r['target']:g}x: {r['verdict']}") for r in rows]
     table = Table(("case", "minirt (steps/s)", "public (steps/s)", "speed: minirt / public",
-                   "CPU s per step: public / minirt", "peak MB: minirt / public", "target", "verdict"), body,
+                   "CPU s per step: public / minirt", "peak MB: minirt / public", "target: verdict"), body,
                   caption="minirt beside the paper's public code, measured in one run: rates and memory the medians "
                   "over the repeats, ratios paired repeat by repeat (median, min-max)", numeric=(1, 2, 3, 4))
     return lines, table

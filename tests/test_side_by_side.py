@@ -117,7 +117,7 @@ def test_the_rates_leave_out_start_up_and_the_ratios_pair_the_repeats(monkeypatc
               "public_code_commit": "4f685ed" * 6, "public_python_versions": {"python": "3.11"}}
     lines, table = bench.side_by_side_report(record)
     assert all(len(line) <= 88 for line in lines) and "2 repeats" in " ".join(lines)
-    assert table.body[0][0] == "ppo-plain" and table.body[0][7] == row["verdict"]
+    assert table.body[0][0] == "ppo-plain" and table.body[0][6] == f"1.5x: {row['verdict']}"
 
 
 def test_the_command_refuses_what_is_not_the_public_code_in_one_line(tmp_path, capsys):
