@@ -249,11 +249,12 @@ def _python_versions(python) -> dict:
 
 # ----------------------------------------------------------------------------- beside the public code
 SIDE_BY_SIDE_CASES = ("ppo-plain", "ppo-pipelined", "sac-plain", "sac-pipelined")
-"""The cases ``--public-code`` measures: PPO on MinAtar Breakout and SAC on Hopper, each with the plain
+"""The cases ``--public-code`` measures, PPO on MinAtar Breakout and SAC on Hopper, each with the plain
 (instantaneous) actor and the pipelined one, every setting matched between the two codes as far as both
-allow (:func:`side_by_side_commands`)."""
+allow (see ``side_by_side_commands``)."""
 SIDE_BY_SIDE_TARGETS = {"ppo-plain": 1.5, "ppo-pipelined": 3.0, "sac-plain": 1.5, "sac-pipelined": 3.0}
-"""The speed-up over the public code each case is held to (issue 42): 3x pipelined, 1.5x plain."""
+"""The speed-up over the public code each case is held to, 3x on the pipelined cases and 1.5x on the plain
+ones."""
 
 
 PUBLIC_CODE_LAUNCHER = """
@@ -271,8 +272,8 @@ sys.argv = sys.argv[1:]
 sys.path.insert(0, os.path.dirname(os.path.abspath(script)))
 runpy.run_path(script, run_name="__main__")
 """
-"""How every public-code run is started: its script run as ``__main__``, its arguments parsed by its own
-``tyro.cli``, with one attribute added where its ``Args`` lacks it: the plain SAC actor reads
+"""How every public-code run is started. Its script runs as ``__main__``, its arguments parsed by its own
+``tyro.cli``, with one attribute added where its ``Args`` lacks it. The plain SAC actor reads
 ``args.train_only_last_layer``, which ``train_sac.py``'s ``Args`` does not define (at 4f685ed the run stops
 at its first learned action); False is the value under which that actor trains all its layers. Nothing else
 is changed, and no line of that code is copied here."""
@@ -356,7 +357,7 @@ def run_child(command, cwd, timeout: float = 3600.0) -> dict:
 
 
 SIDE_BY_SIDE_STEPS = {"ppo": (2048, 6144), "sac": (1200, 2200)}
-"""The two budgets of agent steps each code runs a case at: the rate is the difference of the steps over the
+"""The two budgets of agent steps each code runs a case at. The rate is the difference of the steps over the
 difference of the times, so that start-up (imports, env creation, the first iteration, SAC's random steps
 before learning) is left out on both sides."""
 
