@@ -72,6 +72,9 @@ _WATCHED = ("minirt", "builtins")  # torch rebinds some of its own functions as 
 
 def _snapshot():
     seen = {}
+    package = sys.modules.get("minirt")
+    for name in getattr(package, "__all__", ()):  # minirt loads its public names when first used: load them now,
+        getattr(package, name, None)              # so that a patch of one is seen as a change
     for name, module in list(sys.modules.items()):
         if module is None or name.split(".")[0] not in _WATCHED:
             continue
