@@ -141,6 +141,9 @@ def main(args) -> int:
         check_output_file(args.out, overwrite=args.overwrite)
     if args.public_code or args.public_python:
         return main_side_by_side(args)
+    if args.matched_size or args.cases != list(SIDE_BY_SIDE_CASES):
+        raise ValueError("--cases and --matched-size choose what --public-code measures; give --public-code and "
+                         "--public-python with them")
     if args.ppo_steps < 1024:
         raise ValueError(f"--ppo-steps must be at least 1024 (one PPO iteration); got {args.ppo_steps}")
     if args.sac_steps <= 1000:
@@ -206,6 +209,13 @@ def main_side_by_side(args) -> int:
     import subprocess
     from pathlib import Path
 
+    given = {"--algos": args.algos != ["ppo", "sac"], "--ppo-steps": args.ppo_steps != 8192,
+             "--sac-steps": args.sac_steps != 3000, "--precision": args.precision is not None,
+             "--threads": args.threads != 1, "--anatomy": args.anatomy}
+    unused = [flag for flag, yes in given.items() if yes]
+    if unused:
+        raise ValueError(f"{', '.join(unused)} do not apply beside the public code (it runs its own cases at one "
+                         "thread, float32; choose them with --cases)")
     code, python = Path(args.public_code or ""), Path(args.public_python or "")
     if not args.public_code or not all((code / name).is_file() for name in ("train_ppo.py", "train_sac.py")):
         raise ValueError(f"--public-code must be a checkout of the public code (train_ppo.py and train_sac.py in it); "
@@ -302,7 +312,8 @@ def side_by_side_commands(case: str, steps: int, public_code, public_python, out
             "--no-progress", "--out", str(out), "--eval-episodes", "0", "--checkpoint-every", "0",
             "--agent", "pipelined" if actor == "pipelined" else "instantaneous"]
     if algo == "ppo":
-        public = [str(public_python), "-c", PUBLIC_CODE_LAUNCHER, str(code / "train_ppo.py"), "--env-id", "MinAtar/Breakout-v0",
+        public = [str(public_python), "-c", PUBLIC_CODE_LAUNCHER, str(code / "train_ppo.py"),
+                  "--env-id", "MinAtar/Breakout-v0",
                   "--total-timesteps", str(steps), "--no-cuda", "--no-eval-model", "--no-save-model"]
         ours += ["--env", "MinAtar/Breakout-v0", "--num-minibatches", "1"]
         if actor == "plain":
@@ -313,7 +324,8 @@ def side_by_side_commands(case: str, steps: int, public_code, public_python, out
             ours += ["--skip", "all" if matched_size else "proj-to-action-res", "--last-actions", "1",
                      "--last-actions-input", "actor"]
     else:
-        public = [str(public_python), "-c", PUBLIC_CODE_LAUNCHER, str(code / "train_sac.py"), "--env-id", "Hopper-v4", "--total-timesteps",
+        public = [str(public_python), "-c", PUBLIC_CODE_LAUNCHER, str(code / "train_sac.py"),
+                  "--env-id", "Hopper-v4", "--total-timesteps",
                   str(steps), "--learning-starts", "1000", "--no-cuda", "--no-eval-model", "--no-save-model"]
         ours += ["--env", "Hopper-v4", "--learning-starts", "1000"]
         if actor == "plain":

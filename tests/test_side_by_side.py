@@ -135,3 +135,19 @@ def test_the_command_refuses_what_is_not_the_public_code_in_one_line(tmp_path, c
         main(["bench-training", "--public-code", str(tmp_path), "--public-python", str(tmp_path / "train_sac.py")])
     err = capsys.readouterr().err.strip().splitlines()
     assert ended.value.code == 2 and len(err) == 1 and "--public-python must be" in err[0], err
+
+
+@pytest.mark.parametrize("flags, word", [
+    (["--matched-size"], "--cases and --matched-size choose what --public-code measures"),
+    (["--cases", "sac-plain"], "--cases and --matched-size choose what --public-code measures"),
+    (["--public-code", ".", "--public-python", sys.executable, "--ppo-steps", "2048"], "--ppo-steps do not apply"),
+    (["--public-code", ".", "--public-python", sys.executable, "--anatomy", "--threads", "2"],
+     "--threads, --anatomy do not apply"),
+])
+def test_flags_of_the_other_mode_are_refused_not_ignored(flags, word, capsys):
+    from minirt.__main__ import main
+
+    with pytest.raises(SystemExit) as ended:
+        main(["bench-training", *flags])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert ended.value.code == 2 and len(err) == 1 and word in err[0], err
