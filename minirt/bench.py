@@ -440,10 +440,10 @@ def target_verdict(ratios, target: float) -> str:
     return "undecided"
 
 
-def side_by_side_report(record: dict, width: int = 88):
-    """A stored ``bench-training --public-code`` record for a page: the lines that say how it was measured
-    (the machine, both commits, the public code's Python, the budgets, the repeats, the verdict rule), each at
-    most ``width`` characters, and a :class:`minirt.results.Table`, a row per case: each code's env steps/s and
+def side_by_side_report(record: dict, width: int = 80):
+    """A stored ``bench-training --public-code`` record for a page: the lines that say where and how it was
+    measured (the machine, both commits, the public code's Python, the repeats, the budgets), each at most
+    ``width`` characters, and a :class:`minirt.results.Table`, a row per case: each code's env steps/s and
     peak memory (medians over the repeats), the paired ratios (median and range) of the speed and of the
     CPU-seconds per step, the target and the verdict (:func:`target_verdict`)."""
     import textwrap
@@ -454,15 +454,12 @@ def side_by_side_report(record: dict, width: int = 88):
     m, versions = record["machine"], record.get("public_python_versions", {})
     repeats = len(rows[0]["repeats"]["minirt"]) if rows else 0
     budgets = "; ".join(dict.fromkeys(f"{r['case'].split('-')[0].upper()} {r['steps'][0]:,} and "
-                                      f"{r['steps'][1]:,} agent steps" for r in rows))
-    text = (f"{m['cpu']}, {m['cores']} cores, one thread each; minirt {record['minirt_commit'][:7]}, the public code "
-            f"{record.get('public_code_commit', 'unknown')[:7]} in its own Python "
-            f"({', '.join(f'{k} {v}' for k, v in versions.items())}). Each code ran each case at two budgets "
-            f"({budgets}); a rate is the difference of the steps over the difference of the times, so that "
-            f"start-up is left out on both sides. {repeats} repeats, the two codes alternating which goes first. "
-            "Verdict: met where every paired ratio (speed and CPU time) reaches the target, not met where none "
-            "does, else undecided.")
-    lines = textwrap.wrap(text, width)
+                                      f"{r['steps'][1]:,} steps" for r in rows))
+    text = (f"{m['cpu']}, {m['cores']} cores, one thread each; minirt {record['minirt_commit'][:7]}, the public "
+            f"code {record.get('public_code_commit', 'unknown')[:7]} "
+            f"({', '.join(f'{k} {v}' for k, v in versions.items())}); "
+            f"{repeats} repeats; budgets {budgets}")
+    lines = textwrap.wrap(text, width, break_on_hyphens=False)
 
     def ratio(v):
         return f"{v['median']:.2f} ({v['min']:.2f}-{v['max']:.2f})"

@@ -116,7 +116,7 @@ def test_the_rates_leave_out_start_up_and_the_ratios_pair_the_repeats(monkeypatc
     record = {"results": rows, "machine": {"cpu": "a CPU", "cores": 2}, "minirt_commit": "abcdef0" * 6,
               "public_code_commit": "4f685ed" * 6, "public_python_versions": {"python": "3.11"}}
     lines, table = bench.side_by_side_report(record)
-    assert all(len(line) <= 88 for line in lines) and "2 repeats" in " ".join(lines)
+    assert all(len(line) <= 80 for line in lines) and "2 repeats" in " ".join(lines) and len(lines) <= 3
     assert table.body[0][0] == "ppo-plain" and table.body[0][6] == f"1.5x: {row['verdict']}"
 
 
