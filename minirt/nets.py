@@ -348,12 +348,11 @@ class _PipelinedNet(nn.Module):
         Returns:
             ``(out, state)`` with ``out`` of shape ``(B, out_dim)``.
         """
-        ticked = self.__dict__.get("_ticked")
-        if (ticked is not None and state is ticked[0] and reset is None and type(obs) is torch.Tensor
+        ticked = self._last_ticked(state)
+        if (ticked is not None and reset is None and type(obs) is torch.Tensor
                 and self.fast_tick and not torch.is_grad_enabled() and obs.shape == ticked[3]
                 and obs.dtype == ticked[2][1] == self._dtype() and obs.device == ticked[2][2]
-                and not torch.is_autocast_enabled(obs.device.type)
-                and len(state) == len(ticked[1]) and all(v is w for v, w in zip(state.values(), ticked[1]))):
+                and not torch.is_autocast_enabled(obs.device.type)):
             # the state the last stacked tick returned, unchanged, and an observation like that tick's:
             # nothing to check again (see _state_ready)
             return self._stacked_tick(obs, state, None, self._last_action(last_action, obs, None))
@@ -451,12 +450,20 @@ class _PipelinedNet(nn.Module):
         net's, :meth:`_check_state`), and say whether :meth:`_stacked_tick` can read it: its latches in
         ``x``'s dtype and on its device. The state the last stacked tick of this net returned, the same
         dict holding the same tensors, is not checked again."""
-        ticked = self.__dict__.get("_ticked")
-        if (ticked is not None and ticked[0] is state and ticked[2] == (x.shape[0], x.dtype, x.device)
-                and len(state) == len(ticked[1]) and all(v is w for v, w in zip(state.values(), ticked[1]))):
+        ticked = self._last_ticked(state)
+        if ticked is not None and ticked[2] == (x.shape[0], x.dtype, x.device):
             return True
         self._check_state(state, x.shape[0])
         return all(v.dtype == x.dtype and v.device == x.device for v in state.values())
+
+    def _last_ticked(self, state):
+        """What the last stacked tick recorded (``(state, its tensors, (B, dtype, device), x.shape)``) where
+        ``state`` is the state it returned, the same dict holding the same tensors; else None."""
+        ticked = self.__dict__.get("_ticked")
+        if (ticked is not None and ticked[0] is state and len(state) == len(ticked[1])
+                and all(v is w for v, w in zip(state.values(), ticked[1]))):
+            return ticked
+        return None
 
     @staticmethod
     def _keep(reset: torch.Tensor, x: torch.Tensor) -> torch.Tensor | None:
