@@ -499,6 +499,12 @@ def benchmark(layers=(1, 2, 3, 5, 10, 20, 30, 50, 100), batches=(1, 64), threads
             "roofline": {str(k): v for k, v in roof.items()}, "results": rows}
 
 
+def _rows(data: dict, layers, batch: int, threads: int, needs=("stacked", "sequential", "read_s")):
+    """The stored rows at ``layers``, ``batch`` and ``threads`` that hold every measurement in ``needs``."""
+    return [r for r in data["results"] if r["layers"] in layers and r["batch"] == batch
+            and r["threads"] == threads and all(r.get(k) for k in needs)]
+
+
 def summary_table(data: dict, layers=(3, 10, 30, 100), batch: int = 1, threads: int = 1):
     """A :class:`minirt.results.Table` of the median time per action (us) of each method, the
     stacked tick's speed-up over the sequential pass, the ideal one and the roofline, for the chosen rows."""
@@ -507,12 +513,11 @@ def summary_table(data: dict, layers=(3, 10, 30, 100), batch: int = 1, threads: 
     kernels = METHODS[:4]
     header = ["N", *(f"{m} (us)" for m in kernels), "stacked speed-up", "ideal speed-up", "roofline (us)"]
     body = []
-    for r in data["results"]:
-        if r["layers"] in layers and r["batch"] == batch and r["threads"] == threads:
-            cells = [f"{r[m]['median_s'] * 1e6:.1f}" if r.get(m) else "-" for m in kernels]
-            sp = r["stacked"].get("speedup_pct") if r.get("stacked") else None
-            body.append([str(r["layers"]), *cells, "-" if sp is None else f"{sp:.0f}%",
-                         f"{r['ideal_speedup_pct']}%", f"{r['roofline_tick_s'] * 1e6:.1f}"])
+    for r in _rows(data, layers, batch, threads, needs=()):
+        cells = [f"{r[m]['median_s'] * 1e6:.1f}" if r.get(m) else "-" for m in kernels]
+        sp = r["stacked"].get("speedup_pct") if r.get("stacked") else None
+        body.append([str(r["layers"]), *cells, "-" if sp is None else f"{sp:.0f}%",
+                     f"{r['ideal_speedup_pct']}%", f"{r['roofline_tick_s'] * 1e6:.1f}"])
     return Table(header, body, caption=f"median time per action, batch {batch}, {threads} thread(s)",
                  numeric=header)
 
@@ -532,19 +537,13 @@ def net_table(data: dict, layers=(3, 10, 30, 100), batch: int = 1, threads: int 
     header = ["N", "net tick (us)", "stacked (us)", "net tick / stacked", "net pass / net tick",
               "per-layer tick / net tick"]
     body = []
-    for r in data["results"]:
-        if r["layers"] in layers and r["batch"] == batch and r["threads"] == threads and r.get("net_tick"):
-            body.append([str(r["layers"]), *(f"{r[m]['median_s'] * 1e6:.1f}" for m in ("net_tick", "stacked")),
-                         ratio(r, "net_tick_over_stacked"), ratio(r, "net_pass_over_net_tick"),
-                         ratio(r, "net_layers_over_net_tick")])
+    for r in _rows(data, layers, batch, threads, needs=("net_tick",)):
+        body.append([str(r["layers"]), *(f"{r[m]['median_s'] * 1e6:.1f}" for m in ("net_tick", "stacked")),
+                     ratio(r, "net_tick_over_stacked"), ratio(r, "net_pass_over_net_tick"),
+                     ratio(r, "net_layers_over_net_tick")])
     return Table(header, body, numeric=header,
                  caption=f"minirt.PipelinedMLP (width = hidden = output, as the kernels), batch {batch}, {threads} "
                  "thread(s): median time per action, and the ratios of paired repeats (median, min-max)")
-
-
-def _rows(data: dict, layers, batch: int, threads: int, needs=("stacked", "sequential", "read_s")):
-    return [r for r in data["results"] if r["layers"] in layers and r["batch"] == batch
-            and r["threads"] == threads and all(r.get(k) for k in needs)]
 
 
 def bound_table(data: dict, layers=(1, 3, 10, 30, 100), batch: int = 1, threads: int = 1):
