@@ -10,7 +10,12 @@ For an N-layer MLP of width H (ReLU; the paper's figure 1a uses H = 256, batch 1
     weights ``(N, H, H)``: layer j reads the latched output of layer j-1;
 (c) ``blockdiag``: the paper's method: the latched inputs concatenated into one ``(B, N*H)``
     row, times one ``(N*H, N*H)`` block matrix (block-diagonal without skips);
-(d) ``blocksparse``: the same block matrix as a sparse (BSR) tensor.
+(d) ``blocksparse``: the same block matrix as a sparse (BSR) tensor;
+(e) ``carried``: (b) as a net must run it, carrying its latches to the next tick: a new ``(N+1, B, H)``
+    buffer, the observation copied into its first row, the product written into the others (``out=``),
+    ReLU, and the rows handed on as the next tick's latches, a dict of N tensors like a net's state.
+    (b) times the product alone on latches made once; (e) is the least a tick that returns a state
+    does here, the floor to hold :class:`minirt.PipelinedMLP`'s tick against.
 
 With ``skip="proj-to-action"`` the output layer also reads the observation and every hidden
 layer: (b) adds one matmul of the concatenated latches with the stacked projections, (c) and
@@ -42,19 +47,22 @@ import torch
 from .provenance import record, write_json
 from .skips import check_positive_int
 
-METHODS = ("sequential", "stacked", "blockdiag", "blocksparse", "net_tick", "net_layers", "net_pass")
-"""The methods timed, the four kernels first, then minirt's own :class:`minirt.PipelinedMLP` (the class the
+METHODS = ("sequential", "stacked", "blockdiag", "blocksparse", "carried", "net_tick", "net_layers", "net_pass")
+"""The methods timed, the five kernels first, then minirt's own :class:`minirt.PipelinedMLP` (the class the
 agents act through) with the same weights. ``net_tick`` is one tick of ``net(obs, state)`` (its stacked tick,
 as the agents act, without gradients), ``net_layers`` the same tick on its per-layer path (``fast_tick =
 False``, the reference, as every tick ran before the stacked one), ``net_pass`` its ordinary forward pass
 ``net.instantaneous(obs)``."""
 NET_METHODS = ("net_tick", "net_layers", "net_pass")
+KERNELS = ("sequential", "stacked", "blockdiag", "blocksparse")
+"""The four ways of computing one action that :func:`summary_table` compares (``carried`` is (b) with its
+latches carried, the floor for a net's tick, read in :func:`net_table`)."""
 MAX_BLOCK_ELEMENTS = 2 ** 26
 """Block methods are skipped (recorded as null) when the (N*H)^2 block matrix has more elements
 than this (256 MB in float32): at H=256 that is N > 32."""
 SPEEDUP_SKIPS = ("none", "proj-to-action")
 
-__all__ = ["METHODS", "PipelineWeights", "machine_description", "measure_bandwidth", "measure_matmul",
+__all__ = ["METHODS", "KERNELS", "PipelineWeights", "machine_description", "measure_bandwidth", "measure_matmul",
            "measure_read_bandwidth", "measure_call", "run_method", "time_method", "time_methods", "net_from_weights",
            "benchmark", "summary_table", "net_table", "bound_table", "call_model", "call_table", "cache_sizes", "fits_in", "write_results"]
 
@@ -181,6 +189,23 @@ def stacked_tick(w: PipelineWeights, latches: torch.Tensor, prepared) -> torch.T
     return y
 
 
+def carried_tick(w: PipelineWeights, observation: torch.Tensor, latches: torch.Tensor, prepared) -> torch.Tensor:
+    """(e) One tick that makes the next tick's latches: ``observation`` ``(B, H)``, ``latches`` ``(N, B, H)``
+    (what this tick reads: the observation of the previous tick, h1..h_{N-1}) -> a new buffer ``(N + 1, B,
+    H)``: the observation, h1..h_{N-1}, the action; its first N rows are the next tick's ``latches``.
+    ``prepared`` as in :func:`stacked_tick`."""
+    Wt, bias = prepared
+    n = w.num_layers
+    buffer = torch.empty((n + 1, *observation.shape), dtype=observation.dtype, device=observation.device)
+    buffer[0].copy_(observation)
+    torch.baddbmm(bias, latches, Wt, out=buffer[1:])
+    if w.P is not None:
+        buffer[-1] += latches[:-1].transpose(0, 1).reshape(latches.shape[1], -1) @ w._P_flat
+    if n > 1:
+        buffer[1:n].relu_()
+    return buffer
+
+
 def block_tick(w: PipelineWeights, row: torch.Tensor, M, bias_row: torch.Tensor, sparse: bool) -> torch.Tensor:
     """(c, d) One tick: ``row`` ``(B, N*H)`` latches side by side, times the block matrix
     (``M`` transposed and dense for (c); ``M`` itself, sparse, for (d))."""
@@ -199,11 +224,11 @@ def block_tick(w: PipelineWeights, row: torch.Tensor, M, bias_row: torch.Tensor,
 
 def prepare(w: PipelineWeights, method: str):
     """Precompute the layouts a method needs (not timed)."""
-    if method in ("stacked", "sequential"):
+    if method in ("stacked", "sequential", "carried"):
         if w.P is not None:
             w._P_flat = w.P.permute(0, 2, 1).reshape(-1, w.hidden).contiguous()  # (N-1)*H x H
         Wt, bias = w.W.transpose(1, 2).contiguous(), w.b.unsqueeze(1).contiguous()
-        if method == "stacked":
+        if method != "sequential":
             return Wt, bias
         return [Wt[j:j + 1] for j in range(w.num_layers)], [bias[j:j + 1] for j in range(w.num_layers)]
     if method in ("blockdiag", "blocksparse"):
@@ -226,13 +251,15 @@ def run_method(w: PipelineWeights, method: str, latches: torch.Tensor, prepared=
     ``sequential`` returns the action ``(1, B, H)`` of a full forward pass on ``latches[:1]``.
     """
     if method not in METHODS or method in NET_METHODS:
-        raise ValueError(f"method must be one of {METHODS[:4]} (the nets are timed by time_method); got {method!r}")
+        raise ValueError(f"method must be one of {METHODS[:5]} (the nets are timed by time_method); got {method!r}")
     prepared = prepare(w, method) if prepared is None else prepared
     if method == "sequential":
         return sequential_action(w, latches[:1], prepared)
     N, B, H = latches.shape
     if method == "stacked":
         return stacked_tick(w, latches, prepared)
+    if method == "carried":  # the tick's new outputs, as the others return them
+        return carried_tick(w, latches[0], latches, prepared)[1:]
     row = latches.transpose(0, 1).reshape(B, N * H)
     y = block_tick(w, row, prepared, w.b.reshape(-1), sparse=method == "blocksparse")
     return y.reshape(B, N, H).transpose(0, 1)
@@ -356,11 +383,21 @@ def _method_fn(w: PipelineWeights, method: str, batch: int, cuda_graph: bool = F
         def fn():
             with torch.no_grad():
                 return stacked_tick(w, latches, prepared)
+    elif method == "carried":  # the latches of each tick come from the last, and leave as a state dict
+        observation, keys = latches[0], ["obs"] + [f"h{i}" for i in range(1, N)]
+        held = [torch.cat([latches, latches[:1]])]
+
+        def fn():
+            with torch.no_grad():
+                buffer = carried_tick(w, observation, held[0][:N], prepared)
+                rows = buffer.unbind(0)
+                held[0] = buffer
+                return rows[N], dict(zip(keys, rows[:N]))
     else:
         def fn():
             with torch.no_grad():
                 return run_method(w, method, latches, prepared)
-    if cuda_graph and device.type == "cuda" and method not in NET_METHODS:
+    if cuda_graph and device.type == "cuda" and method not in NET_METHODS + ("carried",):  # as a net runs
         for _ in range(3):
             fn()
         graph = torch.cuda.CUDAGraph()
@@ -399,11 +436,13 @@ def time_methods(w: PipelineWeights, methods, batch: int, repeats: int = 7, min_
     return times
 
 
-PAIRED_RATIOS = {"net_tick_over_stacked": ("net_tick", "stacked"), "net_pass_over_net_tick": ("net_pass", "net_tick"),
+PAIRED_RATIOS = {"net_tick_over_stacked": ("net_tick", "stacked"), "net_tick_over_carried": ("net_tick", "carried"),
+                 "carried_over_stacked": ("carried", "stacked"), "net_pass_over_net_tick": ("net_pass", "net_tick"),
                  "net_layers_over_net_tick": ("net_layers", "net_tick"),
                  "sequential_over_stacked": ("sequential", "stacked")}
 """The ratios ``a / b`` of two methods' times that :func:`benchmark` records repeat by repeat. They say how
-much slower minirt's net is than the lean tick, and how much faster its tick is than its own forward pass
+much slower minirt's net is than the lean tick and than the lean tick that carries its latches, what carrying
+them costs, and how much faster its tick is than its own forward pass
 and than its per-layer tick."""
 
 
@@ -510,7 +549,7 @@ def summary_table(data: dict, layers=(3, 10, 30, 100), batch: int = 1, threads: 
     stacked tick's speed-up over the sequential pass, the ideal one and the roofline, for the chosen rows."""
     from .results import Table
 
-    kernels = METHODS[:4]
+    kernels = KERNELS
     header = ["N", *(f"{m} (us)" for m in kernels), "stacked speed-up", "ideal speed-up", "roofline (us)"]
     body = []
     for r in _rows(data, layers, batch, threads, needs=()):
@@ -524,23 +563,27 @@ def summary_table(data: dict, layers=(3, 10, 30, 100), batch: int = 1, threads: 
 
 def net_table(data: dict, layers=(3, 10, 30, 100), batch: int = 1, threads: int = 1):
     """A :class:`minirt.results.Table` of minirt's own :class:`minirt.PipelinedMLP` beside the lean
-    kernels, for the chosen rows: the median time per action (us) of its tick (``net_tick``) and of the
-    lean stacked tick, and the paired ratios (median and range over the repeats, :data:`PAIRED_RATIOS`):
-    its tick over the lean one, its own forward pass over its tick, and its per-layer tick over its
-    stacked one."""
+    kernels, for the chosen rows: the median time per action (us) of its tick (``net_tick``), of the lean
+    tick that carries its latches (``carried``) and of the lean stacked product (``stacked``), and the
+    paired ratios (median and range over the repeats, :data:`PAIRED_RATIOS`): its tick over the carried
+    one, the carried tick over the product alone, its own forward pass over its tick, and its per-layer
+    tick over its stacked one. Rows stored before ``carried`` was timed show "-" there."""
     from .results import Table
 
     def ratio(r, name):
         v = r.get(name)
         return "-" if v is None else f"{v['median']:.2f} ({v['min']:.2f}-{v['max']:.2f})"
 
-    header = ["N", "net tick (us)", "stacked (us)", "net tick / stacked", "net pass / net tick",
-              "per-layer tick / net tick"]
+    def micros(r, m):
+        return f"{r[m]['median_s'] * 1e6:.1f}" if r.get(m) else "-"
+
+    header = ["N", "net tick (us)", "carried (us)", "stacked (us)", "net tick / carried", "carried / stacked",
+              "net pass / net tick", "per-layer / net tick"]
     body = []
     for r in _rows(data, layers, batch, threads, needs=("net_tick",)):
-        body.append([str(r["layers"]), *(f"{r[m]['median_s'] * 1e6:.1f}" for m in ("net_tick", "stacked")),
-                     ratio(r, "net_tick_over_stacked"), ratio(r, "net_pass_over_net_tick"),
-                     ratio(r, "net_layers_over_net_tick")])
+        body.append([str(r["layers"]), *(micros(r, m) for m in ("net_tick", "carried", "stacked")),
+                     *(ratio(r, name) for name in ("net_tick_over_carried", "carried_over_stacked",
+                                                   "net_pass_over_net_tick", "net_layers_over_net_tick"))])
     return Table(header, body, numeric=header,
                  caption=f"minirt.PipelinedMLP (width = hidden = output, as the kernels), batch {batch}, {threads} "
                  "thread(s): median time per action, and the ratios of paired repeats (median, min-max)")

@@ -17,11 +17,32 @@ def test_pipelined_methods_equal_the_pipelined_net(skip, n):
     out, new = net(torch.randn(B, H), state)
     latches = torch.stack([state["obs"]] + [state[f"h{j}"] for j in range(1, n)])
     expected = torch.stack([new[f"h{j}"] for j in range(1, n)] + [out])
-    for method in ("stacked", "blockdiag", "blocksparse"):
+    for method in ("stacked", "blockdiag", "blocksparse", "carried"):
         torch.testing.assert_close(sp.run_method(w, method, latches), expected, rtol=0, atol=1e-5)
     x = torch.randn(B, H)
     torch.testing.assert_close(sp.run_method(w, "sequential", x.expand(n, B, H))[0], net.instantaneous(x),
                                rtol=0, atol=1e-5)
+
+
+@pytest.mark.parametrize("skip", sp.SPEEDUP_SKIPS)
+def test_the_carried_tick_is_the_stacked_product_and_hands_on_the_nets_next_latches(skip):
+    """``carried`` computes what ``stacked`` does, bit for bit, and its buffer's first rows are the next
+    tick's latches: two carried ticks give the net's two ticks (float64)."""
+    n, H, B = 4, 8, 3
+    w = sp.PipelineWeights.random(n, H, skip=skip, dtype=torch.float64)
+    latches = torch.randn(n, B, H, dtype=torch.float64)
+    assert torch.equal(sp.run_method(w, "carried", latches), sp.run_method(w, "stacked", latches))
+    net, prepared = sp.net_from_weights(w), sp.prepare(w, "carried")
+    state = {k: torch.randn_like(v) for k, v in net.initial_state(B).items()}
+    buffer = torch.stack([state["obs"]] + [state[f"h{j}"] for j in range(1, n)])
+    with torch.no_grad():
+        for _ in range(2):
+            obs = torch.randn(B, H, dtype=torch.float64)
+            out, state = net(obs, state)
+            buffer = sp.carried_tick(w, obs, buffer[:n], prepared)
+            assert torch.equal(buffer[0], obs)
+            torch.testing.assert_close(buffer[1:], torch.stack([state[f"h{j}"] for j in range(1, n)] + [out]),
+                                       rtol=0, atol=1e-12)
 
 
 def test_benchmark_json_shape(tmp_path):
