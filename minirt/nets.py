@@ -56,6 +56,16 @@ def _registered(*_):
     _REGISTRATIONS[0] += 1
 
 
+def _any_autocast() -> bool:
+    """Whether autocast is on for any device (torch's one question for all of them, where it has it;
+    else the CPU's and CUDA's)."""
+    return _ANY_AUTOCAST() if _ANY_AUTOCAST is not None else (
+        torch.is_autocast_enabled("cpu") or torch.is_autocast_enabled("cuda"))
+
+
+_ANY_AUTOCAST = getattr(torch._C, "_is_any_autocast_enabled", None)
+_data_ptr = torch.Tensor.data_ptr
+
 nn.modules.module.register_module_parameter_registration_hook(_registered)
 nn.modules.module.register_module_module_registration_hook(_registered)
 
@@ -352,9 +362,10 @@ class _PipelinedNet(nn.Module):
         if (ticked is not None and reset is None and type(obs) is torch.Tensor
                 and self.fast_tick and not torch.is_grad_enabled() and obs.shape == ticked[3]
                 and obs.dtype == ticked[2][1] == self._dtype() and obs.device == ticked[2][2]
-                and not torch.is_autocast_enabled(obs.device.type)):
+                and not _any_autocast()):
             # the state the last stacked tick returned, unchanged, and an observation like that tick's:
-            # nothing to check again (see _state_ready)
+            # nothing to check again (see _state_ready). Autocast on any device sends the tick the checked
+            # way, which asks about this one (the one question costs about a fifth of the other).
             return self._stacked_tick(obs, state, None, self._last_action(last_action, obs, None))
         obs = _as_tensor(obs, "obs")
         if self._fast(obs):
@@ -626,14 +637,14 @@ class _PipelinedNet(nn.Module):
             self._plan_stamp = stamp
         for entry in plan:
             keys, layers, static, group, pointers, params = entry
-            if group is not None and all(t.data_ptr() == ptr for t, ptr in zip(params, pointers)):
+            if group is not None and tuple(map(_data_ptr, params)) == pointers:
                 continue
             with torch.no_grad():
                 weights, biases = torch.stack(params[0::2]), torch.stack(params[1::2])
                 for k in range(len(layers)):  # the Parameters stay (an optimizer holds them); their data moves
                     params[2 * k].data, params[2 * k + 1].data = weights[k], biases[k]
             entry[3] = (layers, weights.transpose(1, 2), biases.unsqueeze(1), *static)
-            entry[4] = tuple(t.data_ptr() for t in params)
+            entry[4] = tuple(map(_data_ptr, params))
         return [entry[3] for entry in plan]
 
     def _stacked_tick(self, x: torch.Tensor, state: State, keep: torch.Tensor | None,

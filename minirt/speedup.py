@@ -64,7 +64,7 @@ SPEEDUP_SKIPS = ("none", "proj-to-action")
 
 __all__ = ["METHODS", "KERNELS", "PipelineWeights", "machine_description", "measure_bandwidth", "measure_matmul",
            "measure_read_bandwidth", "measure_call", "run_method", "time_method", "time_methods", "net_from_weights",
-           "benchmark", "summary_table", "net_table", "bound_table", "call_model", "call_table", "cache_sizes", "fits_in", "write_results"]
+           "benchmark", "summary_table", "net_table", "net_findings", "bound_table", "call_model", "call_table", "cache_sizes", "fits_in", "write_results"]
 
 
 @dataclass
@@ -587,6 +587,30 @@ def net_table(data: dict, layers=(3, 10, 30, 100), batch: int = 1, threads: int 
     return Table(header, body, numeric=header,
                  caption=f"minirt.PipelinedMLP (width = hidden = output, as the kernels), batch {batch}, {threads} "
                  "thread(s): median time per action, and the ratios of paired repeats (median, min-max)")
+
+
+def net_findings(data: dict, min_layers: int = 3, batch: int = 1, threads: int = 1) -> dict:
+    """What the stored rows with at least ``min_layers`` layers (and a timed net) say of minirt's net, from
+    the medians of the paired ratios (:data:`PAIRED_RATIOS`). Returns a dict: ``layers`` (the rows read),
+    ``most_over_stacked`` and ``most_over_carried`` (the largest ratio of the net's tick to the lean product
+    and to the lean carried tick, each as ``(ratio, N)``; None where no row has it), ``carried_over_stacked``
+    (``(least, most)`` of what carrying the latches costs), ``pass_not_slower`` (the N where the net's forward
+    pass is not slower than its tick) and ``least_layers_gain`` (the smallest per-layer tick / stacked tick)."""
+    rows = [r for r in _rows(data, [r["layers"] for r in data["results"]], batch, threads, needs=("net_tick",))
+            if r["layers"] >= min_layers]
+
+    def most(name):
+        found = [(r[name]["median"], r["layers"]) for r in rows if r.get(name)]
+        return max(found) if found else None
+
+    carried = [r["carried_over_stacked"]["median"] for r in rows if r.get("carried_over_stacked")]
+    gains = [r["net_layers_over_net_tick"]["median"] for r in rows if r.get("net_layers_over_net_tick")]
+    return {"layers": [r["layers"] for r in rows], "most_over_stacked": most("net_tick_over_stacked"),
+            "most_over_carried": most("net_tick_over_carried"),
+            "carried_over_stacked": (min(carried), max(carried)) if carried else None,
+            "pass_not_slower": [r["layers"] for r in rows if r.get("net_pass_over_net_tick")
+                                and r["net_pass_over_net_tick"]["median"] <= 1],
+            "least_layers_gain": min(gains) if gains else None}
 
 
 def bound_table(data: dict, layers=(1, 3, 10, 30, 100), batch: int = 1, threads: int = 1):

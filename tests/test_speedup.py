@@ -76,6 +76,27 @@ def _stored(layers, stacked_s, sequential_s, read_s, call_s=5e-6, read_gbs=10.0,
             "machine": {"caches": caches if caches is not None else {"L1": 2**15, "L2": 2**19, "L3": 2**25}}}
 
 
+def test_net_findings_read_the_paired_ratios_of_the_rows_with_enough_layers():
+    def ratios(**medians):
+        return {name: {"median": v, "min": v, "max": v} for name, v in medians.items()}
+
+    rows = [{"layers": n, "batch": 1, "threads": 1, "net_tick": {"median_s": 1.0},
+             **ratios(net_tick_over_stacked=a, net_tick_over_carried=b, carried_over_stacked=c,
+                      net_pass_over_net_tick=d, net_layers_over_net_tick=e)}
+            for n, a, b, c, d, e in [(1, 9.0, 9.0, 9.0, 0.5, 0.5), (3, 2.0, 1.3, 1.5, 1.7, 3.0),
+                                     (10, 1.5, 1.1, 1.4, 0.9, 5.0)]]
+    rows.append({"layers": 30, "batch": 64, "threads": 1, "net_tick": {"median_s": 1.0},
+                 **ratios(net_tick_over_stacked=99.0)})
+    found = sp.net_findings({"results": rows})
+    assert found["layers"] == [3, 10] and found["most_over_stacked"] == (2.0, 3)
+    assert found["most_over_carried"] == (1.3, 3) and found["carried_over_stacked"] == (1.4, 1.5)
+    assert found["pass_not_slower"] == [10] and found["least_layers_gain"] == 3.0
+    for row in rows:   # rows stored before carried was timed
+        row.pop("net_tick_over_carried", None), row.pop("carried_over_stacked", None)
+    found = sp.net_findings({"results": rows})
+    assert found["most_over_carried"] is None and found["carried_over_stacked"] is None
+
+
 def test_the_call_model_reads_back_c_and_r_and_its_gain_stays_below_one_plus_c_over_r():
     """Times made from t_stacked = c + N r and t_sequential = N (c + r) give back c and r, and the cap
     1 + c / r, which every gain of the model stays below."""

@@ -219,3 +219,22 @@ def test_what_the_short_way_does_not_cover_takes_the_checked_way():
         net.double()                                    # the state is float32, the net float64 now
         out, _ = net(obs, state)
         assert out.dtype == torch.float64
+
+
+@pytest.mark.parametrize("torch_has_the_one_question", [True, False])
+def test_the_short_way_sees_autocast_with_or_without_torchs_one_question(monkeypatch, torch_has_the_one_question):
+    """The short way asks torch once whether autocast is on anywhere; where torch lacks that question it
+    asks about the CPU and CUDA. Either way a tick in autocast after a stacked tick runs in bfloat16."""
+    from minirt import nets
+
+    if not torch_has_the_one_question:
+        monkeypatch.setattr(nets, "_ANY_AUTOCAST", None)
+    net = minirt.PipelinedMLP(4, 2, hidden=8, num_layers=3)
+    obs = torch.randn(2, 4)
+    with torch.no_grad():
+        _, state = net(obs, net.initial_state(2))
+        assert not nets._any_autocast()
+        with torch.autocast("cpu", dtype=torch.bfloat16):
+            assert nets._any_autocast()
+            out, _ = net(obs, state)
+    assert out.dtype == torch.bfloat16
