@@ -11,9 +11,8 @@ CPU has AMX); by default float32, and bf16 too where the CPU runs it natively (t
 ``machine.native_bf16``).
 Both are run with the pipelined actor and, in the same process, with an instantaneous actor of
 the same size, with ``--threads`` torch threads (1 by default, as training runs use); the ratio is what
-to read. No ratio against the paper's public code is printed:
-its figures in ``minirt.paper.PUBLIC_CODE_STEPS_PER_S`` were measured on another day, and a
-ratio against a constant on a machine whose speed swings by 2x is not a measurement. Steps/s is
+to read. The paper's public code is measured only side by side (``--public-code``, below): a
+ratio against figures of another day, on a machine whose speed swings by 2x, is not a measurement. Steps/s is
 the mean over the measured part (PPO: all iterations after the first; SAC: the steps after
 learning starts, over their time). Seed 0 (the configs' default). With ``--repeats``, each
 number is the median of the repeats (the ratio: the median of the repeats' ratios). With
@@ -42,6 +41,7 @@ from functools import partial
 import torch
 from torch.utils.flop_counter import FlopCounterMode
 
+from .compare import ALPHA, holm, versus_exact
 from .provenance import check_output_file, record, write_json
 from .rl import ppo, sac
 from .rl.common import PRECISIONS, native_bf16
@@ -380,7 +380,8 @@ def side_by_side(public_code, public_python, cases=SIDE_BY_SIDE_CASES, repeats: 
     two budgets of :data:`SIDE_BY_SIDE_STEPS` (or ``steps``: ``{algo: (short, long)}``). Per case: each
     code's env steps/s, CPU-seconds per step and peak memory (MB), medians over the repeats, and the paired
     ratios (minirt's rate over the public code's; the public code's CPU-seconds per step over minirt's),
-    repeat by repeat, with the verdict on the case's target (:func:`target_verdict`)."""
+    repeat by repeat, with the verdict on the case's target (:func:`target_verdicts`, the cases one family;
+    none with a single repeat)."""
     import tempfile
 
     steps = {**SIDE_BY_SIDE_STEPS, **(steps or {})}
@@ -418,8 +419,10 @@ def side_by_side(public_code, public_python, cases=SIDE_BY_SIDE_CASES, repeats: 
             for who in measured:
                 for key in ("steps_per_s", "cpu_s_per_step", "peak_mb"):
                     row[f"{who}_{key}"] = statistics.median(m[key] for m in measured[who])
-            row["verdict"] = target_verdict(speed + cpu, SIDE_BY_SIDE_TARGETS[case])
             results.append(row)
+        if repeats >= 2:
+            for row, verdict in zip(results, target_verdicts(results)):
+                row["verdict"] = verdict["verdict"]
     finally:
         if bar is not None:
             bar.close()
@@ -430,22 +433,62 @@ def _spread(values) -> dict:
     return {"median": statistics.median(values), "min": min(values), "max": max(values)}
 
 
-def target_verdict(ratios, target: float) -> str:
-    """``"met"`` where every paired ratio (speed and CPU time, every repeat) reaches ``target``, ``"not met"``
-    where none does, else ``"undecided"``: a rule over the repeats, not a statistical test."""
-    if all(r >= target for r in ratios):
-        return "met"
-    if all(r < target for r in ratios):
-        return "not met"
-    return "undecided"
+TARGET_TEST = ("a one-sample t-test of the mean log paired ratio against the log of the target (two-sided, alpha = "
+               f"{ALPHA}, n - 1 degrees of freedom: minirt.compare.versus_exact on the logs), one per case and "
+               "measure (speed, CPU time), Holm's correction over all of them read together")
+"""The test :func:`target_verdicts` states a side-by-side verdict with."""
 
 
-def side_by_side_report(record: dict, width: int = 80):
+def paired_ratios(row: dict) -> dict[str, list[float]]:
+    """A side-by-side row's ratios repeat by repeat: ``{"speed": minirt's steps/s over the public code's,
+    "cpu": the public code's CPU-seconds per step over minirt's}``."""
+    pairs = list(zip(row["repeats"]["minirt"], row["repeats"]["public"]))
+    return {"speed": [m["steps_per_s"] / p["steps_per_s"] for m, p in pairs],
+            "cpu": [p["cpu_s_per_step"] / m["cpu_s_per_step"] for m, p in pairs]}
+
+
+def target_verdicts(rows, alpha: float = ALPHA) -> list[dict]:
+    """The verdict on each side-by-side row's target by :data:`TARGET_TEST`, the rows one family. For each
+    row, in order: ``{"case", "matched_size", "speed": (p, p_holm, "above" | "below" | "undecided"), "cpu":
+    (the same), "verdict"}``, the verdict ``"met"`` where both measures are decided above the target,
+    ``"not met"`` where either is decided below it, else ``"undecided"`` (too few or too noisy repeats to
+    tell). A ``ValueError`` for a row of fewer than 2 repeats or a ratio that is not a positive number."""
+    import math
+
+    tests = []
+    for row in rows:
+        target = float(row["target"])
+        for measure, ratios in paired_ratios(row).items():
+            if len(ratios) < 2:
+                raise ValueError(f"a verdict needs at least 2 paired repeats; case {row['case']} has {len(ratios)}")
+            if not all(math.isfinite(r) and r > 0 for r in ratios):
+                raise ValueError(f"case {row['case']}: {measure} ratios must be positive numbers; got {ratios}")
+            logs = [math.log(r) for r in ratios]
+            mean = statistics.fmean(logs)
+            se = statistics.stdev(logs) / math.sqrt(len(logs))
+            p, side = versus_exact(mean, se, len(logs), math.log(target), alpha=alpha)
+            tests.append((p, side))
+    adjusted = holm([p for p, _ in tests])
+    out = []
+    for k, row in enumerate(rows):
+        decided = {}
+        for j, measure in enumerate(("speed", "cpu")):
+            p, side = tests[2 * k + j]
+            decided[measure] = (p, adjusted[2 * k + j],
+                                "undecided" if adjusted[2 * k + j] >= alpha else side)
+        sides = {decided[m][2] for m in decided}
+        verdict = "met" if sides == {"above"} else "not met" if "below" in sides else "undecided"
+        out.append({"case": row["case"], "matched_size": bool(row.get("matched_size")), **decided, "verdict": verdict})
+    return out
+
+
+def side_by_side_report(record: dict, width: int = 80, family=None):
     """A stored ``bench-training --public-code`` record for a page: the lines that say where and how it was
     measured (the machine, both commits, the public code's Python, the repeats, the budgets), each at most
     ``width`` characters, and a :class:`minirt.results.Table`, a row per case: each code's env steps/s and
     peak memory (medians over the repeats), the paired ratios (median and range) of the speed and of the
-    CPU-seconds per step, the target and the verdict (:func:`target_verdict`)."""
+    CPU-seconds per step, the target and the verdict, computed from the repeats by :func:`target_verdicts`
+    over ``family`` (the rows tested together, this record's among them; by default this record's rows)."""
     import textwrap
 
     from .results import Table
@@ -464,15 +507,41 @@ def side_by_side_report(record: dict, width: int = 80):
     def ratio(v):
         return f"{v['median']:.2f} ({v['min']:.2f}-{v['max']:.2f})"
 
+    family = list(rows if family is None else family)
+    if not all(any(r is f for f in family) for r in rows):
+        raise ValueError("family must hold every row of the record (the rows tested together)")
+    verdicts = {id(r): v["verdict"] for r, v in zip(family, target_verdicts(family))}
     body = [(r["case"] + (" (matched size)" if r.get("matched_size") and r["case"] == "ppo-pipelined" else ""),
              f"{r['minirt_steps_per_s']:.0f}", f"{r['public_steps_per_s']:.0f}", ratio(r["speed_ratio"]),
              ratio(r["cpu_ratio"]), f"{r['minirt_peak_mb']:.0f} / {r['public_peak_mb']:.0f}",
-             f"{r['target']:g}x: {r['verdict']}") for r in rows]
+             f"{r['target']:g}x: {verdicts[id(r)]}") for r in rows]
     table = Table(("case", "minirt (steps/s)", "public (steps/s)", "speed: minirt / public",
                    "CPU s per step: public / minirt", "peak MB: minirt / public", "target: verdict"), body,
                   caption="minirt beside the paper's public code, measured in one run: rates and memory the medians "
                   "over the repeats, ratios paired repeat by repeat (median, min-max)", numeric=(1, 2, 3, 4))
     return lines, table
+
+
+def side_by_side_summary(records, width: int = 80) -> tuple[list, list[str]]:
+    """Stored side-by-side records read together, for a page: their rows one family of
+    :func:`target_verdicts`. Returns ``(reports, lines)``: a :func:`side_by_side_report` per record, and
+    lines (each at most ``width`` characters) naming the cases whose target is met, not met and
+    undecided, and those where minirt's peak memory is above the public code's."""
+    import textwrap
+
+    records = list(records)
+    family = [r for record in records for r in record["results"]]
+    reports = [side_by_side_report(record, width, family=family) for record in records]
+    label = [r["case"] + " (matched size)" * bool(r.get("matched_size")) for r in family]
+    verdicts = [v["verdict"] for v in target_verdicts(family)] if family else []
+    lines = []
+    for verdict in ("met", "not met", "undecided"):
+        cases = [name for name, v in zip(label, verdicts) if v == verdict]
+        lines += textwrap.wrap(f"target {verdict}: {', '.join(cases) or 'none'}", width, break_on_hyphens=False)
+    heavier = [name for name, r in zip(label, family) if r["minirt_peak_mb"] > r["public_peak_mb"]]
+    lines += textwrap.wrap(f"more peak memory than the public code: {', '.join(heavier) or 'none'}", width,
+                           break_on_hyphens=False)
+    return reports, lines
 
 
 def ppo_sizes() -> dict[str, tuple[int, int]]:
@@ -493,24 +562,20 @@ def ppo_sizes() -> dict[str, tuple[int, int]]:
 
 def training_report(record: dict, width: int = 88) -> tuple[list[str], list]:
     """A stored ``bench-training`` record (``results/bench_training_cpu.json``) for a page: the lines
-    that say where and how it was measured (the machine, the commit, the repeats, the public code's
-    own figures, the SAC step's anatomy where measured), each at most ``width`` characters, and two
+    that say where and how it was measured (the machine, the commit, the repeats, the SAC step's anatomy
+    where measured), each at most ``width`` characters, and two
     :class:`minirt.results.Table`: the pipelined PPO's sizes beside the public code's
     (:func:`ppo_sizes`) and the throughput (each steps/s the median over the repeats, the ratio of the
     medians, and the median and range of the repeats' own paired ratios)."""
     import textwrap
 
-    from .paper import PUBLIC_CODE_SOURCE, PUBLIC_CODE_STEPS_PER_S
     from .results import Table
 
     m, threads, commit = record["machine"], record["threads"], record["minirt_commit"]
     lines = [f"{m['cpu']}, {m['cores']} cores, torch {m['torch']}, {threads} thread{'s' * (threads != 1)}",
              f"minirt {commit[:7]}{'-dirty' * commit.endswith('-dirty')}; medians of "
              f"{len(record['results'][0]['repeats'])} repeats",
-             "actors: " + "; ".join(dict.fromkeys(f"{r['algo'].upper()} {r['actor']}" for r in record["results"])),
-             ""]
-    public = ", ".join(f"{algo.upper()} {rate:.0f} env steps/s" for algo, rate in PUBLIC_CODE_STEPS_PER_S.items())
-    lines += textwrap.wrap(f"the public code's pipelined agents, float32: {public} ({PUBLIC_CODE_SOURCE})", width)
+             "actors: " + "; ".join(dict.fromkeys(f"{r['algo'].upper()} {r['actor']}" for r in record["results"]))]
     if m.get("native_bf16") is False:
         lines += [""] + textwrap.wrap("bf16 not measured: this CPU has no native bf16 (torch would emulate it, many times "
                                "slower)", width)

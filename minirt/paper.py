@@ -96,21 +96,10 @@ SKIP_ABLATION = {
 SKIP_ABLATION_SEEDS = 3
 
 
-#: Training throughput of the paper's public code (github.com/avecplezir/realtime-agent, commit
-#: 4f685ed) with the pipelined actor, in env steps/s: single measurements made on one day on a 2-core
-#: CPU machine (whose speed swung by up to 2x within minutes), PPO on MinAtar Breakout with the CNN
-#: proj-to-action & res, SAC on Hopper, float32.
-#: A note of what was seen, not a measurement to divide by: no ratio is printed against them.
-#: No side-by-side measurement of the two is stored yet; the two pipelined PPO set-ups differ in size
-#: (:data:`PUBLIC_CODE_PPO`).
-PUBLIC_CODE_STEPS_PER_S = {"ppo": 160.0, "sac": 40.0}
-
 #: The public code's pipelined PPO for MinAtar (github.com/avecplezir/realtime-agent at 4f685ed), counted on
 #: that code: the parameters of its actor and of its critic, and its optimiser steps per iteration; the
 #: chapter prints minirt's beside them, computed (its pipelined PPO set-up differs in size).
 PUBLIC_CODE_PPO = {"actor_parameters": 8_515_402, "critic_parameters": 1_653_905, "optimiser_steps_per_iteration": 4}
-PUBLIC_CODE_SOURCE = ("single measurements of github.com/avecplezir/realtime-agent at 4f685ed, on one day, on a "
-                      "2-core CPU machine like this one; not run side by side with minirt")
 
 
 def paper_results() -> list[dict]:

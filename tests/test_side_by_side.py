@@ -4,7 +4,7 @@ import sys
 
 import pytest
 
-from minirt import bench
+from minirt import bench, compare
 from minirt.paper import PUBLIC_CODE_PPO
 
 
@@ -91,10 +91,49 @@ def test_a_child_is_measured_by_its_own_usage():
         bench.run_child([sys.executable, "-c", "import time; time.sleep(30)"], cwd=".", timeout=0.5)
 
 
-def test_the_verdict_rule():
-    assert bench.target_verdict([3.1, 3.5], 3) == "met"
-    assert bench.target_verdict([2.9, 1.0], 3) == "not met"
-    assert bench.target_verdict([2.9, 3.0], 3) == "undecided"
+def _row(case, speed, cpu, target=3.0, matched_size=False):
+    """A side-by-side row whose repeats give these paired ratios (the public code at 100 steps/s and
+    0.01 CPU-s per step)."""
+    return {"case": case, "target": target, "matched_size": matched_size, "minirt_peak_mb": 1.0,
+            "public_peak_mb": 2.0, "repeats": {
+                "public": [{"steps_per_s": 100.0, "cpu_s_per_step": 0.01} for _ in speed],
+                "minirt": [{"steps_per_s": 100.0 * a, "cpu_s_per_step": 0.01 / b} for a, b in zip(speed, cpu)]}}
+
+
+def test_the_verdicts_are_one_stated_test_holm_corrected_over_the_cases():
+    """Far above the target on both measures: met; far below on either: not met; every repeat on one
+    side but too few or too spread to tell: undecided. The family is every case read together."""
+    rows = [_row("ppo-pipelined", [3.5, 3.6, 3.55], [3.5, 3.52, 3.6]),
+            _row("sac-pipelined", [1.6, 1.62, 1.61], [4.0, 4.1, 4.05]),
+            _row("ppo-plain", [1.55, 2.5, 1.51], [1.6, 2.4, 1.52], target=1.5),
+            _row("sac-plain", [2.9, 2.95], [2.0, 2.05])]
+    found = bench.target_verdicts(rows)
+    assert [v["verdict"] for v in found] == ["met", "not met", "undecided", "undecided"]
+    assert found[1]["speed"][2] == "below" and found[1]["cpu"][2] == "above"
+    p_values = [v[m][0] for v in found for m in ("speed", "cpu")]
+    assert [v[m][1] for v in found for m in ("speed", "cpu")] == pytest.approx(compare.holm(p_values))
+    alone = bench.target_verdicts(rows[:1])[0]["speed"]
+    assert alone[0] == found[0]["speed"][0] and alone[1] <= found[0]["speed"][1]   # a family of 2, not 8
+    with pytest.raises(ValueError, match="at least 2 paired repeats"):
+        bench.target_verdicts([_row("ppo-plain", [2.0], [2.0])])
+    with pytest.raises(ValueError, match="positive"):
+        bench.target_verdicts([_row("ppo-plain", [2.0, 0.0], [2.0, 2.0])])
+
+
+def test_the_summary_names_each_verdict_and_the_heavier_cases():
+    rows = [_row("ppo-pipelined", [3.5, 3.6, 3.55], [3.5, 3.52, 3.6]),
+            _row("ppo-pipelined", [1.0, 1.02, 1.01], [1.0, 1.01, 1.02], matched_size=True)]
+    for r in rows:
+        r.update(steps=[10, 20], minirt_steps_per_s=1.0, public_steps_per_s=1.0,
+                 speed_ratio={"median": 1.0, "min": 1.0, "max": 1.0}, cpu_ratio={"median": 1.0, "min": 1.0, "max": 1.0})
+    rows[1]["minirt_peak_mb"] = 3.0
+    records = [{"results": [row], "machine": {"cpu": "a CPU", "cores": 2}, "minirt_commit": "a" * 40} for row in rows]
+    reports, lines = bench.side_by_side_summary(records)
+    assert [table.body[0][6] for _, table in reports] == ["3x: met", "3x: not met"]
+    assert lines == ["target met: ppo-pipelined", "target not met: ppo-pipelined (matched size)",
+                     "target undecided: none", "more peak memory than the public code: ppo-pipelined (matched size)"]
+    with pytest.raises(ValueError, match="family must hold"):
+        bench.side_by_side_report(records[0], family=records[1]["results"])
 
 
 def test_the_rates_leave_out_start_up_and_the_ratios_pair_the_repeats(monkeypatch):
@@ -118,6 +157,7 @@ def test_the_rates_leave_out_start_up_and_the_ratios_pair_the_repeats(monkeypatc
     lines, table = bench.side_by_side_report(record)
     assert all(len(line) <= 80 for line in lines) and "2 repeats" in " ".join(lines) and len(lines) <= 3
     assert table.body[0][0] == "ppo-plain" and table.body[0][6] == f"1.5x: {row['verdict']}"
+    assert row["verdict"] == bench.target_verdicts(rows)[0]["verdict"]
 
 
 def test_the_command_refuses_what_is_not_the_public_code_in_one_line(tmp_path, capsys):
