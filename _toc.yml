@@ -33,6 +33,7 @@ parts:
           - file: book/api/regret
           - file: book/api/agent
           - file: book/api/common
+          - file: book/api/runs
           - file: book/api/ppo
           - file: book/api/sac
           - file: book/api/sweep

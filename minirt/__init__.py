@@ -12,7 +12,8 @@ Modules: :mod:`minirt.timing` (δ and what follows from it: env repeats, layers 
 stages, the constraint floor(k/δ)), :mod:`minirt.nets` (pipelined networks), :mod:`minirt.dag` (the delayed-layer
 DAG and its timing model), :mod:`minirt.audit` (the dependence audit), :mod:`minirt.envs`
 (delayed environments), :mod:`minirt.regret` (exact regrets), :mod:`minirt.rl` (SAC, PPO),
-:mod:`minirt.sweep` (grids of runs), :mod:`minirt.results` and :mod:`minirt.paper` (stored
+:mod:`minirt.runs` (a run's folder: its files, checkpoints, lock), :mod:`minirt.sweep` (grids of runs),
+:mod:`minirt.results` and :mod:`minirt.paper` (stored
 results beside the paper's), :mod:`minirt.speedup` (inference timing), :mod:`minirt.plotting`
 (the book's figure style).
 """
@@ -34,7 +35,7 @@ _EXPORTS = {
     "RandomDelta": "timing",
 }
 _SUBMODULES = ("audit", "bench", "compare", "dag", "envs", "nets", "paper", "plotting", "provenance", "regret",
-               "results", "rl", "skips", "speedup", "sweep", "timing")
+               "results", "rl", "runs", "skips", "speedup", "sweep", "timing")
 
 __all__ = [*_EXPORTS, "regret", "plotting", "timing", "__version__"]
 

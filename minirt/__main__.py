@@ -162,10 +162,9 @@ def finished_line(out: Path, rows) -> str:
     recent = last.get("recent_return", float("nan"))
     ret = f"recent training return {recent:.4g}" if recent == recent else "no episode finished yet"
     line = f"run in {out}: {last.get('agent_steps', 0):,} agent steps, {ret}"
-    evals = out / "eval.csv"
-    if evals.exists():
-        from .results import read_eval
+    from .runs import EVALS, read_eval
 
+    if (out / EVALS).exists():
         det = [r for r in read_eval(out) if r["policy"] == "deterministic"]
         if det:
             line += f"; last evaluation {det[-1]['return_mean']:.4g} over {det[-1]['episodes']} episodes"

@@ -75,6 +75,19 @@ def paired_order(a_values, b_values, alpha: float = ALPHA) -> tuple[int, float]:
     return (0 if p >= alpha else (1 if mean > 0 else -1)), p
 
 
+def mean_se(values) -> tuple[float, float, int]:
+    """``(mean, standard error, n)`` of the finite ``values`` (e.g. one number per seed), as the
+    summaries give them and :func:`minirt.compare.order` takes them; the SE is nan for one value."""
+    import numpy as np
+
+    values = np.asarray(values, dtype=float)
+    values = values[np.isfinite(values)]
+    if values.size == 0:
+        return float("nan"), float("nan"), 0
+    se = float(values.std(ddof=1) / math.sqrt(values.size)) if values.size > 1 else float("nan")
+    return float(values.mean()), se, int(values.size)
+
+
 def metric(env_id: str) -> str:
     """The metric the paper reports for an environment's table: the evaluation return of the mean
     action for MuJoCo (table 8's caption), the average training return elsewhere. Returns the

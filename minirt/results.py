@@ -3,10 +3,6 @@
 
 from __future__ import annotations
 
-import csv
-import io
-import math
-import stat
 from pathlib import Path
 
 # the comparisons live in minirt.compare; their names stay here, where the chapters and courses first met them
@@ -16,6 +12,9 @@ from .compare import (  # noqa: F401
     agreement, budgets_differ, ordering_verdicts, family_verdicts, leaders, difference,
 )
 from .paper import paper_result
+# the files: their columns and their one checked reader live in minirt.runs; read_eval stays here too,
+# where the course assignments first met it
+from .runs import CURVE_COLUMNS, SUMMARY_COLUMNS, final_eval, read_csv, read_eval, read_text  # noqa: F401
 
 
 def _checkout_results() -> Path | None:
@@ -50,24 +49,6 @@ def own_eval_episodes(rows: list[dict]) -> str:
     return "all runs" if answers == {True} else "no run" if answers == {False} else "some runs"
 
 
-_FLOATS = ("final_return_mean", "final_return_se", "eval_return_mean", "eval_return_se", "eval_length_mean",
-           "sampled_eval_return_mean", "sampled_eval_return_se", "wall_time_s",
-           "return_mean", "return_se", "length_mean")
-_INTS = ("n_seeds", "steps", "env_steps", "agent_steps", "episodes", "unfinished")
-_PAIRS = ("final_return", "eval_return", "sampled_eval_return", "return")  # <name>_mean with its <name>_se
-
-SUMMARY_COLUMNS = ("env_id", "variant", "delta", "n_seeds", "seeds", "steps", "final_return_mean", "final_return_se",
-                   "eval_return_mean", "eval_return_se", "minirt_commit")
-"""The columns a summary (``results/<name>.csv``) must have; :func:`minirt.sweep.aggregate` writes more."""
-CURVE_COLUMNS = ("env_id", "variant", "delta", "env_steps", "n_seeds", "return_mean", "return_se")
-"""The columns a learning-curve file (``results/<name>_curves.csv``) must have."""
-EVAL_COLUMNS = ("agent_steps", "episodes", "return_mean", "return_se", "length_mean", "unfinished")
-"""The columns a run's ``eval.csv`` must have (``policy`` came later, and a file without it is the
-deterministic policy's)."""
-MAX_RESULTS_BYTES = 64 * 2**20
-"""The largest results file read (the biggest stored one is under 1 MB)."""
-
-
 def _results_dir(results_dir) -> Path:
     if results_dir is not None:
         return Path(results_dir)
@@ -77,125 +58,15 @@ def _results_dir(results_dir) -> Path:
     return RESULTS_DIR
 
 
-def _text(path: Path) -> str:
-    """The file's text, or a ``ValueError`` naming it: missing, not a regular file, too big, binary, not UTF-8.
-    A byte-order mark is dropped."""
-    try:
-        info = path.stat()
-    except FileNotFoundError:
-        raise ValueError(f"no stored results at {path}; make them with python -m minirt sweep "
-                         "configs/<name>.yaml") from None
-    except OSError as error:  # e.g. a symlink loop
-        raise ValueError(f"cannot read {path}: {error.strerror}") from None
-    if not stat.S_ISREG(info.st_mode):
-        kind = "a folder" if stat.S_ISDIR(info.st_mode) else "not a regular file"
-        raise ValueError(f"{path} is {kind}, not a CSV file of results")
-    with path.open("rb") as f:
-        data = f.read(MAX_RESULTS_BYTES + 1)
-    if len(data) > MAX_RESULTS_BYTES:
-        raise ValueError(f"{path} is larger than {MAX_RESULTS_BYTES:,} bytes; not a results file of minirt")
-    if b"\0" in data:
-        raise ValueError(f"{path} holds binary data (a NUL byte at offset {data.index(bytes(1))}); not a CSV file")
-    try:
-        return data.decode("utf-8-sig")
-    except UnicodeDecodeError as error:
-        raise ValueError(f"{path} is not UTF-8 text (byte {error.start}); not a CSV file of results") from None
-
-
-def _number(path, line, key, text, kind):
-    """``text`` of column ``key`` as a float (``""`` and ``nan``: missing) or a non-negative int."""
-    where = f"{path}, line {line}, column {key}"
-    try:
-        value = float(text) if text.strip().lower() not in ("", "nan") else math.nan
-    except ValueError:
-        raise ValueError(f"{where}: {text[:40]!r} is not a number") from None
-    if math.isinf(value):
-        raise ValueError(f"{where}: {text[:40]!r} is not a finite number")
-    if kind is int:
-        if not (value >= 0 and value == int(value)):
-            raise ValueError(f"{where}: {text[:40]!r} is not a whole number >= 0")
-        return int(value)
-    return value
-
-
-def _check_delta(text: str, name: str) -> None:
-    """``text`` is a δ of a run: a rational (``1/2``) or a random one (``1:1/4,2:3/4``)."""
-    from .timing import as_fraction, random_delta
-
-    try:
-        if random_delta(text) is None:
-            as_fraction(text, name=name)
-    except ValueError as error:
-        raise ValueError(f"{name}: {text[:40]!r} is not a delta ({str(error)[:200]})") from None
-
-
-def _read(path: Path, required: tuple[str, ...], key: tuple[str, ...] = (), summary: bool = False) -> list[dict]:
-    """The rows of a results CSV, numbers as numbers, each checked: the file is a UTF-8 text CSV with the
-    ``required`` columns; every row has as many fields as the header; numbers are finite (``nan`` or empty:
-    missing); a standard error is >= 0, present where its mean is (unless under 2 seeds) and missing where it
-    is missing; in a ``summary``, the per-seed lists match ``n_seeds``; no two rows share the ``key`` columns. Else a
-    ``ValueError`` naming the file and line."""
-    path = Path(path)
-    reader = csv.DictReader(io.StringIO(_text(path), newline=""))
-    try:
-        header = reader.fieldnames
-        if not header:
-            raise ValueError(f"{path} is empty; a results file starts with a header line")
-        doubled = sorted({name for name in header if header.count(name) > 1})
-        lacking = [name for name in required if name not in header]
-        if doubled or lacking:
-            raise ValueError(f"{path}: " + ("; ".join(
-                ([f"the header repeats {doubled}"] if doubled else [])
-                + ([f"the header lacks the columns {lacking}"] if lacking else [])))
-                + f" (a file of this kind has {', '.join(required)})")
-        rows, seen = [], {}
-        for row in reader:
-            line = reader.line_num
-            if None in row or None in row.values():
-                got = len(row) - (None in row) + len(row.get(None, ())) - sum(v is None for v in row.values())
-                raise ValueError(f"{path}, line {line}: {got} fields, the header has {len(header)}")
-            for name in _FLOATS + _INTS:
-                if name in row:
-                    row[name] = _number(path, line, name, row[name], int if name in _INTS else float)
-            n = row.get("n_seeds", row.get("episodes"))  # what a standard error is over: seeds, or episodes
-            for name in _PAIRS:
-                if f"{name}_mean" in row and f"{name}_se" in row:
-                    mean, se = row[f"{name}_mean"], row[f"{name}_se"]
-                    if se < 0 or (math.isnan(mean) and not math.isnan(se)) or (
-                            math.isnan(se) and not math.isnan(mean) and not (isinstance(n, int) and n < 2)):
-                        raise ValueError(f"{path}, line {line}: {name}_se = {se} with {name}_mean = {mean}; a "
-                                         "standard error is >= 0, and missing exactly where its mean is")
-            if "delta" in row:
-                _check_delta(row["delta"], f"{path}, line {line}, column delta")
-            if row.get("final_returns"):
-                row["final_returns"] = [_number(path, line, "final_returns", v, float)
-                                        for v in row["final_returns"].split()]
-            for name in ("seeds", "final_returns"):
-                values = row.get(name)
-                count = len(values.split() if isinstance(values, str) else values) if values else 0
-                if summary and values and count != n:
-                    raise ValueError(f"{path}, line {line}: {count} {name} for n_seeds = {n}")
-            if key:
-                ident = tuple(row[k] for k in key)
-                if ident in seen:
-                    raise ValueError(f"{path}, line {line} repeats line {seen[ident]} "
-                                     f"({', '.join(f'{k}={v}' for k, v in zip(key, ident))})")
-                seen[ident] = line
-            rows.append(row)
-    except csv.Error as error:  # a field over the csv module's limit, a stray quote
-        raise ValueError(f"{path}, after line {reader.line_num}: not a readable CSV ({error})") from None
-    return rows
-
-
 def load_results(name: str, results_dir=None) -> list[dict]:
     """One row per env, variant and delta (see :func:`minirt.sweep.aggregate`)."""
-    return _read(_results_dir(results_dir) / f"{name}.csv", SUMMARY_COLUMNS, ("env_id", "variant", "delta"),
+    return read_csv(_results_dir(results_dir) / f"{name}.csv", SUMMARY_COLUMNS, ("env_id", "variant", "delta"),
                  summary=True)
 
 
 def load_curves(name: str, results_dir=None) -> list[dict]:
     """Learning curves: per env, variant, delta and env-step bin, mean and SE over seeds."""
-    return _read(_results_dir(results_dir) / f"{name}_curves.csv", CURVE_COLUMNS,
+    return read_csv(_results_dir(results_dir) / f"{name}_curves.csv", CURVE_COLUMNS,
                  ("env_id", "variant", "delta", "env_steps"))
 
 
@@ -321,15 +192,6 @@ def seed_table(rows: list[dict], digits: int = 1) -> Table:
     return Table(header, body, "final-10% training return of each seed", numeric=header[3:])
 
 
-def read_eval(run_dir) -> list[dict]:
-    """The evaluations of one run (``<run_dir>/eval.csv``), numbers as numbers; ``policy`` is one of
-    :data:`minirt.rl.common.EVAL_POLICIES`."""
-    rows = _read(Path(run_dir) / "eval.csv", EVAL_COLUMNS)
-    for row in rows:
-        row["policy"] = row.get("policy") or "deterministic"  # eval.csv before the column: deterministic only
-    return rows
-
-
 def _sweep_runs(name: str, results_dir=None) -> tuple[Path, list]:
     """The results folder and the runs of the sweep file ``configs/<name>.yaml`` beside it
     (:func:`minirt.sweep.expand`), or a ``ValueError`` where there is no such file."""
@@ -355,7 +217,7 @@ def seed_evals(name: str, policy: str = "deterministic", results_dir=None) -> di
     folder, runs = _sweep_runs(name, results_dir)
     out: dict[tuple[str, str, str], dict[int, float]] = {}
     for run in runs:
-        mean, episodes, _ = sweep.final_eval(folder / "runs" / name / run.name, policy)
+        mean, episodes, _ = final_eval(folder / "runs" / name / run.name, policy)
         if episodes:
             out.setdefault((run.env_id, run.variant, str(run.delta)), {})[run.seed] = mean
     return out
@@ -399,7 +261,7 @@ def load_run_code(results_dir=None) -> dict[str, str]:
     if not path.exists():
         return {}
     try:
-        data = json.loads(_text(path))
+        data = json.loads(read_text(path))
     except json.JSONDecodeError as error:
         raise ValueError(f"{path}: not JSON ({error.msg} at line {error.lineno})") from None
     table = data.get("fingerprints") if isinstance(data, dict) else None
@@ -468,7 +330,7 @@ def constant_policy_matches(name: str, action: int, results_dir=None) -> dict:
 
     out: dict = {}
     for run in runs:
-        greedy, episodes, _ = sweep.final_eval(folder / "runs" / name / run.name)
+        greedy, episodes, _ = final_eval(folder / "runs" / name / run.name)
         if not episodes:
             continue
         key = (run.env_id, run.variant, str(run.delta))

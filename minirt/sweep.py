@@ -40,10 +40,8 @@ from __future__ import annotations
 
 import contextlib
 import copy
-import csv
 import dataclasses
 import itertools
-import json
 import math
 import os
 import re
@@ -56,18 +54,13 @@ import numpy as np
 import yaml
 
 from .provenance import atomic_write, check_writable
-from .results import read_eval
+from .compare import mean_se
+from .runs import (CURVE_BINS, CURVE_FIELDS, PROVENANCE, RECORD_FILES, SUMMARY_FIELDS, binned_returns, final_eval,
+                   final_return, has_checkpoint, is_finished, logged_steps, read_csv, read_provenance, run_commits,
+                   write_csv)
 from .rl import ppo, sac
 
 ALGOS = {"ppo": (ppo.PPOConfig, ppo.train), "sac": (sac.SACConfig, sac.train)}
-RESULT_FIELDS = ["env_id", "variant", "delta", "n_seeds", "seeds", "steps", "env_steps", "final_return_mean",
-                 "final_return_se", "final_returns", "eval_return_mean", "eval_return_se", "eval_episodes", "eval_length_mean",
-                 "sampled_eval_return_mean", "sampled_eval_return_se", "wall_time_s", "minirt_commit", "command"]
-CURVE_FIELDS = ["env_id", "variant", "delta", "env_steps", "n_seeds", "return_mean", "return_se", "seeds",
-                "steps", "minirt_commit", "command"]
-CURVE_BINS = 20
-#: What the archive (``results/runs/<name>/<run>/``) keeps of a finished run, all but the checkpoint.
-RECORD_FILES = ("provenance.json", "metrics.csv", "episodes.csv", "eval.csv")
 FILTER_KEYS = ("env_id", "variant", "delta", "seed")
 
 
@@ -231,11 +224,6 @@ def select(runs: list[Run], only: dict) -> list[Run]:
     return chosen
 
 
-def is_finished(run_dir: Path) -> bool:
-    prov = run_dir / "provenance.json"
-    return prov.exists() and bool(json.loads(prov.read_text()).get("finished"))
-
-
 def _same_record(run_dir: Path, target: Path) -> bool:
     """Whether ``target`` holds every record file of ``run_dir``, byte for byte."""
     return target.exists() and all((target / n).exists() and (target / n).read_bytes() == (run_dir / n).read_bytes()
@@ -276,7 +264,7 @@ def run_state(run_dir: Path, archived: Path) -> str:
     "partial" (a sweep resumes it, whatever the archive holds). Without a copy in
     ``run_dir``, a finished run in the archive is "archived".
     """
-    if (run_dir / "provenance.json").exists():
+    if (run_dir / PROVENANCE).exists():
         if not is_finished(run_dir):
             return "partial"
         return "archived" if is_finished(archived) and _same_record(run_dir, archived) else "finished"
@@ -300,15 +288,8 @@ def status(path, runs_dir="runs", results_dir="results", only=()) -> list[dict]:
         run_dir = root / run.name
         state = run_state(run_dir, archive / run.name)
         where = {"archived": archive / run.name, "not started": None}.get(state, run_dir)
-        logged = 0
-        if where is not None and (where / "metrics.csv").exists():
-            with open(where / "metrics.csv", newline="") as f:
-                last = None
-                for last in csv.DictReader(f):
-                    pass
-            logged = int(float(last["agent_steps"])) if last else 0
-        rows.append(dict(name=run.name, state=state, logged_steps=logged, total_steps=run.config.total_steps,
-                         checkpoint=any((run_dir / n).exists() for n in ("checkpoint.pt", "checkpoint.prev.pt"))))
+        rows.append(dict(name=run.name, state=state, logged_steps=logged_steps(where) if where is not None else 0,
+                         total_steps=run.config.total_steps, checkpoint=has_checkpoint(run_dir)))
     return rows
 
 
@@ -318,7 +299,7 @@ STOP_MARK = "_stopped"  # in a sweep's runs folder: written when the sweep is in
 def _run_one(algo: str, config, out: str) -> str:
     """The job submitit runs: train, resuming from a checkpoint if one exists. It takes the run
     folder first, and does not start if its sweep was interrupted meanwhile."""
-    from .rl.common import hold_folder
+    from .runs import hold_folder
 
     _, train = ALGOS[algo]
     out_path = Path(out)
@@ -328,7 +309,7 @@ def _run_one(algo: str, config, out: str) -> str:
     hold_folder(out_path)
     if (out_path.parent / STOP_MARK).exists():
         raise RuntimeError(f"{out}: the sweep was interrupted before this run started")
-    resume = any((out_path / n).exists() for n in ("checkpoint.pt", "checkpoint.prev.pt"))
+    resume = has_checkpoint(out_path)
     train(config, out=out_path, resume=resume, progress=False, overwrite=True)  # the sweep's own run folder
     return out
 
@@ -424,7 +405,7 @@ def _stop_jobs_on_interrupt(running: list, executor: str, root: Path, say):
     import signal
     import threading
 
-    from .rl.common import folder_holder
+    from .runs import folder_holder
 
     def stop(signum, frame):
         raise KeyboardInterrupt
@@ -464,69 +445,17 @@ def _stop_jobs_on_interrupt(running: list, executor: str, root: Path, say):
             signal.signal(signal.SIGTERM, previous)
 
 
-def final_return(run_dir: Path, fraction: float = 0.1) -> float:
-    """Mean return of the episodes that ended in the last ``fraction`` of the run's env steps."""
-    with (run_dir / "episodes.csv").open() as f:
-        rows = [(float(r["env_steps"]), float(r["return"])) for r in csv.DictReader(f)]
-    if not rows:
-        return float("nan")
-    total = json.loads((run_dir / "provenance.json").read_text()).get("env_steps") or rows[-1][0]
-    tail = [ret for steps, ret in rows if steps >= (1 - fraction) * total]
-    return float(np.mean(tail)) if tail else rows[-1][1]
-
-
-def final_eval(run_dir: Path, policy: str = "deterministic") -> tuple[float, int, float]:
-    """The last evaluation of a run with ``policy`` (mean return, episodes, mean episode length), or
-    (nan, 0, nan) if it has none."""
-    rows = read_eval(run_dir) if (run_dir / "eval.csv").exists() else []
-    rows = [r for r in rows if r["policy"] == policy]
-    if not rows:
-        return float("nan"), 0, float("nan")
-    return rows[-1]["return_mean"], rows[-1]["episodes"], rows[-1]["length_mean"]
-
-
-def binned_returns(run_dir: Path, total_env_steps: float, bins: int = CURVE_BINS) -> np.ndarray:
-    """Mean return of the episodes ending in each of ``bins`` equal spans of env steps (nan if none)."""
-    with (run_dir / "episodes.csv").open() as f:
-        rows = np.array([(float(r["env_steps"]), float(r["return"])) for r in csv.DictReader(f)]).reshape(-1, 2)
-    which = np.minimum((rows[:, 0] / total_env_steps * bins).astype(int), bins - 1)
-    return np.array([rows[which == b, 1].mean() if (which == b).any() else np.nan for b in range(bins)])
-
-
-def run_commits(prov: dict) -> list[str]:
-    """The minirt commits a run's provenance names: the one it started on, then any it was resumed on."""
-    return [prov.get("minirt_commit", "?")] + [r.get("minirt_commit", "?") for r in prov.get("resumed", [])]
-
-
 def _short(commit: str) -> str:
     """A commit id shortened to 12 characters, keeping the ``-dirty`` mark of a modified checkout."""
     return commit[:12] + ("-dirty" if commit.endswith("-dirty") else "")
-
-
-def mean_se(values) -> tuple[float, float, int]:
-    """``(mean, standard error, n)`` of the finite ``values`` (e.g. one number per seed), as the
-    summaries give them and :func:`minirt.compare.order` takes them; the SE is nan for one value."""
-    values = np.asarray(values, dtype=float)
-    values = values[np.isfinite(values)]
-    if values.size == 0:
-        return float("nan"), float("nan"), 0
-    se = float(values.std(ddof=1) / math.sqrt(values.size)) if values.size > 1 else float("nan")
-    return float(values.mean()), se, int(values.size)
-
-
-def _write_csv(target: Path, fields, rows) -> None:
-    with atomic_write(target, newline="") as f:
-        writer = csv.DictWriter(f, fieldnames=fields)
-        writer.writeheader()
-        writer.writerows(rows)
 
 
 def _stored_seeds(target: Path) -> dict[tuple, set]:
     """The seeds of each (env, variant, delta) row of an existing summary file."""
     if not target.exists():
         return {}
-    with target.open() as f:
-        return {(r["env_id"], r["variant"], r["delta"]): set(r["seeds"].split()) for r in csv.DictReader(f)}
+    return {(r["env_id"], r["variant"], r["delta"]): set(r["seeds"].split())
+            for r in read_csv(target, ("env_id", "variant", "delta", "seeds"))}
 
 
 def aggregate(path, runs_dir="runs", results_dir="results") -> Path:
@@ -555,7 +484,7 @@ def aggregate(path, runs_dir="runs", results_dir="results") -> Path:
         run_dir = archive / run.name
         if not is_finished(run_dir):
             continue
-        prov = json.loads((run_dir / "provenance.json").read_text())
+        prov = read_provenance(run_dir)
         groups.setdefault((run.env_id, run.variant, run.delta), []).append((run, run_dir, prov))
     target = out_dir / f"{spec['name']}.csv"
     for key, seeds in _stored_seeds(target).items():
@@ -593,8 +522,8 @@ def aggregate(path, runs_dir="runs", results_dir="results") -> Path:
                                env_steps=int(round((b + 1) * env_steps / CURVE_BINS)), n_seeds=k,
                                return_mean=mean, return_se=se, seeds=rows[-1]["seeds"], steps=rows[-1]["steps"],
                                minirt_commit=rows[-1]["minirt_commit"], command=command))
-    _write_csv(out_dir / f"{spec['name']}_curves.csv", CURVE_FIELDS, curves)
-    _write_csv(target, RESULT_FIELDS, rows)
+    write_csv(out_dir / f"{spec['name']}_curves.csv", CURVE_FIELDS, curves)
+    write_csv(target, SUMMARY_FIELDS, rows)
     return target
 
 

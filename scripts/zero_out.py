@@ -24,9 +24,9 @@ sys.path.insert(0, str(ROOT))
 import torch  # noqa: E402
 from tqdm import tqdm  # noqa: E402
 
-from minirt import layer_sources, provenance, results, sweep  # noqa: E402
+from minirt import layer_sources, provenance, results, runs, sweep  # noqa: E402
 from minirt.rl import ppo  # noqa: E402
-from minirt.rl.common import evaluation_seed, read_checkpoint  # noqa: E402
+from minirt.rl.common import evaluation_seed  # noqa: E402
 
 
 def source_name(source: int, num_layers: int) -> str:
@@ -40,8 +40,8 @@ def zero_out_run(cfg, archived_eval: dict | None) -> dict:
     """Train one run again and evaluate it as learned and with each input of its output layer cut."""
     with tempfile.TemporaryDirectory(prefix="minirt-zero-out-") as tmp:
         ppo.train(cfg, out=tmp, progress=False)
-        evals = [r for r in results.read_eval(tmp) if r["policy"] == "deterministic"]
-        actor = read_checkpoint(Path(tmp) / "checkpoint.pt")["actor"]
+        evals = [r for r in runs.read_eval(tmp) if r["policy"] == "deterministic"]
+        actor = runs.read_checkpoint(Path(tmp) / runs.CHECKPOINT)["actor"]
     seed = evaluation_seed(cfg.seed, len(evals) - 1, cfg.eval_episodes)  # the last evaluation's episodes
     n = cfg.mlp_layers
     sources = layer_sources(n, cfg.skip)[n - 1]
@@ -66,16 +66,16 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     try:
         spec = sweep.load_sweep(args.sweep)
-        runs = sweep.expand(spec)
+        grid = sweep.expand(spec)
     except (OSError, ValueError) as e:
         parser.error(f"--sweep: {e}")
-    variants = sorted({r.variant for r in runs})
+    variants = sorted({r.variant for r in grid})
     if args.variant not in variants:
         parser.error(f"--variant must be one of {variants}; got {args.variant!r}")
-    deltas = sorted({r.delta for r in runs if r.variant == args.variant})
+    deltas = sorted({r.delta for r in grid if r.variant == args.variant})
     if not args.deltas or any(d not in deltas for d in args.deltas):
         parser.error(f"--deltas must be among {deltas}; got {args.deltas}")
-    chosen = [r for r in runs if r.variant == args.variant and r.delta in args.deltas]
+    chosen = [r for r in grid if r.variant == args.variant and r.delta in args.deltas]
     if spec["algo"] != "ppo" or any(r.config.skip == "none" or r.config.lstm or r.config.net == "cnn"
                                     for r in chosen):
         parser.error("--variant must be a PPO MLP with a skip connection and no LSTM")
@@ -91,8 +91,8 @@ def main(argv=None) -> int:
     try:
         for run in tqdm(chosen, desc="zero-out", unit="run"):
             stored = None
-            if archive is not None and (archive / run.name / "eval.csv").exists():
-                stored = [r for r in results.read_eval(archive / run.name) if r["policy"] == "deterministic"][-1]
+            if archive is not None and (archive / run.name / runs.EVALS).exists():
+                stored = [r for r in runs.read_eval(archive / run.name) if r["policy"] == "deterministic"][-1]
             out.append(dict(run=run.name, **zero_out_run(run.config, stored)))
     finally:
         torch.set_num_threads(threads)

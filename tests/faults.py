@@ -29,7 +29,7 @@ import time
 from pathlib import Path
 
 import minirt.provenance as provenance
-import minirt.rl.common as common
+import minirt.runs as runs
 from minirt.rl import ppo, sac
 
 RUNS = {
@@ -59,7 +59,7 @@ class _Writes:
         os.kill(os.getpid(), signal.SIGKILL)
 
     def install(self):
-        real_open, real_replace, real_append = builtins.open, os.replace, common.append_csv
+        real_open, real_replace, real_append = builtins.open, os.replace, runs.append_csv
         writes = self
 
         class HalfWritten:  # a temp file of atomic_write that gets half its bytes, then the kill
@@ -98,7 +98,7 @@ class _Writes:
 
         provenance.open = counted_open  # atomic_write's open (a module global shadows the builtin)
         os.replace = counted_replace
-        common.append_csv = counted_append
+        runs.append_csv = counted_append
 
 
 def child(algo: str, out: Path, kill_at: int | None = None, alarm_s: float | None = None) -> tuple[int, int]:

@@ -8,7 +8,7 @@ from contextlib import contextmanager
 
 import pytest
 
-from minirt import regret, sweep
+from minirt import regret, runs, sweep
 from minirt.rl import ppo, sac
 
 
@@ -400,7 +400,7 @@ def test_a_checkpoint_that_would_run_code_is_refused_in_one_line_and_runs_nothin
 
     import torch
 
-    from minirt.rl.common import CHECKPOINT_MAGIC, read_checkpoint
+    from minirt.runs import CHECKPOINT_MAGIC, read_checkpoint
 
     marker = tmp_path / "ran"
     buf = io.BytesIO()
@@ -595,7 +595,7 @@ def test_files_that_are_not_summaries_are_refused_by_name(tmp_path):
     (tmp_path / "loop.csv").symlink_to(tmp_path / "loop.csv")
     refused(lambda: results.load_results("loop", results_dir=tmp_path), "Too many levels of symbolic links")
     with open(tmp_path / "big.csv", "wb") as f:
-        f.truncate(results.MAX_RESULTS_BYTES + 1)
+        f.truncate(runs.MAX_RESULTS_BYTES + 1)
     refused(lambda: results.load_results("big", results_dir=tmp_path), "larger than 67,108,864 bytes")
 
 
@@ -616,7 +616,7 @@ def test_damaged_curves_and_evaluations_are_refused_too(tmp_path):
     assert math.isnan(results.load_curves("x", results_dir=tmp_path)[0]["return_mean"])  # an empty bin: missing
     (tmp_path / "eval.csv").write_text("agent_steps,episodes,return_mean,return_se,length_mean,unfinished\n"
                                        "100,-4,1.5,0.5,10.0,1\n")
-    refused(lambda: results.read_eval(tmp_path), "column episodes: '-4' is not a whole number >= 0")
+    refused(lambda: runs.read_eval(tmp_path), "column episodes: '-4' is not a whole number >= 0")
 
 
 def test_a_full_disk_is_named_by_the_file_it_stopped(tmp_path, capsys, monkeypatch):

@@ -4,6 +4,7 @@ from pathlib import Path
 import pytest
 
 from minirt.__main__ import main
+from minirt import runs
 from minirt.rl import ppo
 from minirt.rl.agent import agent_kind
 
@@ -166,7 +167,7 @@ def test_sampled_evaluation_replays_the_episodes_with_drawn_actions(tmp_path, mo
     n = min(len(greedy), len(drawn))
     assert any((g != a).any() for g, a in zip(greedy[:n], drawn[:n]))   # ... played with other actions
     with pytest.raises(ValueError, match="sampled"):
-        common.record_evaluation(cfg(eval_sampled=True, eval_episodes=1), common.RunFiles(None, cfg(), "ppo", []),
+        common.record_evaluation(cfg(eval_sampled=True, eval_episodes=1), runs.RunFiles(None, cfg(), "ppo", []),
                                  [], 0, None, None, None)
 
 
@@ -373,7 +374,8 @@ def test_train_command_runs_the_same_config(monkeypatch):
     dict(skip="proj-to-action-res", last_actions=2, last_actions_input="actor"),
 ])
 def test_evaluate_actor_replays_the_runs_last_evaluation(tmp_path, kwargs):
-    from minirt.rl.common import evaluation_seed, read_checkpoint
+    from minirt.rl.common import evaluation_seed
+    from minirt.runs import read_checkpoint
 
     config = cfg(total_steps=2 * 32, eval_episodes=3, seed=2, **kwargs)
     ppo.train(config, out=tmp_path, progress=False)

@@ -6,7 +6,7 @@ import pytest
 
 matplotlib.use("Agg")
 
-from minirt import paper, plotting, results, sweep  # noqa: E402
+from minirt import paper, plotting, results, runs, sweep  # noqa: E402
 
 
 def row(variant, mean, se=0.01, env="MiniGrid-Empty-Random-5x5-v0", delta="1"):
@@ -119,14 +119,14 @@ def test_seed_table_shows_every_seed_and_reads_back(tmp_path):
 def test_read_eval_and_missing_results(tmp_path):
     (tmp_path / "eval.csv").write_text("agent_steps,episodes,return_mean,return_se,length_mean,unfinished\n"
                                        "100,4,1.5,0.5,10.0,1\n")
-    (ev,) = results.read_eval(tmp_path)
+    (ev,) = runs.read_eval(tmp_path)
     # an eval.csv from before the policy column: its rows are the deterministic policy's
     assert ev == dict(agent_steps=100, episodes=4, return_mean=1.5, return_se=0.5, length_mean=10.0, unfinished=1,
                       policy="deterministic")
     (tmp_path / "eval.csv").write_text("agent_steps,policy,episodes,return_mean,return_se,length_mean,unfinished\n"
                                        "100,deterministic,4,1.5,0.5,10.0,1\n100,sampled,4,0.5,0.5,12.0,0\n")
-    assert [r["policy"] for r in results.read_eval(tmp_path)] == ["deterministic", "sampled"]
-    assert sweep.final_eval(tmp_path) == (1.5, 4, 10.0) and sweep.final_eval(tmp_path, "sampled") == (0.5, 4, 12.0)
+    assert [r["policy"] for r in runs.read_eval(tmp_path)] == ["deterministic", "sampled"]
+    assert runs.final_eval(tmp_path) == (1.5, 4, 10.0) and runs.final_eval(tmp_path, "sampled") == (0.5, 4, 12.0)
     with pytest.raises(ValueError, match="no stored results"):
         results.load_results("nothing_here", results_dir=tmp_path)
 
@@ -200,8 +200,8 @@ def test_stored_summaries_are_recomputed_from_the_archive(name, tmp_path, monkey
         stored = (ROOT / "results" / f"{name}{suffix}.csv").read_text()
         assert (tmp_path / "results" / f"{name}{suffix}.csv").read_text() == stored
     for run_dir in (tmp_path / "results" / "runs" / name).iterdir():  # records only, every run finished
-        assert sorted(f.name for f in run_dir.iterdir()) <= sorted(sweep.RECORD_FILES)
-        assert sweep.is_finished(run_dir)
+        assert sorted(f.name for f in run_dir.iterdir()) <= sorted(runs.RECORD_FILES)
+        assert runs.is_finished(run_dir)
 
 
 def test_every_summary_has_its_archive():

@@ -4,7 +4,7 @@ import shutil
 
 import pytest
 
-from minirt import sweep
+from minirt import compare, runs, sweep
 
 SPEC = """
 name: tiny
@@ -32,11 +32,11 @@ def test_sweep_on_the_local_executor(tmp_path, capsys):
     assert float(row["wall_time_s"]) > 0
     assert row["eval_episodes"] == "2 2" and float(row["eval_return_mean"]) >= 0
     finals = [float(v) for v in row["final_returns"].split()]  # each seed's, in the order of "seeds"
-    assert len(finals) == 2 and finals[0] == pytest.approx(sweep.final_return(
+    assert len(finals) == 2 and finals[0] == pytest.approx(runs.final_return(
         tmp_path / "runs" / "tiny" / "minatar-breakout-v0-ppo-d1_s0"), rel=1e-5)
     assert sum(finals) / 2 == pytest.approx(float(row["final_return_mean"]), rel=1e-5)
     curves = list(csv.DictReader((tmp_path / "results" / "tiny_curves.csv").open()))
-    assert len(curves) == sweep.CURVE_BINS and int(curves[-1]["env_steps"]) == int(row["env_steps"]) > 0
+    assert len(curves) == runs.CURVE_BINS and int(curves[-1]["env_steps"]) == int(row["env_steps"]) > 0
     assert all(int(c["n_seeds"]) <= 2 for c in curves)
     assert all(c["command"] == row["command"] and c["minirt_commit"] == row["minirt_commit"] and c["seeds"] == "0 1"
                for c in curves)  # provenance on every curve row
@@ -55,7 +55,7 @@ def test_sweep_on_the_local_executor(tmp_path, capsys):
     archive = tmp_path / "results" / "runs" / "tiny"
     for run in sweep.expand(sweep.load_sweep(path)):
         kept = sorted(f.name for f in (archive / run.name).iterdir())
-        assert kept == sorted(sweep.RECORD_FILES)
+        assert kept == sorted(runs.RECORD_FILES)
     import shutil
 
     shutil.rmtree(tmp_path / "runs")
@@ -129,9 +129,9 @@ def test_bad_sweep_files(tmp_path, text, word):
 
 def test_binned_returns_and_mean_se(tmp_path):
     (tmp_path / "episodes.csv").write_text("env_steps,return,length\n5,1.0,5\n9,3.0,4\n95,10.0,8\n100,20.0,5\n")
-    curve = sweep.binned_returns(tmp_path, total_env_steps=100, bins=10)
+    curve = runs.binned_returns(tmp_path, total_env_steps=100, bins=10)
     assert curve[0] == 2.0 and curve[9] == 15.0 and all(curve[1:9] != curve[1:9])  # nan in between
-    mean, se, n = sweep.mean_se([1.0, 3.0, float("nan")])
+    mean, se, n = compare.mean_se([1.0, 3.0, float("nan")])
     assert (mean, n) == (2.0, 2) and abs(se - 1.0) < 1e-12
 
 
@@ -276,7 +276,7 @@ def test_a_killed_sweep_stops_its_runs(tmp_path):
             assert proc.poll() is None and time.monotonic() < deadline, proc.stderr.read() if proc.poll() is not None else ""
             time.sleep(0.2)
         with pytest.raises(ValueError, match=r"in use by another process \(pid \d+\)"):
-            common.hold_folder(run_dir)
+            runs.hold_folder(run_dir)
         proc.send_signal(signal.SIGTERM)
         out, err = proc.communicate(timeout=60)
     finally:
@@ -284,6 +284,6 @@ def test_a_killed_sweep_stops_its_runs(tmp_path):
             proc.kill()
     assert proc.returncode == 130 and err.splitlines()[-1] == "interrupted"
     assert "interrupted; runs stopped: minatar-breakout-v0-ppo-d1_s0" in out
-    common.hold_folder(run_dir)  # free now: the job is gone
-    common.hold_folder(run_dir)  # and this process may take again what it holds
-    common.release_folder(run_dir)
+    runs.hold_folder(run_dir)  # free now: the job is gone
+    runs.hold_folder(run_dir)  # and this process may take again what it holds
+    runs.release_folder(run_dir)

@@ -1,22 +1,11 @@
-"""What PPO and SAC share: the run settings every agent has, and a run's files.
-
-A run folder holds ``metrics.csv``, ``episodes.csv`` and ``eval.csv`` (appended as training goes;
-with ``tensorboard=True`` also TensorBoard event files in ``tensorboard/``),
-``provenance.json`` (command, config, seed, minirt commit, versions; steps and wall time
-when finished), ``checkpoint.pt`` (everything needed to resume exactly, with its checksum) and
-``checkpoint.prev.pt`` (the one before, kept in case the last one is damaged). While a run
-trains, its process holds ``.lock`` in the folder (see :func:`hold_folder`): a second process
-that tries to write the same run is refused.
-"""
+"""What PPO and SAC share: the settings every agent has (:class:`RunConfig`), the last-action inputs, the
+random-number state, evaluation and its seeds, and the loop that logs, evaluates and checkpoints
+(:class:`RunLoop`). A run's files, their fields, the checkpoint format and the lock are
+:mod:`minirt.runs`'s."""
 
 from __future__ import annotations
 
-import csv
 import dataclasses
-import hashlib
-import io
-import json
-import os
 import re
 import time
 import warnings
@@ -27,14 +16,8 @@ from typing import ClassVar
 import numpy as np
 import torch
 
-try:
-    import fcntl
-except ImportError:  # Windows: no advisory locks, and no check
-    fcntl = None
-
 from ..envs import env_family, make_env
-from ..provenance import (atomic_write, check_writable, command_line, git_commit, naming, record, remove_stale_temps,
-                          write_json)
+from ..runs import RunFiles
 from ..skips import SKIPS, check_skip
 from .agent import AGENTS, agent_kind
 
@@ -44,13 +27,10 @@ PRECISIONS = ("fp32", "bf16")
 #: (the agent's own a_(t-1) ... a_(t-K), Proposition 2's augmentation; the public code's PPO does this
 #: with K = 1).
 LAST_ACTION_INPUTS = ("observation", "actor")
-EPISODE_FIELDS = ["env_steps", "return", "length"]
 #: The policies an evaluation plays. The deterministic one is PPO's most likely action and SAC's mean
 #: action; with ``eval_sampled`` also the stochastic policy the agent trains (actions drawn from its
 #: distribution).
 EVAL_POLICIES = ("deterministic", "sampled")
-#: The columns of ``eval.csv``, one row per evaluation and policy.
-EVAL_FIELDS = ["agent_steps", "policy", "episodes", "return_mean", "return_se", "length_mean", "unfinished"]
 MAX_SEED = 2**16  # run seeds 0 .. MAX_SEED - 1: every env seed below stays under gymnasium's 2**32
 #: The longest run a config may ask for, in agent steps. A bound, so that a typo in an exponent fails
 #: at once instead of after the first checkpoint.
@@ -232,7 +212,7 @@ def evaluate(envs, policy, state, seed: int, max_steps: int = 27_000) -> dict:
         max_steps: agent steps after which an episode still running is cut off (counted in
             ``unfinished``, its return so far used).
 
-    Returns a row of :data:`minirt.rl.common.EVAL_FIELDS` (without ``agent_steps``).
+    Returns a row of :data:`minirt.runs.EVAL_FIELDS` (without ``agent_steps``).
     """
     obs, _ = envs.reset(seed=[seed + i for i in range(envs.num_envs)])
     obs = torch.as_tensor(obs)
@@ -291,303 +271,6 @@ def record_evaluation(cfg: RunConfig, files: "RunFiles", evals: list, agent_step
         evals.append(extra)
         files.log_eval(extra)
     return row
-
-
-CHECKPOINT_MAGIC = b"minirt checkpoint sha256 "
-
-
-def checkpoint_globals() -> list:
-    """What a checkpoint may name besides tensors and plain data (``torch.load(weights_only=True)``
-    refuses everything else, before it calls anything): numpy's arrays and random generators, the
-    gymnasium spaces, and the classes of the env packages whose state :func:`minirt.envs.env_snapshot`
-    keeps (MinAtar's games, MiniGrid's worlds). Unpickling may *call* only these, so a file cannot run
-    code of its own choosing."""
-    import builtins
-    import collections
-    import fractions
-    import functools
-    import importlib
-    import inspect
-    import pkgutil
-
-    import gymnasium.spaces
-    import gymnasium.vector.vector_env
-    import numpy.random._pickle as numpy_pickle
-    from numpy._core import multiarray
-
-    from .. import envs, regret, timing
-    from . import sac
-
-    allowed = [collections.deque, functools.partial, builtins.getattr, builtins.bytes, builtins.set,
-               multiarray._reconstruct, multiarray.scalar, np.dtype, np.ndarray,
-               np.random.PCG64, np.random.MT19937, np.random.Philox, np.random.SFC64, np.random.SeedSequence,
-               np.random.RandomState, np.random.Generator,
-               numpy_pickle.__bit_generator_ctor, numpy_pickle.__generator_ctor, numpy_pickle.__randomstate_ctor,
-               np.random.bit_generator.__pyx_unpickle_SeedSequence,
-               gymnasium.vector.vector_env.AutoresetMode, envs.make_env, regret.TabularMDP, sac.ReplayBuffer,
-               timing.RandomDelta, fractions.Fraction, envs._merge_frames]
-    allowed += [obj for _, obj in inspect.getmembers(np.dtypes, inspect.isclass)]
-    packages = ["gymnasium.spaces", "minatar.environment", "minatar.environments", "minigrid.core", "minigrid.envs"]
-    for name in packages:
-        try:
-            package = importlib.import_module(name)
-        except ImportError:  # an env family that is not installed has no state to restore
-            continue
-        modules = [package] + [importlib.import_module(f"{name}.{m.name}")
-                               for m in pkgutil.iter_modules(getattr(package, "__path__", []))]
-        for module in modules:
-            allowed += [obj for _, obj in inspect.getmembers(module, inspect.isclass)
-                        if obj.__module__.startswith(name.split(".")[0])]
-    return allowed
-
-
-def read_checkpoint(path: Path) -> dict:
-    """A checkpoint written by :meth:`RunFiles.save`, its checksum verified; a damaged, truncated or
-    foreign file is refused in one line that says what can be done."""
-    remedy = (f"restart the run (--overwrite), or resume from the previous checkpoint "
-              f"({path.with_name('checkpoint.prev.pt')}, if there is one: move it onto {path.name})")
-    try:
-        data = path.read_bytes()
-    except OSError as err:
-        raise ValueError(f"cannot read the checkpoint {path} ({err.strerror or err}); {remedy}") from None
-    head, _, payload = data.partition(b"\n")
-    digest = head[len(CHECKPOINT_MAGIC):].decode(errors="replace")
-    if not head.startswith(CHECKPOINT_MAGIC) or len(digest) != 64:
-        raise ValueError(f"{path} is not a minirt checkpoint (or an older format); {remedy}")
-    if hashlib.sha256(payload).hexdigest() != digest:
-        raise ValueError(f"the checkpoint {path} is damaged (its checksum does not match); {remedy}")
-    import pickle
-
-    try:
-        with torch.serialization.safe_globals(checkpoint_globals()):
-            return torch.load(io.BytesIO(payload), weights_only=True)
-    except pickle.UnpicklingError as err:
-        lines = [line.strip() for line in str(err).splitlines() if line.strip()]
-        told = [line for line in lines if re.search(r"(?i)unsupported|unrecognized|can only|not allowed|blocked", line)]
-        what = " ".join((told or ["an object no checkpoint holds"])[0].split())[:120]
-        raise ValueError(f"{path} was not loaded: it is no minirt checkpoint ({what}); restart the run "
-                         f"(--overwrite)") from None
-
-
-def episode_rows(episodes):
-    return [{"env_steps": e, "return": r, "length": ln} for e, r, ln in episodes]
-
-
-def append_csv(path: Path, fields, rows) -> None:
-    new = not path.exists()
-    with naming(path), path.open("a", newline="") as f:
-        writer = csv.DictWriter(f, fieldnames=fields)
-        if new:
-            writer.writeheader()
-        writer.writerows(rows)
-        f.flush()
-
-
-_HELD: dict[str, object] = {}  # run folders this process holds: resolved path -> open lock file
-
-
-def hold_folder(out: Path) -> None:
-    """Take the run folder ``out`` for this process: an exclusive lock on ``out/.lock`` (with the
-    process id in it), which the system frees when the process ends, however it ends.
-
-    Raises ``ValueError`` if another process holds it: two processes writing one run would
-    interleave its files (as a sweep job left running after its sweep was killed would, beside
-    the same run resumed by a new sweep). A folder this process already holds (a sweep's job
-    takes it before it trains; an earlier run stopped with an error) stays held. Does nothing
-    where ``fcntl`` is missing."""
-    if fcntl is None:
-        return
-    key = str(out.resolve())
-    if key in _HELD:
-        return
-    f = open(out / ".lock", "a+")
-    if not _locked(f):
-        pid = _holder_pid(f)
-        f.close()
-        by = f"another process (pid {pid})" if pid else "another process"
-        raise ValueError(f"out {out} is in use by {by}: let it end or stop it, then resume")
-    f.seek(0)
-    f.truncate()
-    f.write(f"{os.getpid()}\n")
-    f.flush()
-    _HELD[key] = f
-
-
-def folder_holder(out: Path) -> int | None:
-    """The process id holding the run folder ``out`` (:func:`hold_folder`), or None if none does
-    (or ``fcntl`` is missing)."""
-    if fcntl is None or not (out / ".lock").exists():
-        return None
-    with open(out / ".lock", "a+") as f:
-        if not _locked(f):
-            return _holder_pid(f)
-        fcntl.flock(f, fcntl.LOCK_UN)
-        return None
-
-
-def _locked(f) -> bool:
-    """Take the lock on the open file ``f`` without waiting; False if another process has it."""
-    try:
-        fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
-    except OSError:
-        return False
-    return True
-
-
-def _holder_pid(f) -> int | None:
-    """The process id :func:`hold_folder` wrote into the lock file ``f`` (None if unreadable)."""
-    f.seek(0)
-    text = f.read().strip()
-    return int(text) if text.isdigit() else None
-
-
-def release_folder(out: Path) -> None:
-    """Free a run folder :func:`hold_folder` took in this process (nothing if it holds none)."""
-    f = _HELD.pop(str(Path(out).resolve()), None)
-    if f is not None:
-        f.close()
-
-
-class RunFiles:
-    """The files of one run in ``out`` (or nothing at all when ``out`` is None)."""
-
-    def __init__(self, out, cfg, algo: str, metric_fields, tensorboard: bool = False, overwrite: bool = False,
-                 resume: bool = False):
-        self.out = Path(out) if out is not None else None
-        if self.out is not None and self.out.exists() and not self.out.is_dir():
-            raise ValueError(f"out must be a folder; {self.out} is a file")
-        if self.out is not None:
-            check_writable(self.out, "out")
-        if resume and (self.out is None or not self.out.exists()):
-            raise ValueError(f"--resume given but there is no run in {self.out} (no such folder)")
-        self.cfg, self.algo, self.metric_fields, self.overwrite = cfg, algo, metric_fields, overwrite
-        self.config = dataclasses.asdict(cfg)
-        self.writer = None
-        if self.out is not None:
-            try:
-                self.out.mkdir(parents=True, exist_ok=True)
-            except OSError as err:
-                raise ValueError(f"out {self.out}: cannot make the folder ({err.strerror or err})") from None
-            hold_folder(self.out)
-        if tensorboard:
-            if self.out is None:
-                raise ValueError("tensorboard=True needs an output folder (out / --out)")
-            try:
-                from torch.utils.tensorboard import SummaryWriter
-            except ImportError as err:
-                raise ValueError("tensorboard=True needs the tensorboard package: pip install tensorboard") from err
-            self.writer = SummaryWriter(log_dir=str(self.out / "tensorboard"))
-
-    @property
-    def checkpoint(self) -> Path | None:
-        return self.out / "checkpoint.pt" if self.out is not None else None
-
-    @property
-    def previous_checkpoint(self) -> Path | None:
-        """The checkpoint before the last one, kept in case the last one is damaged."""
-        return self.out / "checkpoint.prev.pt" if self.out is not None else None
-
-    def start(self) -> None:
-        """A fresh run: clear old metrics, write the provenance. Refuses a folder that holds a run
-        unless ``overwrite``: nothing is replaced that the user did not ask to replace."""
-        if self.out is None:
-            return
-        held = [n for n in ("provenance.json", "metrics.csv", "checkpoint.pt", "checkpoint.prev.pt")
-                if (self.out / n).exists()]
-        if held and not self.overwrite:
-            raise ValueError(f"out {self.out} already holds a run ({', '.join(held)}): resume it (resume=True, "
-                             "--resume), replace it (overwrite=True, --overwrite), or choose another folder")
-        for name in ("metrics.csv", "episodes.csv", "eval.csv", "checkpoint.pt", "checkpoint.prev.pt"):
-            (self.out / name).unlink(missing_ok=True)  # nothing of the replaced run to resume from
-        remove_stale_temps(self.out)
-        write_json(self.out / "provenance.json",
-                   record(algo=self.algo, config=self.config, seed=self.cfg.seed, out=str(self.out)))
-
-    def load(self) -> dict:
-        """The checkpoint to resume from; metrics and evaluations written after it are dropped
-        (they run again). The provenance gains a ``resumed`` entry (command, minirt commit, and
-        the agent step it goes on from), so a run that spans two checkouts names both."""
-        if self.checkpoint is None or not (self.checkpoint.exists() or self.previous_checkpoint.exists()):
-            raise ValueError(f"--resume given but there is no checkpoint in {self.out}")
-        remove_stale_temps(self.out)  # half-written files of a killed run (a checkpoint can be large)
-        # cut off between keeping the previous checkpoint and writing the new one: go on from the previous
-        ck = read_checkpoint(self.checkpoint if self.checkpoint.exists() else self.previous_checkpoint)
-        if ck["config"] != self.config:
-            changed = sorted(k for k in set(ck["config"]) | set(self.config) if ck["config"].get(k) != self.config.get(k))
-            def brief(value) -> str:
-                text = repr(value)
-                return text if len(text) <= 30 else text[:27] + "..."
-
-            shown = ", ".join(f"{k}={brief(ck['config'].get(k))} there, {brief(self.config.get(k))} here"
-                              for k in changed[:3])
-            more = f" and {len(changed) - 3} more" if len(changed) > 3 else ""
-            raise ValueError(f"the checkpoint was made with a different config ({shown}{more}); resume with the "
-                             "same flags (and the same --algo)")
-        for name, fields, rows in (("metrics.csv", self.metric_fields, ck["rows"]),
-                                   ("episodes.csv", EPISODE_FIELDS, episode_rows(ck["episodes"])),
-                                   ("eval.csv", EVAL_FIELDS, ck.get("evals", []))):
-            (self.out / name).unlink(missing_ok=True)
-            append_csv(self.out / name, fields, rows)
-        path = self.out / "provenance.json"
-        if path.exists():
-            prov = json.loads(path.read_text())
-            prov.setdefault("resumed", []).append({
-                "command": command_line(), "minirt_commit": git_commit(),
-                "agent_steps": int(ck["rows"][-1]["agent_steps"]) if ck["rows"] else 0})
-            write_json(path, prov)
-        return ck
-
-    def save(self, rows, episodes, evals, **contents) -> None:
-        """Write a checkpoint atomically."""
-        if self.checkpoint is None:
-            return
-        buf = io.BytesIO()
-        torch.save(dict(config=self.config, rows=rows, episodes=episodes, evals=evals, **contents), buf)
-        payload = buf.getvalue()
-        with atomic_write(self.checkpoint, "wb") as f:
-            f.write(CHECKPOINT_MAGIC + hashlib.sha256(payload).hexdigest().encode() + b"\n" + payload)
-            if self.checkpoint.exists():  # the last good one stays, as the previous checkpoint
-                os.replace(self.checkpoint, self.previous_checkpoint)
-
-    def log(self, row, new_episodes) -> None:
-        """Append one metrics row and the episodes that ended since the last one."""
-        if self.out is None:
-            return
-        append_csv(self.out / "metrics.csv", self.metric_fields, [row])
-        append_csv(self.out / "episodes.csv", EPISODE_FIELDS, episode_rows(new_episodes))
-        if self.writer is not None:
-            step = int(row["agent_steps"])
-            for key, value in row.items():
-                if key != "agent_steps" and isinstance(value, (int, float)) and value == value:
-                    self.writer.add_scalar(f"train/{key}", value, step)
-            for env_steps, ret, _ in new_episodes:
-                self.writer.add_scalar("episode/return", ret, int(env_steps))
-            self.writer.flush()
-
-    def log_eval(self, row) -> None:
-        """Append one evaluation row (:data:`minirt.rl.common.EVAL_FIELDS`)."""
-        if self.out is not None:
-            append_csv(self.out / "eval.csv", EVAL_FIELDS, [row])
-        if self.writer is not None:
-            tag = "eval/return_mean" + ("" if row.get("policy", "deterministic") == "deterministic" else "_sampled")
-            self.writer.add_scalar(tag, row["return_mean"], int(row["agent_steps"]))
-            self.writer.flush()
-
-    def finish(self, wall_time_s: float, steps: int, env_steps: int) -> None:
-        """Mark the run finished in its provenance, with its steps and wall time."""
-        if self.out is None:
-            return
-        path = self.out / "provenance.json"
-        prov = json.loads(path.read_text())
-        prov["wall_time_s"] = prov.get("wall_time_s", 0.0) + wall_time_s
-        prov.update(steps=steps, env_steps=env_steps, finished=True)
-        write_json(path, prov)
-
-    def close(self) -> None:
-        if self.writer is not None:
-            self.writer.close()
-        if self.out is not None:
-            release_folder(self.out)
 
 
 def probe_spaces(cfg: RunConfig):

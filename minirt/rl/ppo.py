@@ -183,7 +183,7 @@ def evaluate_actor(cfg: PPOConfig, actor_state: dict, seed: int, episodes: int |
         edit: ``edit(actor)`` changes the loaded actor in place before the evaluation, e.g.
             ``lambda net: net.zero_source(3, 0)`` to cut a connection (the paper's figure 5).
 
-    Returns a row of :data:`minirt.rl.common.EVAL_FIELDS` (without ``agent_steps``).
+    Returns a row of :data:`minirt.runs.EVAL_FIELDS` (without ``agent_steps``).
     """
     cfg.check()
     episodes = check_positive_int("episodes", cfg.eval_episodes if episodes is None else episodes)
