@@ -15,18 +15,15 @@ import time
 import typing
 from pathlib import Path
 
-from .rl import ppo, sac
-
-CONFIGS = {"ppo": ppo, "sac": sac}
-
-ALIASES = {"env_id": "env", "total_steps": "steps", "last_actions": "last-actions"}
+from .rl import ALGOS, algorithm
+from .rl.common import config_flag
 
 
 def _add_config_flags(parser: argparse.ArgumentParser, config_cls) -> None:
     """One flag per field of ``config_cls``, typed by the field's annotation, help from its metadata."""
     types = typing.get_type_hints(config_cls)
     for f in dataclasses.fields(config_cls):
-        flag = "--" + ALIASES.get(f.name, f.name.replace("_", "-"))
+        flag = config_flag(f.name)
         help_text = f"{f.metadata.get('help', '')} (default: {f.default})"
         kind = types[f.name]
         if kind is bool:
@@ -38,31 +35,10 @@ def _add_config_flags(parser: argparse.ArgumentParser, config_cls) -> None:
             parser.add_argument(flag, dest=f.name, type=kind, default=f.default, help=help_text)
 
 
-def train_command(cfg, out: str | None = None) -> str:
-    """The ``python -m minirt train`` command that runs ``cfg`` (a ``PPOConfig`` or ``SACConfig``): every
-    setting that differs from the default, as its flag, so a shell and a notebook run the same thing."""
-    algo = "sac" if isinstance(cfg, sac.SACConfig) else "ppo"
-    parts = ["python -m minirt train", "--algo", algo]
-    for f in dataclasses.fields(cfg):
-        value = getattr(cfg, f.name)
-        if value == f.default:
-            continue
-        flag = "--" + ALIASES.get(f.name, f.name.replace("_", "-"))
-        if isinstance(value, bool):
-            parts.append(flag if value else "--no-" + flag[2:])
-        elif isinstance(value, tuple):
-            parts += [flag, *map(str, value)]
-        else:
-            parts += [flag, str(value)]
-    if out is not None:
-        parts += ["--out", str(out)]
-    return " ".join(parts)
-
-
 def add_train_arguments(parser, algo: str):
     """The ``python -m minirt train`` flags for ``algo`` (one per field of its config); returns the
     command's handler, :func:`main_train`."""
-    parser.add_argument("--algo", choices=sorted(CONFIGS), default="ppo", help="ppo (discrete actions) or sac (continuous)")
+    parser.add_argument("--algo", choices=ALGOS, default="ppo", help="ppo (discrete actions) or sac (continuous)")
     parser.add_argument("--out", default=None, help="folder for metrics.csv, episodes.csv, provenance.json, "
                         "checkpoint.pt (default: a new folder runs/<algo>-<env>-s<seed>-<time>)")
     parser.add_argument("--resume", action="store_true", help="continue the run in --out from its checkpoint")
@@ -71,15 +47,14 @@ def add_train_arguments(parser, algo: str):
     parser.add_argument("--tensorboard", action="store_true", help="also log to OUT/tensorboard (needs tensorboard)")
     parser.add_argument("--check-finite", action="store_true",
                         help="debug check: stop at the first NaN or infinite observation or reward")
-    module = CONFIGS[algo]
-    _add_config_flags(parser, module.PPOConfig if module is ppo else module.SACConfig)
+    _add_config_flags(parser, algorithm(algo).Config)
     return main_train
 
 
 def main_train(args) -> int:
     """``python -m minirt train``: build the config from the flags, train, print one closing line."""
-    module = CONFIGS[args.algo]
-    config_cls = module.PPOConfig if module is ppo else module.SACConfig
+    module = algorithm(args.algo)
+    config_cls = module.Config
     names = {f.name for f in dataclasses.fields(config_cls)}
     values = {k: v for k, v in vars(args).items() if k in names}
     for key in ("channels", "strides"):
@@ -115,7 +90,7 @@ def main(argv=None) -> int:
     commands = {
         "train": add_train_arguments(sub.add_parser(
             "train", help="train one agent", description="Train one agent; metrics go to --out. The flags below "
-            "are those of the chosen --algo (see --algo sac --help for SAC's)."), algo if algo in CONFIGS else "ppo"),
+            "are those of the chosen --algo (see --algo sac --help for SAC's)."), algo if algo in ALGOS else "ppo"),
         "sweep": sweep.add_arguments(sub.add_parser(
             "sweep", help="run a grid of trainings through submitit and aggregate them",
             description="Run every run of a sweep file (see minirt.sweep), then write results/<name>.csv.")),

@@ -210,8 +210,6 @@ def seed_evals(name: str, policy: str = "deterministic", results_dir=None) -> di
     {seed: mean return}}`` for ``policy`` (``"deterministic"`` or ``"sampled"``), runs without such an
     evaluation left out. Runs of one seed in different variants play the same episodes (from commit
     :data:`OWN_EVAL_EPISODES_SINCE` on): pair them by seed (:func:`minirt.compare.paired_order`)."""
-    from . import sweep
-
     if policy not in ("deterministic", "sampled"):
         raise ValueError(f"policy must be 'deterministic' or 'sampled'; got {policy!r}")
     folder, runs = _sweep_runs(name, results_dir)
@@ -309,7 +307,6 @@ def constant_policy_matches(name: str, action: int, results_dir=None) -> dict:
     matches, the greedy evaluation measures the episodes' layouts rather than what was learned."""
     from functools import cache
 
-    from . import sweep
     from .envs import make_env
     from .rl.common import evaluation_seed
 

@@ -464,7 +464,7 @@ class RunFiles:
     """The files of one run in ``out`` (or nothing at all when ``out`` is None)."""
 
     def __init__(self, out, cfg, algo: str, metric_fields, tensorboard: bool = False, overwrite: bool = False,
-                 resume: bool = False):
+                 resume: bool = False, command: str | None = None, origin: dict | None = None):
         self.out = Path(out) if out is not None else None
         if self.out is not None and self.out.exists() and not self.out.is_dir():
             raise ValueError(f"out must be a folder; {self.out} is a file")
@@ -473,6 +473,8 @@ class RunFiles:
         if resume and (self.out is None or not self.out.exists()):
             raise ValueError(f"--resume given but there is no run in {self.out} (no such folder)")
         self.cfg, self.algo, self.metric_fields, self.overwrite = cfg, algo, metric_fields, overwrite
+        # what the provenance records: the command that runs this config again, and where the run comes from
+        self.command, self.origin = command, dict(origin or {})
         self.config = dataclasses.asdict(cfg)
         self.writer = None
         if self.out is not None:
@@ -512,8 +514,9 @@ class RunFiles:
         for name in (METRICS, EPISODES, EVALS, *CHECKPOINTS):
             (self.out / name).unlink(missing_ok=True)  # nothing of the replaced run to resume from
         remove_stale_temps(self.out)
-        write_json(self.out / PROVENANCE,
-                   record(algo=self.algo, config=self.config, seed=self.cfg.seed, out=str(self.out)))
+        origin = dict(self.origin)
+        write_json(self.out / PROVENANCE, record(command=self.command, algo=self.algo, config=self.config,
+                                                 seed=self.cfg.seed, out=str(origin.pop("out", self.out)), **origin))
 
     def load(self) -> dict:
         """The checkpoint to resume from; metrics and evaluations written after it are dropped
@@ -544,7 +547,7 @@ class RunFiles:
         if path.exists():
             prov = json.loads(path.read_text())
             prov.setdefault("resumed", []).append({
-                "command": command_line(), "minirt_commit": git_commit(),
+                "command": f"{self.command} --resume" if self.command else command_line(), "minirt_commit": git_commit(),
                 "agent_steps": int(ck["rows"][-1]["agent_steps"]) if ck["rows"] else 0})
             write_json(path, prov)
         return ck

@@ -53,14 +53,13 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from .provenance import atomic_write, check_writable
+from .provenance import atomic_write, check_writable, write_json
 from .compare import mean_se
 from .runs import (CURVE_BINS, CURVE_FIELDS, PROVENANCE, RECORD_FILES, SUMMARY_FIELDS, binned_returns, final_eval,
                    final_return, has_checkpoint, is_finished, logged_steps, read_csv, read_provenance, run_commits,
                    write_csv)
-from .rl import ppo, sac
+from .rl import ALGOS, algorithm
 
-ALGOS = {"ppo": (ppo.PPOConfig, ppo.train), "sac": (sac.SACConfig, sac.train)}
 FILTER_KEYS = ("env_id", "variant", "delta", "seed")
 
 
@@ -183,7 +182,7 @@ def load_sweep(path) -> dict:
 
 def expand(spec: dict) -> list[Run]:
     """Every run of the grid, with its full config (checked before anything starts)."""
-    config_cls, _ = ALGOS[spec.get("algo", "ppo")]
+    config_cls = algorithm(spec.get("algo", "ppo")).Config
     names = {f.name for f in dataclasses.fields(config_cls)}
     grid = spec["grid"]
     variants = grid.get("variant") or {"default": {}}
@@ -296,12 +295,80 @@ def status(path, runs_dir="runs", results_dir="results", only=()) -> list[dict]:
 STOP_MARK = "_stopped"  # in a sweep's runs folder: written when the sweep is interrupted
 
 
-def _run_one(algo: str, config, out: str) -> str:
+def run_origin(path, spec: dict, run: Run) -> dict:
+    """Where a sweep's run comes from, as its provenance records it (``origin`` of
+    :func:`minirt.rl.ppo.train`): ``out``, the folder its recorded command names (``runs/<sweep>/<run>``, where
+    ``python -m minirt sweep`` keeps it, on any machine), and ``sweep``: the sweep file (as given where it
+    is relative, else relative to the working folder, else its name; None for a dict), the sweep's and the
+    run's names and the run's grid point (env_id, variant, delta, seed)."""
+    if isinstance(path, dict):
+        file = None
+    elif not Path(path).is_absolute():
+        file = Path(path).as_posix()
+    else:
+        try:
+            file = Path(path).resolve().relative_to(Path.cwd().resolve()).as_posix()
+        except ValueError:
+            file = Path(path).name
+    return {"out": f"runs/{spec['name']}/{run.name}",
+            "sweep": {"file": file, "name": spec["name"], "run": run.name, "env_id": run.env_id,
+                      "variant": run.variant, "delta": run.delta, "seed": run.seed}}
+
+
+def restate_provenance(path, results_dir="results") -> int:
+    """Rewrite the provenance of a sweep's archived runs (``results/runs/<name>/``) as a run records it now:
+    ``command`` the ``python -m minirt train`` line of its stored config (:func:`minirt.rl.common.train_command`),
+    ``out`` and ``sweep`` as :func:`run_origin` gives them, each ``resumed`` entry's command that line with
+    ``--resume``; the rest as it was. For runs that recorded the job runner's command line instead. A run's
+    stored config must be its grid point's, setting for setting (the settings added to minirt since it ran at
+    their defaults), else a ``ValueError``. Returns how many files changed (0 the second time)."""
+    from .rl.common import train_command
+
+    spec = load_sweep(path)
+    config_cls = algorithm(spec.get("algo", "ppo")).Config
+    fields = {f.name: f for f in dataclasses.fields(config_cls)}
+    archive = Path(results_dir) / "runs" / spec["name"]
+    changed = 0
+    for run in expand(spec):
+        run_dir = archive / run.name
+        if not (run_dir / PROVENANCE).exists():
+            continue
+        prov = read_provenance(run_dir)
+        stored = prov.get("config") or {}
+        unknown = sorted(set(stored) - set(fields))
+        if unknown:
+            raise ValueError(f"{run_dir}: its config has settings minirt no longer has: {unknown}")
+        values = {k: tuple(v) if isinstance(v, list) else v for k, v in stored.items()}
+        config = config_cls(**values)
+        if config != run.config:
+            differ = sorted(k for k in fields if getattr(config, k) != getattr(run.config, k))
+            raise ValueError(f"{run_dir}: its stored config differs from its grid point's in {differ}")
+        origin = run_origin(path, spec, run)
+        command = train_command(config, origin["out"])
+        new = {}
+        for key, value in prov.items():
+            if key == "command":
+                value = command
+            elif key == "resumed":
+                value = [{**entry, "command": f"{command} --resume"} for entry in value]
+            elif key == "sweep":
+                continue
+            new[key] = value
+            if key == "out":
+                new["out"], new["sweep"] = origin["out"], origin["sweep"]
+        if new != prov or list(new) != list(prov):
+            write_json(run_dir / PROVENANCE, new)
+            changed += 1
+    return changed
+
+
+def _run_one(algo: str, config, out: str, origin: dict | None = None) -> str:
     """The job submitit runs: train, resuming from a checkpoint if one exists. It takes the run
-    folder first, and does not start if its sweep was interrupted meanwhile."""
+    folder first, and does not start if its sweep was interrupted meanwhile. ``origin``: what
+    :func:`run_origin` says of the run, for its provenance."""
     from .runs import hold_folder
 
-    _, train = ALGOS[algo]
+    train = algorithm(algo).train
     out_path = Path(out)
     if is_finished(out_path):
         return out
@@ -310,7 +377,7 @@ def _run_one(algo: str, config, out: str) -> str:
     if (out_path.parent / STOP_MARK).exists():
         raise RuntimeError(f"{out}: the sweep was interrupted before this run started")
     resume = has_checkpoint(out_path)
-    train(config, out=out_path, resume=resume, progress=False, overwrite=True)  # the sweep's own run folder
+    train(config, out=out_path, resume=resume, progress=False, overwrite=True, origin=origin)  # the sweep's own run folder
     return out
 
 
@@ -375,7 +442,7 @@ def run_sweep(path, executor: str = "local", partition: str | None = None, max_p
         while pending or running:
             while pending and (executor == "slurm" or len(running) < limit):
                 run = pending.pop(0)
-                job = ex.submit(_run_one, algo, run.config, str(root / run.name))
+                job = ex.submit(_run_one, algo, run.config, str(root / run.name), run_origin(path, spec, run))
                 running.append((run, job))
                 say(f"submitted {run.name} ({job.job_id})")
             still = []

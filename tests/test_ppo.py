@@ -358,7 +358,7 @@ def test_runs_of_different_seeds_share_no_env_seed(monkeypatch):
 
 
 def test_train_command_runs_the_same_config(monkeypatch):
-    from minirt.__main__ import train_command
+    from minirt.rl.common import train_command
 
     config = cfg(skip="proj-to-action-res", learning_rate=1e-3, norm_adv=False, channels=(4, 8, 8), eval_episodes=3)
     command = train_command(config, out="runs/x")

@@ -51,14 +51,14 @@ def _config_of(command):
     import argparse
     import dataclasses
 
-    from minirt.__main__ import CONFIGS, add_train_arguments
-    from minirt.rl import ppo
+    from minirt.__main__ import add_train_arguments
+    from minirt.rl import algorithm
 
     algo = value(command, "--algo")
     parser = argparse.ArgumentParser()
     add_train_arguments(parser, algo)
     args = parser.parse_args(command[command.index("train") + 1:])
-    config_cls = ppo.PPOConfig if CONFIGS[algo] is ppo else CONFIGS[algo].SACConfig
+    config_cls = algorithm(algo).Config
     values = {f.name: getattr(args, f.name) for f in dataclasses.fields(config_cls)}
     return config_cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in values.items()})
 

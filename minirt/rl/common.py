@@ -42,6 +42,7 @@ EVAL_SEEDS_PER_RUN = 2**14  # evaluation episodes one run may play; run seed s o
 @dataclass
 class RunConfig:
     """Settings of every agent; PPO and SAC add their own (and their own defaults)."""
+    ALGO: ClassVar[str] = ""  # the algorithm's name, its --algo ("ppo", "sac")
     env_id: str = field(default="", metadata={"help": "environment id (see minirt.make_env)"})
     total_steps: int = field(default=1_000_000, metadata={"help": "agent steps (summed over all envs)"})
     seed: int = field(default=0, metadata={"help": "seeds torch, numpy and the envs"})
@@ -120,6 +121,36 @@ class RunConfig:
             raise ValueError(f"eval_episodes x evaluations ({self.eval_episodes} x {evaluations}) must be <= "
                              f"{EVAL_SEEDS_PER_RUN}, the evaluation seeds a run owns; raise eval_every or lower "
                              "eval_episodes")
+
+
+#: The ``python -m minirt train`` flags whose names are not the field's, dashed (``--env`` for ``env_id``).
+FLAG_ALIASES = {"env_id": "env", "total_steps": "steps"}
+
+
+def config_flag(name: str) -> str:
+    """The ``python -m minirt train`` flag of the config field ``name``."""
+    return "--" + FLAG_ALIASES.get(name, name.replace("_", "-"))
+
+
+def train_command(cfg: RunConfig, out=None) -> str:
+    """The ``python -m minirt train`` command that runs ``cfg`` (a ``PPOConfig`` or ``SACConfig``): every
+    setting that differs from the default, as its flag, so that a shell and a notebook run the same thing
+    and a run's provenance says how to run it again (a test parses each stored one back to its config)."""
+    parts = ["python -m minirt train", "--algo", cfg.ALGO]
+    for f in dataclasses.fields(cfg):
+        value = getattr(cfg, f.name)
+        if value == f.default:
+            continue
+        flag = config_flag(f.name)
+        if isinstance(value, bool):
+            parts.append(flag if value else "--no-" + flag[2:])
+        elif isinstance(value, tuple):
+            parts += [flag, *map(str, value)]
+        else:
+            parts += [flag, str(value)]
+    if out is not None:
+        parts += ["--out", str(out)]
+    return " ".join(parts)
 
 
 def env_last_actions(cfg: RunConfig) -> int:
@@ -299,7 +330,7 @@ class RunLoop:
     """
 
     def __init__(self, cfg: RunConfig, algo: str, metric_fields, total_steps: int, out=None, resume=False,
-                 progress=True, stop_after=None, callback=None, tensorboard=False, overwrite=False):
+                 progress=True, stop_after=None, callback=None, tensorboard=False, overwrite=False, origin=None):
         cfg.check()
         if cfg.precision == "bf16" and native_bf16() is False:
             warnings.warn("precision='bf16' on a CPU without bf16 instructions (no avx512_bf16 or amx_bf16 in "
@@ -309,8 +340,9 @@ class RunLoop:
         torch.set_num_threads(cfg.threads)  # before anything computes: the numbers depend on it
         self.cfg, self.total_steps, self.resume = cfg, total_steps, resume
         self.stop_after, self.callback, self.progress = stop_after, callback, progress
+        origin = dict(origin or {})
         self.files = RunFiles(out, cfg, algo, metric_fields, tensorboard=tensorboard, overwrite=overwrite,
-                              resume=resume)
+                              resume=resume, command=train_command(cfg, origin.get("out", out)), origin=origin)
         self.gen, self.rng = make_rngs(cfg.seed)  # gen: action sampling; rng: minibatches, replay
         self.rows, self.episodes, self.evals = [], [], []
         self.agent_steps, self.episodes_written, self.wall_time_s = 0, 0, 0.0

@@ -46,6 +46,7 @@ NETS = ("auto", "cnn", "mlp")
 @dataclass
 class PPOConfig(RunConfig):
     """Every setting of a run (the shared ones in :class:`minirt.rl.common.RunConfig`); one flag per field."""
+    ALGO: ClassVar[str] = "ppo"
     env_id: str = field(default="MinAtar/Breakout-v0", metadata={"help": "environment id (see minirt.make_env)"})
     total_steps: int = field(default=2_000_000, metadata={
         "help": "agent steps summed over all envs, a budget: the run takes the whole iterations of num_envs x "
@@ -200,9 +201,12 @@ METRIC_FIELDS = ["iteration", "agent_steps", "env_steps", "episodes", "recent_re
                  "value_loss", "entropy", "approx_kl", "learning_rate", "steps_per_sec"]
 
 
+Config = PPOConfig  # the settings this file's train takes (minirt.rl.algorithm)
+
+
 def train(cfg: PPOConfig, out: str | os.PathLike | None = None, resume: bool = False, progress: bool = True,
           stop_after: int | None = None, callback=None, tensorboard: bool = False, overwrite: bool = False,
-          check_finite: bool = False):
+          check_finite: bool = False, origin: dict | None = None):
     """Train; write ``metrics.csv``, ``episodes.csv``, ``provenance.json`` and checkpoints to ``out``.
 
     The run takes ``total_steps // (num_envs * num_steps)`` whole iterations (a config of less than
@@ -214,13 +218,15 @@ def train(cfg: PPOConfig, out: str | os.PathLike | None = None, resume: bool = F
     ``out/tensorboard/``. A folder that already holds a run is refused unless ``resume`` or
     ``overwrite``. ``check_finite=True`` refuses a NaN or infinite observation or reward where the
     env returns it (:class:`minirt.envs.FiniteCheck`, a debug check that leaves the numbers as they
-    are). Returns the list of metric rows (dicts).
+    are). ``origin``: where the run comes from, added to its provenance (a sweep's run gives its folder
+    as ``out``, the folder its recorded command names, and ``sweep``: the file and the grid point;
+    :func:`minirt.sweep.run_origin`). Returns the list of metric rows (dicts).
     """
     cfg.check()
     T, B = cfg.num_steps, cfg.num_envs
     iterations = max(1, cfg.total_steps // (T * B))
     run = RunLoop(cfg, "ppo", METRIC_FIELDS, iterations * T * B, out=out, resume=resume, progress=progress,
-              stop_after=stop_after, callback=callback, tensorboard=tensorboard, overwrite=overwrite)
+              stop_after=stop_after, callback=callback, tensorboard=tensorboard, overwrite=overwrite, origin=origin)
 
     # ----- environments and networks
     agent, repeats, n_actions, obs_space = make_agent(cfg)

@@ -45,6 +45,7 @@ LOG_STD_MIN, LOG_STD_MAX = -5.0, 2.0
 @dataclass
 class SACConfig(RunConfig):
     """Every setting of a run (the shared ones in :class:`minirt.rl.common.RunConfig`); one flag per field."""
+    ALGO: ClassVar[str] = "sac"
     env_id: str = field(default="Hopper-v4", metadata={"help": "environment id with a Box action space"})
     total_steps: int = field(default=1_000_000, metadata={"help": "agent steps"})
     num_layers: int = field(default=3, metadata={"help": "actor layers"})
@@ -180,9 +181,12 @@ METRIC_FIELDS = ["agent_steps", "env_steps", "episodes", "recent_return", "q_los
                  "steps_per_sec"]
 
 
+Config = SACConfig  # the settings this file's train takes (minirt.rl.algorithm)
+
+
 def train(cfg: SACConfig, out: str | os.PathLike | None = None, resume: bool = False, progress: bool = True,
           stop_after: int | None = None, callback=None, tensorboard: bool = False, overwrite: bool = False,
-          check_finite: bool = False):
+          check_finite: bool = False, origin: dict | None = None):
     """Train; write ``metrics.csv``, ``episodes.csv``, ``provenance.json`` and checkpoints to ``out``.
 
     ``resume=True`` continues from ``out/checkpoint.pt`` and ends with the same metrics as an
@@ -191,10 +195,10 @@ def train(cfg: SACConfig, out: str | os.PathLike | None = None, resume: bool = F
     with every metrics row as it is written; ``tensorboard=True`` also logs to ``out/tensorboard/``.
     A folder that already holds a run is refused unless ``resume`` or ``overwrite``.
     ``check_finite=True`` refuses a NaN or infinite observation or reward where the env returns it
-    (:class:`minirt.envs.FiniteCheck`). Returns the metric rows.
+    (:class:`minirt.envs.FiniteCheck`). ``origin`` as in :func:`minirt.rl.ppo.train`. Returns the metric rows.
     """
     run = RunLoop(cfg, "sac", METRIC_FIELDS, cfg.total_steps, out=out, resume=resume, progress=progress,
-              stop_after=stop_after, callback=callback, tensorboard=tensorboard, overwrite=overwrite)
+              stop_after=stop_after, callback=callback, tensorboard=tensorboard, overwrite=overwrite, origin=origin)
     gen, rng = run.gen, run.rng
 
     # ----- environment and networks
