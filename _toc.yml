@@ -41,4 +41,5 @@ parts:
           - file: book/api/compare
           - file: book/api/paper
           - file: book/api/provenance
+          - file: book/api/checks
       - file: book/references

@@ -34,7 +34,7 @@ _EXPORTS = {
     "make_env": "envs", "make_vec_env": "envs", "LastActionObservation": "envs",
     "RandomDelta": "timing",
 }
-_SUBMODULES = ("audit", "bench", "compare", "dag", "envs", "nets", "paper", "plotting", "provenance", "regret",
+_SUBMODULES = ("audit", "bench", "checks", "compare", "dag", "envs", "nets", "paper", "plotting", "provenance", "regret",
                "results", "rl", "runs", "skips", "speedup", "sweep", "timing")
 
 __all__ = [*_EXPORTS, "regret", "plotting", "timing", "__version__"]

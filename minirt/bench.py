@@ -42,7 +42,8 @@ import torch
 from torch.utils.flop_counter import FlopCounterMode
 
 from .compare import ALPHA, holm, versus_exact
-from .provenance import check_output_file, record, write_json
+from .checks import check_output_file, write_json
+from .provenance import record
 from .rl import ppo, sac
 from .rl.common import PRECISIONS, native_bf16
 from .speedup import machine_description, measure_matmul

@@ -37,7 +37,8 @@ from dataclasses import dataclass
 from fractions import Fraction
 from typing import Iterable
 
-from .skips import check_positive_int, check_skip, default_residual_layers, layer_sources
+from .checks import check_positive_int
+from .skips import check_skip, default_residual_layers, layer_sources
 from .timing import allowed_layers, as_fraction
 
 __all__ = ["PipelineDAG", "StepTiming", "DelayConstraintError", "MODES", "READS"]

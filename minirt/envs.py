@@ -34,7 +34,7 @@ from gymnasium import spaces
 from gymnasium.wrappers import (FrameStackObservation, RecordEpisodeStatistics, RepeatAction,
                                 TransformObservation)
 
-from .skips import check_positive_int
+from .checks import check_positive_int
 from .timing import RandomDelta, env_repeats
 
 __all__ = ["make_env", "make_vec_env", "LastActionObservation", "EnvStepCounter", "FiniteCheck", "RandomRepeatAction",

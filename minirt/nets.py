@@ -35,7 +35,8 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from .skips import SKIPS, check_positive_int, check_skip, layer_sources
+from .checks import check_positive_int
+from .skips import SKIPS, check_skip, layer_sources
 from .timing import num_stages
 
 MAX_WEIGHTS = 10**9

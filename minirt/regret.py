@@ -31,7 +31,8 @@ import numpy as np
 
 from .dag import PipelineDAG
 from .timing import RandomDelta, as_fraction, layers_per_tick, num_stages, random_delta, tick_lengths
-from .skips import check_positive_int, check_skip
+from .checks import check_positive_int
+from .skips import check_skip
 
 __all__ = ["TabularMDP", "DelayedMDP", "delayed_num_states", "AverageSolution", "p_minimax", "solve_average", "solve_finite",
            "evaluate_average", "optimal_gain", "delayed_gain", "memoryless_best", "deterministic_memoryless_best",

@@ -37,8 +37,8 @@ try:
 except ImportError:  # Windows: no advisory locks, and no check
     fcntl = None
 
-from .provenance import (atomic_write, check_writable, command_line, git_commit, naming, record, remove_stale_temps,
-                         write_json)
+from .checks import atomic_write, check_writable, naming, remove_stale_temps, write_json
+from .provenance import command_line, git_commit, record
 
 PROVENANCE = "provenance.json"
 METRICS = "metrics.csv"

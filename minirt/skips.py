@@ -9,7 +9,7 @@ and by :class:`minirt.PipelineDAG`, and the audit checks that they agree.
 
 from __future__ import annotations
 
-import numbers
+from .checks import check_positive_int
 
 SKIPS = ("none", "proj-from-obs", "proj-to-action", "proj-to-action-res", "all")
 """Allowed values of ``skip`` (paper section 5.2 and appendix E)."""
@@ -20,13 +20,6 @@ def check_skip(skip: str) -> str:
     if skip not in SKIPS:
         raise ValueError(f"skip must be one of {', '.join(map(repr, SKIPS))}; got {skip!r}")
     return skip
-
-
-def check_positive_int(name: str, value, minimum: int = 1) -> int:
-    """Return ``value`` as an int if it is an integer >= ``minimum``, else raise ``ValueError``."""
-    if isinstance(value, bool) or not isinstance(value, numbers.Integral) or value < minimum:
-        raise ValueError(f"{name} must be an integer >= {minimum}; got {value!r}")
-    return int(value)
 
 
 def layer_sources(num_layers: int, skip: str = "none") -> tuple[tuple[int, ...], ...]:

@@ -44,8 +44,8 @@ from dataclasses import dataclass
 
 import torch
 
-from .provenance import record, write_json
-from .skips import check_positive_int
+from .checks import check_positive_int, write_json
+from .provenance import record
 
 METHODS = ("sequential", "stacked", "blockdiag", "blocksparse", "carried", "net_tick", "net_layers", "net_pass")
 """The methods timed, the five kernels first, then minirt's own :class:`minirt.PipelinedMLP` (the class the
@@ -695,7 +695,8 @@ def add_arguments(parser):
 
 def main(args) -> int:
     """``python -m minirt bench-inference``: time, print the summary table, write the JSON record."""
-    from .provenance import check_output_file, command_line
+    from .checks import check_output_file
+    from .provenance import command_line
 
     if args.out:
         check_output_file(args.out, overwrite=args.overwrite)

@@ -53,7 +53,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from .provenance import atomic_write, check_writable, write_json
+from .checks import atomic_write, check_writable, write_json
 from .compare import mean_se
 from .runs import (CURVE_BINS, CURVE_FIELDS, PROVENANCE, RECORD_FILES, SUMMARY_FIELDS, binned_returns, final_eval,
                    final_return, has_checkpoint, is_finished, logged_steps, read_csv, read_provenance, run_commits,

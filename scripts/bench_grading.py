@@ -24,7 +24,7 @@ import build_assignments  # noqa: E402
 import grade_submissions  # noqa: E402
 import grading  # noqa: E402
 import sandbox  # noqa: E402
-from minirt import provenance  # noqa: E402
+from minirt import checks, provenance  # noqa: E402
 
 
 def main(argv=None) -> int:
@@ -43,7 +43,7 @@ def main(argv=None) -> int:
     if args.copies < 1 or args.jobs < 1:
         parser.error(f"--copies and --jobs must be positive integers; got {args.copies} and {args.jobs}")
     try:
-        provenance.check_output_file(args.out, "--out", overwrite=args.overwrite)
+        checks.check_output_file(args.out, "--out", overwrite=args.overwrite)
     except ValueError as e:
         parser.error(str(e))
     if problem := sandbox.isolation_problem():
@@ -73,7 +73,7 @@ def main(argv=None) -> int:
             print(f"{name}: {args.copies} submissions in {seconds:.0f} s, full marks: {full}", flush=True)
     result = provenance.record(copies=args.copies, jobs=args.jobs, cpu_count=os.cpu_count(), grading=timings, isolated=True,
                                wall_time_s=round(time.perf_counter() - start, 1))
-    provenance.write_json(args.out, result)
+    checks.write_json(args.out, result)
     print(f"stored in {args.out}")
     return 0
 

@@ -92,7 +92,7 @@ def score_row(name: str, graded: dict, result: dict) -> list:
 def write_rows(path: Path, graded: dict, rows: list[list]) -> None:
     """The scores CSV with ``rows``, replaced atomically (a grading stopped at any moment leaves the
     rows graded before it, whole)."""
-    from minirt.provenance import atomic_write
+    from minirt.checks import atomic_write
 
     with atomic_write(path, newline="") as f:
         writer = csv.writer(f)
@@ -142,7 +142,7 @@ def main(argv=None) -> int:
         parser.error(f"autograder {e}")
     if not args.same_user and (problem := sandbox.isolation_problem()):
         parser.error(problem)
-    from minirt.provenance import check_output_file, check_writable
+    from minirt.checks import check_output_file, check_writable
 
     try:
         check_output_file(args.out, "--out", overwrite=args.overwrite or args.resume)
@@ -181,7 +181,7 @@ def main(argv=None) -> int:
         rows.append(score_row(nb.name, graded, result))
         write_rows(args.out, graded, rows)
         if args.answers is not None and graded["written"]:
-            from minirt.provenance import atomic_write
+            from minirt.checks import atomic_write
 
             with atomic_write(args.answers / f"{nb.stem}.html") as f:
                 f.write(grading.answers_html(graded, nb))

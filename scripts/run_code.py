@@ -13,7 +13,7 @@ import sys
 import time
 from pathlib import Path
 
-from minirt import compare, provenance, results
+from minirt import checks, compare, provenance, results
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -72,7 +72,7 @@ def main(argv=None) -> int:
     record = provenance.record(command="python scripts/run_code.py" + (" --overwrite" if args.overwrite else ""),
                                wall_time_s=round(time.time() - start, 2), fingerprints=table,
                                excluded=list(compare.RUN_CODE_EXCLUDED), packages=list(compare.RUN_CODE_PACKAGES))
-    provenance.write_json(out, record)
+    checks.write_json(out, record)
     print(f"{out}: {len(table)} commits, {len(set(table.values()))} versions of the run code")
     return 0
 

@@ -11,7 +11,7 @@ import nbformat
 from jupyter_client.manager import KernelManager
 from nbclient import NotebookClient
 
-from minirt.provenance import atomic_write
+from minirt.checks import atomic_write
 
 
 def run(path: Path) -> float:

@@ -24,7 +24,7 @@ sys.path.insert(0, str(ROOT))
 import torch  # noqa: E402
 from tqdm import tqdm  # noqa: E402
 
-from minirt import layer_sources, provenance, results, runs, sweep  # noqa: E402
+from minirt import checks, layer_sources, provenance, results, runs, sweep  # noqa: E402
 from minirt.rl import ppo  # noqa: E402
 from minirt.rl.common import evaluation_seed  # noqa: E402
 
@@ -80,7 +80,7 @@ def main(argv=None) -> int:
                                     for r in chosen):
         parser.error("--variant must be a PPO MLP with a skip connection and no LSTM")
     try:
-        provenance.check_output_file(args.out, "--out", overwrite=args.overwrite)
+        checks.check_output_file(args.out, "--out", overwrite=args.overwrite)
     except ValueError as e:
         parser.error(str(e))
     archive = results.RESULTS_DIR / "runs" / spec["name"] if results.RESULTS_DIR else None
@@ -101,7 +101,7 @@ def main(argv=None) -> int:
                                seeds=sorted({r.seed for r in chosen}), steps=cfg.total_steps,
                                episodes=cfg.eval_episodes, threads=1, runs=out,
                                wall_time_s=round(time.perf_counter() - start, 1))
-    provenance.write_json(args.out, result)
+    checks.write_json(args.out, result)
     print(f"stored in {args.out}")
     return 0
 

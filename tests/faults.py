@@ -7,7 +7,7 @@ Every kill is a real one: the process is ended by a signal that no code can catc
 (``SIGKILL`` at a chosen write, ``SIGALRM`` with no handler at a random time), in a child forked from
 this driver, which imports torch but computes nothing (a fork is then safe and quick). The writes a
 run makes are counted in an uninterrupted reference run: each temp file written by
-:func:`minirt.provenance.atomic_write` (killed after half its bytes), each ``os.replace`` (killed
+:func:`minirt.checks.atomic_write` (killed after half its bytes), each ``os.replace`` (killed
 before it) and each append to a CSV (killed with its last bytes torn off). For every write of the
 fresh run, one child is killed there, a second child resumes and is killed at one of the writes of
 its own resume (the CSV rewrites), and a third one finishes the run. Then ``K`` kills at random
@@ -28,7 +28,7 @@ import sys
 import time
 from pathlib import Path
 
-import minirt.provenance as provenance
+import minirt.checks as checks
 import minirt.runs as runs
 from minirt.rl import ppo, sac
 
@@ -96,7 +96,7 @@ class _Writes:
                     os.truncate(path, path.stat().st_size - max(1, min(7, grown // 2)))
                 writes.die()
 
-        provenance.open = counted_open  # atomic_write's open (a module global shadows the builtin)
+        checks.open = counted_open  # atomic_write's open (a module global shadows the builtin)
         os.replace = counted_replace
         runs.append_csv = counted_append
 

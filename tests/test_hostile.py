@@ -280,16 +280,16 @@ def test_folders_that_cannot_be_written_are_refused_before_any_work(tmp_path, mo
     import os
     from types import SimpleNamespace
 
-    from minirt import provenance
+    from minirt import checks
     from minirt.__main__ import main
 
     locked = tmp_path / "locked"
     locked.mkdir()
     real_access, real_statvfs = os.access, os.statvfs
-    monkeypatch.setattr(provenance.os, "access", lambda p, mode: Path(p) != locked and real_access(p, mode))
+    monkeypatch.setattr(checks.os, "access", lambda p, mode: Path(p) != locked and real_access(p, mode))
     for read_only, word in ((True, "is on a read-only file system"), (False, "no permission to write in")):
         flag = os.ST_RDONLY if read_only else 0
-        monkeypatch.setattr(provenance.os, "statvfs", lambda p: SimpleNamespace(f_flag=flag)
+        monkeypatch.setattr(checks.os, "statvfs", lambda p: SimpleNamespace(f_flag=flag)
                             if Path(p) == locked else real_statvfs(p))
         refused(lambda: ppo.train(ppo.PPOConfig(**TINY_PPO), out=locked / "run", progress=False),
                 f"out {locked / 'run'} cannot be written: {locked} {word}".replace(f"{locked} no", "no"))
@@ -303,7 +303,7 @@ def test_folders_that_cannot_be_written_are_refused_before_any_work(tmp_path, mo
 
 
 def test_an_existing_output_file_is_kept_unless_overwrite(tmp_path):
-    from minirt.provenance import check_output_file
+    from minirt.checks import check_output_file
 
     out = tmp_path / "out.json"
     assert check_output_file(out, "--out", overwrite=False) == out  # not there yet
@@ -621,7 +621,7 @@ def test_damaged_curves_and_evaluations_are_refused_too(tmp_path):
 
 def test_a_full_disk_is_named_by_the_file_it_stopped(tmp_path, capsys, monkeypatch):
     # /dev/full answers every write with ENOSPC, as a full disk does: the checkpoint's writes go there
-    from minirt import provenance
+    from minirt import checks
     from minirt.__main__ import main
 
     real_open = open
@@ -631,7 +631,7 @@ def test_a_full_disk_is_named_by_the_file_it_stopped(tmp_path, capsys, monkeypat
             return real_open("/dev/full", mode, *args, **kwargs)
         return real_open(path, mode, *args, **kwargs)
 
-    monkeypatch.setattr(provenance, "open", full_for_checkpoints, raising=False)
+    monkeypatch.setattr(checks, "open", full_for_checkpoints, raising=False)
     out = tmp_path / "run"
     with within(60), pytest.raises(SystemExit) as ended:
         main(["train", "--algo", "ppo", "--env", "CartPole-v1", "--steps", "1024", "--out", str(out)])

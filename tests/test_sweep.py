@@ -261,8 +261,6 @@ def test_a_killed_sweep_stops_its_runs(tmp_path):
     import time
     from pathlib import Path
 
-    from minirt.rl import common
-
     path = tmp_path / "long.yaml"
     path.write_text(SPEC.replace("total_steps: 64", "total_steps: 10000000").replace("[0, 1]", "[0]"))
     proc = subprocess.Popen(

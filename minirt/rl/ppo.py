@@ -35,7 +35,7 @@ from torch import nn
 
 from ..envs import env_snapshot, make_vec_env, restore_env
 from ..nets import PipelinedCNN, PipelinedMLP
-from ..skips import check_positive_int
+from ..checks import check_positive_int
 from .agent import agent_kind
 from .common import (RunConfig, RunLoop, actor_last_actions, autocast, clear_ended, env_last_actions, evaluate,
                      probe_spaces, push_action, train_env_seed)
