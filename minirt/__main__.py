@@ -76,7 +76,7 @@ def main_train(args) -> int:
 
 def main(argv=None) -> int:
     """``python -m minirt COMMAND ...``: each command's flags and handler live beside what it runs."""
-    from . import bench, speedup, sweep
+    from . import ablation, bench, speedup, sweep
 
     argv = list(sys.argv[1:] if argv is None else argv)
     parser = argparse.ArgumentParser(prog="python -m minirt", description="minirt: real-time RL with pipelined networks")
@@ -96,7 +96,11 @@ def main(argv=None) -> int:
             description="Run every run of a sweep file (see minirt.sweep), then write results/<name>.csv.")),
         "bench-inference": speedup.add_arguments(sub.add_parser(
             "bench-inference", help="time sequential against pipelined inference",
-            description="Time one action of an N-layer MLP four ways (minirt.speedup) and write JSON.")),
+            description="Time one action of an N-layer MLP: the kernels and minirt's own net (minirt.speedup); "
+            "write JSON.")),
+        "zero-out": ablation.add_arguments(sub.add_parser(
+            "zero-out", help="the figure-5 ablation: cut each input of a trained actor's output layer",
+            description=ablation.__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)),
         "bench-training": bench.add_arguments(sub.add_parser(
             "bench-training", help="training steps/s, pipelined against instantaneous actors",
             description=bench.__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)),
