@@ -30,12 +30,10 @@ import json
 import math
 import re
 import runpy
-import sys
 import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import sandbox  # noqa: E402
 

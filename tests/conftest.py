@@ -14,6 +14,21 @@ def _seed():
 ROOT = Path(__file__).resolve().parents[1]
 
 
+def script(name: str):
+    """The module of ``scripts/<name>.py``, loaded from its file (``scripts/`` never joins ``sys.path``:
+    its ``nbval.py`` would hide the nbval package). Registered under ``name``, as ``python scripts/x.py``
+    finds its siblings: load a script's siblings before it (``grading`` imports ``sandbox``)."""
+    import importlib.util
+    import sys
+
+    if name not in sys.modules:
+        spec = importlib.util.spec_from_file_location(name, ROOT / "scripts" / f"{name}.py")
+        module = importlib.util.module_from_spec(spec)
+        sys.modules[name] = module
+        spec.loader.exec_module(module)
+    return sys.modules[name]
+
+
 @pytest.fixture(scope="session")
 def clean_copy(tmp_path_factory):
     """A clean checkout of the working tree, as a new user's clone has it: the files git tracks (and

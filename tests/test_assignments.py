@@ -18,14 +18,10 @@ from pathlib import Path
 import nbformat
 import pytest
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "scripts"))
+from conftest import ROOT, script, shell_commands, shell_environment
 
-import build_assignments  # noqa: E402
-import grade_submissions  # noqa: E402
-import grading  # noqa: E402
-import sandbox  # noqa: E402
-from conftest import shell_commands, shell_environment  # noqa: E402
+sandbox, grading, build_assignments, grade_submissions = (
+    script(name) for name in ("sandbox", "grading", "build_assignments", "grade_submissions"))
 
 COURSE = ROOT / "book" / "course.md"
 NAMES = ["delay_regret", "learning_under_delay", "pipelining"]

@@ -4,15 +4,14 @@ file an uninterrupted one writes, and ``--timeout`` reaches every grading. The r
 tests/test_assignments.py."""
 import csv
 import json
-import sys
-from pathlib import Path
 
 import pytest
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "scripts"))
+from conftest import script
 
-import grade_submissions  # noqa: E402
+for _sibling in ("sandbox", "grading"):
+    script(_sibling)
+grade_submissions = script("grade_submissions")
 
 
 @pytest.fixture
