@@ -204,6 +204,133 @@ METRIC_FIELDS = ["iteration", "agent_steps", "env_steps", "episodes", "recent_re
 Config = PPOConfig  # the settings this file's train takes (minirt.rl.algorithm)
 
 
+@dataclass
+class LoopState:
+    """What the loop carries from one iteration to the next, and a checkpoint keeps, field by field."""
+    iteration: int
+    next_obs: torch.Tensor  # (B, *obs_shape): what the next tick acts on
+    next_reset: torch.Tensor  # (B,) bool: true where next_obs starts an episode
+    next_history: torch.Tensor  # (B, last_action_dim): a_(t-1) ... a_(t-K) one-hot; width 0 if unused
+    env_steps_seen: np.ndarray  # (B,) int64: each env's env steps so far
+    actor_state: dict  # the actor's latches
+
+
+@dataclass
+class Rollout:
+    """T ticks of the pipelined actor in B envs, as the update reads them; every tensor ``(T, B, ...)``."""
+    obs: torch.Tensor  # (T, B, *obs_shape)
+    resets: torch.Tensor  # (T, B) bool
+    histories: torch.Tensor  # (T, B, last_action_dim): the last actions each tick read
+    actions: torch.Tensor  # (T, B) long
+    logprobs: torch.Tensor  # (T, B): of the actions, when they were taken
+    rewards: torch.Tensor  # (T, B)
+    dones: torch.Tensor  # (T, B): 1.0 where the episode ended at that tick
+    start_state: dict  # the actor's latches before the first tick (the update unrolls from them)
+
+
+def collect_rollout(cfg: PPOConfig, agent, envs, loop: LoopState, run, gen, n_actions: int) -> Rollout:
+    """Act for ``cfg.num_steps`` ticks in every env (actions sampled with ``gen``), moving ``loop`` on and
+    adding the episodes that end to ``run.episodes``. Called without gradients, in autocast."""
+    T, B = cfg.num_steps, cfg.num_envs
+    next_obs, next_reset, next_history, actor_state = loop.next_obs, loop.next_reset, loop.next_history, loop.actor_state
+    ro = Rollout(obs=torch.zeros((T, B, *next_obs.shape[1:]), dtype=next_obs.dtype),
+                 resets=torch.zeros((T, B), dtype=torch.bool), histories=torch.zeros((T, B, agent.actor.last_action_dim)),
+                 actions=torch.zeros((T, B), dtype=torch.long), logprobs=torch.zeros((T, B)),
+                 rewards=torch.zeros((T, B)), dones=torch.zeros((T, B)),
+                 start_state={k: v.clone() for k, v in actor_state.items()})
+    for t in range(T):
+        ro.obs[t], ro.resets[t], ro.histories[t] = next_obs, next_reset, next_history
+        logits, actor_state = actor_logits(cfg, agent, next_obs[None], actor_state, next_reset[None], next_history[None])
+        dist = torch.distributions.Categorical(logits=logits[0])
+        action = torch.multinomial(dist.probs, 1, generator=gen).squeeze(1)
+        ro.actions[t], ro.logprobs[t] = action, dist.log_prob(action)
+        obs_np, reward, term, trunc, info = envs.step(action.numpy())
+        done = np.logical_or(term, trunc)
+        next_history = history_after(agent.actor, n_actions, next_history, action, done)
+        ro.rewards[t] = torch.as_tensor(reward, dtype=torch.float32)
+        ro.dones[t] = torch.as_tensor(done, dtype=torch.float32)
+        next_obs, next_reset = torch.as_tensor(obs_np), torch.as_tensor(done)
+        if "env_steps" in info:
+            loop.env_steps_seen = np.asarray(info["env_steps"], dtype=np.int64)
+        if "final_info" in info and "episode" in info["final_info"]:
+            ep = info["final_info"]["episode"]
+            for i in np.nonzero(info["final_info"]["_episode"])[0]:
+                run.episodes.append((int(loop.env_steps_seen.sum()), float(ep["r"][i]), int(ep["l"][i])))
+    loop.next_obs, loop.next_reset, loop.next_history, loop.actor_state = next_obs, next_reset, next_history, actor_state
+    return ro
+
+
+def actor_logits(cfg: PPOConfig, agent, obs_seq, start_state, resets, histories):
+    """The actor's outputs (float32) over a ``(T, B)`` sequence from ``start_state``, and its end state;
+    ``histories (T, B, K * actions)``: the last actions read at each tick (unused when K = 0)."""
+    with autocast(cfg):
+        logits, end_state = agent.unroll(obs_seq, start_state, resets, histories)
+        return logits.float(), end_state
+
+
+def critic_value(cfg: PPOConfig, critic, obs):
+    """The undelayed critic's value (float32) of a batch of observations ``(N, *obs_shape)`` -> ``(N,)``."""
+    with autocast(cfg):
+        return critic.instantaneous(obs).float().squeeze(-1)
+
+
+def advantages_and_returns(cfg: PPOConfig, ro: Rollout, critic, next_obs):
+    """GAE on the undelayed critic: ``(advantages, returns)``, each ``(T, B)``. The critic does not act: it
+    values the whole rollout in one batched pass, after it."""
+    T, B = ro.rewards.shape
+    values = critic_value(cfg, critic, ro.obs.flatten(0, 1)).view(T, B)
+    next_value = critic_value(cfg, critic, next_obs)
+    advantages = torch.zeros((T, B))
+    last = torch.zeros(B)
+    for t in reversed(range(T)):
+        nxt = next_value if t == T - 1 else values[t + 1]
+        nonterminal = 1.0 - ro.dones[t]
+        delta_t = ro.rewards[t] + cfg.gamma * nxt * nonterminal - values[t]
+        last = delta_t + cfg.gamma * cfg.gae_lambda * nonterminal * last
+        advantages[t] = last
+    return advantages, advantages + values
+
+
+def update(cfg: PPOConfig, ro: Rollout, advantages, returns, agent, critic, optimizer, params, rng,
+           burn_in: int) -> list[tuple]:
+    """``update_epochs`` epochs of clipped-PPO steps on minibatches of whole envs (drawn with ``rng``), the
+    actor re-unrolled over the rollout from its start state; the first ``burn_in`` ticks of each
+    sequence only warm the latches up. Returns ``(policy loss, value loss, entropy, approx. KL)`` per step."""
+    T, B = ro.rewards.shape
+    envs_per_mb = B // cfg.num_minibatches
+    stats = []
+    loss_mask = torch.zeros(T, 1)
+    loss_mask[burn_in:] = 1.0
+    for _ in range(cfg.update_epochs):
+        order = rng.permutation(B)
+        for k in range(cfg.num_minibatches):
+            mb = torch.as_tensor(order[k * envs_per_mb:(k + 1) * envs_per_mb])
+            mb_state = {key: v[mb] for key, v in ro.start_state.items()}
+            logits, _ = actor_logits(cfg, agent, ro.obs[:, mb], mb_state, ro.resets[:, mb], ro.histories[:, mb])
+            dist = torch.distributions.Categorical(logits=logits)
+            new_logprob = dist.log_prob(ro.actions[:, mb])
+            ratio = (new_logprob - ro.logprobs[:, mb]).exp()
+            adv = advantages[:, mb]
+            used = loss_mask.expand_as(adv)
+            if cfg.norm_adv:
+                sel = adv[burn_in:]
+                adv = (adv - sel.mean()) / (sel.std() + 1e-8)
+            pg = torch.max(-adv * ratio, -adv * ratio.clamp(1 - cfg.clip_coef, 1 + cfg.clip_coef))
+            pg_loss = (pg * used).sum() / used.sum()
+            entropy = (dist.entropy() * used).sum() / used.sum()
+            new_value = critic_value(cfg, critic, ro.obs[:, mb].flatten(0, 1)).view(T, -1)
+            v_loss = 0.5 * ((new_value - returns[:, mb]) ** 2).mean()
+            loss = pg_loss - cfg.ent_coef * entropy + cfg.vf_coef * v_loss
+            optimizer.zero_grad()
+            loss.backward()
+            nn.utils.clip_grad_norm_(params, cfg.max_grad_norm)
+            optimizer.step()
+            with torch.no_grad():
+                approx_kl = ((((ratio - 1) - (new_logprob - ro.logprobs[:, mb])) * used).sum() / used.sum())
+            stats.append((pg_loss.item(), v_loss.item(), entropy.item(), approx_kl.item()))
+    return stats
+
+
 def train(cfg: PPOConfig, out: str | os.PathLike | None = None, resume: bool = False, progress: bool = True,
           stop_after: int | None = None, callback=None, tensorboard: bool = False, overwrite: bool = False,
           check_finite: bool = False, origin: dict | None = None):
@@ -226,9 +353,9 @@ def train(cfg: PPOConfig, out: str | os.PathLike | None = None, resume: bool = F
     T, B = cfg.num_steps, cfg.num_envs
     iterations = max(1, cfg.total_steps // (T * B))
     run = RunLoop(cfg, "ppo", METRIC_FIELDS, iterations * T * B, out=out, resume=resume, progress=progress,
-              stop_after=stop_after, callback=callback, tensorboard=tensorboard, overwrite=overwrite, origin=origin)
+                  stop_after=stop_after, callback=callback, tensorboard=tensorboard, overwrite=overwrite, origin=origin)
 
-    # ----- environments and networks
+    # ----- environments, networks, the loop's state
     agent, repeats, n_actions, obs_space = make_agent(cfg)
     actor, critic = agent.actor, make_net(cfg, obs_space, 1, actor=False)
     envs = make_envs(cfg, repeats, check_finite=check_finite)
@@ -238,130 +365,45 @@ def train(cfg: PPOConfig, out: str | os.PathLike | None = None, resume: bool = F
     params = list(actor.parameters()) + list(critic.parameters())
     optimizer = torch.optim.Adam(params, lr=cfg.learning_rate, eps=cfg.adam_eps, fused=True)
     modules = dict(actor=actor, critic=critic, optimizer=optimizer)
-    envs_per_mb = B // cfg.num_minibatches
-    gen, rng = run.gen, run.rng
-
-    # ----- the loop's state: the envs, their last observations, the actor's latches and last actions
     first_seed = train_env_seed(cfg, B)
     obs_np, info = envs.reset(seed=[first_seed + i for i in range(B)])
-    loop = dict(iteration=0, next_obs=torch.as_tensor(obs_np), next_reset=torch.zeros(B, dtype=torch.bool),
-                next_history=torch.zeros(B, actor.last_action_dim),  # a_(t-1) ... a_(t-K) one-hot; width 0 if unused
-                env_steps_seen=np.asarray(info.get("env_steps", np.zeros(B)), dtype=np.int64))
+    next_obs = torch.as_tensor(obs_np)
     with torch.no_grad():
-        loop["actor_state"] = agent.initial_state(B, obs=loop["next_obs"])  # instantaneous pass, as the paper
+        start = agent.initial_state(B, obs=next_obs)  # instantaneous pass, as the paper
+    loop = LoopState(0, next_obs, torch.zeros(B, dtype=torch.bool), torch.zeros(B, actor.last_action_dim),
+                     np.asarray(info.get("env_steps", np.zeros(B)), dtype=np.int64), start)
     saved = run.begin(modules)
     if saved is not None:
         restore_env(envs, saved.pop("envs"))
-        loop = saved
+        loop = LoopState(**saved)
 
-    def logits_over(obs_seq, start_state, resets, histories):
-        """Actor outputs (float32) over a ``(T, B)`` sequence; ``histories (T, B, K * actions)``: the
-        last actions read at each tick (unused when K = 0)."""
-        with autocast(cfg):
-            logits, end_state = agent.unroll(obs_seq, start_state, resets, histories)
-            return logits.float(), end_state
-
-    def value(obs):
-        """The undelayed critic's value (float32) of a batch of observations."""
-        with autocast(cfg):
-            return critic.instantaneous(obs).float().squeeze(-1)
-
-    while loop["iteration"] < iterations and not run.stopped(loop["iteration"]):
+    while loop.iteration < iterations and not run.stopped(loop.iteration):
         it_start = time.perf_counter()
         if cfg.anneal_lr:
-            optimizer.param_groups[0]["lr"] = cfg.learning_rate * (1 - loop["iteration"] / iterations)
-        # ----- rollout: T ticks of the pipelined actor in B envs
-        next_obs, next_reset, next_history = loop["next_obs"], loop["next_reset"], loop["next_history"]
-        actor_state = loop["actor_state"]
-        obs_buf = torch.zeros((T, B, *next_obs.shape[1:]), dtype=next_obs.dtype)
-        resets = torch.zeros((T, B), dtype=torch.bool)
-        actions = torch.zeros((T, B), dtype=torch.long)
-        histories = torch.zeros((T, B, actor.last_action_dim))
-        logprobs, rewards, dones = torch.zeros((T, B)), torch.zeros((T, B)), torch.zeros((T, B))
-        start_state = {k: v.clone() for k, v in actor_state.items()}
-        with torch.no_grad(), autocast(cfg):  # one autocast region: the weights are cast once per rollout
-            for t in range(T):
-                obs_buf[t], resets[t], histories[t] = next_obs, next_reset, next_history
-                logits, actor_state = logits_over(next_obs[None], actor_state, next_reset[None], next_history[None])
-                dist = torch.distributions.Categorical(logits=logits[0])
-                action = torch.multinomial(dist.probs, 1, generator=gen).squeeze(1)
-                actions[t], logprobs[t] = action, dist.log_prob(action)
-                obs_np, reward, term, trunc, info = envs.step(action.numpy())
-                done = np.logical_or(term, trunc)
-                next_history = history_after(actor, n_actions, next_history, action, done)
-                rewards[t] = torch.as_tensor(reward, dtype=torch.float32)
-                dones[t] = torch.as_tensor(done, dtype=torch.float32)
-                next_obs, next_reset = torch.as_tensor(obs_np), torch.as_tensor(done)
-                if "env_steps" in info:
-                    loop["env_steps_seen"] = np.asarray(info["env_steps"], dtype=np.int64)
-                if "final_info" in info and "episode" in info["final_info"]:
-                    ep = info["final_info"]["episode"]
-                    for i in np.nonzero(info["final_info"]["_episode"])[0]:
-                        run.episodes.append((int(loop["env_steps_seen"].sum()), float(ep["r"][i]), int(ep["l"][i])))
-            # the critic does not act: one batched pass over the rollout, after it
-            values = value(obs_buf.flatten(0, 1)).view(T, B)
-            next_value = value(next_obs)
-            # ----- GAE on the undelayed critic
-            advantages = torch.zeros((T, B))
-            last = torch.zeros(B)
-            for t in reversed(range(T)):
-                nxt = next_value if t == T - 1 else values[t + 1]
-                nonterminal = 1.0 - dones[t]
-                delta_t = rewards[t] + cfg.gamma * nxt * nonterminal - values[t]
-                last = delta_t + cfg.gamma * cfg.gae_lambda * nonterminal * last
-                advantages[t] = last
-            returns = advantages + values
-        loop.update(next_obs=next_obs, next_reset=next_reset, next_history=next_history, actor_state=actor_state)
+            optimizer.param_groups[0]["lr"] = cfg.learning_rate * (1 - loop.iteration / iterations)
+        # ----- rollout, then advantages (one autocast region: the weights are cast once per rollout)
+        with torch.no_grad(), autocast(cfg):
+            ro = collect_rollout(cfg, agent, envs, loop, run, run.gen, n_actions)
+            advantages, returns = advantages_and_returns(cfg, ro, critic, loop.next_obs)
         run.agent_steps += T * B
-        # ----- update: minibatches over environments, the actor re-unrolled over the rollout
-        stats = []
-        loss_mask = torch.zeros(T, 1)
-        loss_mask[burn_in:] = 1.0
-        for _ in range(cfg.update_epochs):
-            order = rng.permutation(B)
-            for k in range(cfg.num_minibatches):
-                mb = torch.as_tensor(order[k * envs_per_mb:(k + 1) * envs_per_mb])
-                mb_state = {key: v[mb] for key, v in start_state.items()}
-                logits, _ = logits_over(obs_buf[:, mb], mb_state, resets[:, mb], histories[:, mb])
-                dist = torch.distributions.Categorical(logits=logits)
-                new_logprob = dist.log_prob(actions[:, mb])
-                ratio = (new_logprob - logprobs[:, mb]).exp()
-                adv = advantages[:, mb]
-                used = loss_mask.expand_as(adv)
-                if cfg.norm_adv:
-                    sel = adv[burn_in:]
-                    adv = (adv - sel.mean()) / (sel.std() + 1e-8)
-                pg = torch.max(-adv * ratio, -adv * ratio.clamp(1 - cfg.clip_coef, 1 + cfg.clip_coef))
-                pg_loss = (pg * used).sum() / used.sum()
-                entropy = (dist.entropy() * used).sum() / used.sum()
-                new_value = value(obs_buf[:, mb].flatten(0, 1)).view(T, -1)
-                v_loss = 0.5 * ((new_value - returns[:, mb]) ** 2).mean()
-                loss = pg_loss - cfg.ent_coef * entropy + cfg.vf_coef * v_loss
-                optimizer.zero_grad()
-                loss.backward()
-                nn.utils.clip_grad_norm_(params, cfg.max_grad_norm)
-                optimizer.step()
-                with torch.no_grad():
-                    approx_kl = ((((ratio - 1) - (new_logprob - logprobs[:, mb])) * used).sum() / used.sum())
-                stats.append((pg_loss.item(), v_loss.item(), entropy.item(), approx_kl.item()))
-        loop["iteration"] += 1
+        # ----- update
+        stats = update(cfg, ro, advantages, returns, agent, critic, optimizer, params, run.rng, burn_in)
+        loop.iteration += 1
         # ----- log, evaluate, checkpoint
         recent = [r for _, r, _ in run.episodes[-20:]]
         pg_l, v_l, ent, kl = np.mean(stats, axis=0)
-        row = dict(iteration=loop["iteration"], agent_steps=run.agent_steps,
-                   env_steps=int(loop["env_steps_seen"].sum()), episodes=len(run.episodes),
-                   recent_return=float(np.mean(recent)) if recent else float("nan"),
+        row = dict(iteration=loop.iteration, agent_steps=run.agent_steps, env_steps=int(loop.env_steps_seen.sum()),
+                   episodes=len(run.episodes), recent_return=float(np.mean(recent)) if recent else float("nan"),
                    policy_loss=float(pg_l), value_loss=float(v_l), entropy=float(ent), approx_kl=float(kl),
-                   learning_rate=optimizer.param_groups[0]["lr"],
-                   steps_per_sec=T * B / (time.perf_counter() - it_start))
+                   learning_rate=optimizer.param_groups[0]["lr"], steps_per_sec=T * B / (time.perf_counter() - it_start))
         run.log(row)
         if run.due_for_eval(run.agent_steps - T * B, run.agent_steps):
             with autocast(cfg):  # one autocast region: the weights are cast once, not at every step
                 run.evaluate(lambda n, seed: make_envs(cfg, repeats, n, seed, check_finite),
                              acting_policy(cfg, agent, n_actions), evaluation_start(agent),
                              sampled=lambda generator: acting_policy(cfg, agent, n_actions, generator))
-        if loop["iteration"] == iterations or (cfg.checkpoint_every and loop["iteration"] % cfg.checkpoint_every == 0):
-            run.save(modules, **loop, envs=env_snapshot(envs))
+        if loop.iteration == iterations or (cfg.checkpoint_every and loop.iteration % cfg.checkpoint_every == 0):
+            run.save(modules, **vars(loop), envs=env_snapshot(envs))
         run.advance(T * B, steps_per_s=f"{row['steps_per_sec']:.0f}", ret=f"{row['recent_return']:.2f}")
     envs.close()
-    return run.finish(int(loop["env_steps_seen"].sum()))
+    return run.finish(int(loop.env_steps_seen.sum()))
