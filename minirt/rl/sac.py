@@ -26,7 +26,7 @@ import math
 import os
 import time
 from dataclasses import dataclass, field
-from typing import ClassVar
+from typing import ClassVar, NamedTuple
 
 import numpy as np
 import torch
@@ -105,6 +105,18 @@ class TwinQNetwork(nn.Module):
             return torch.baddbmm(b, x.float(), w).squeeze(-1)
 
 
+class Batch(NamedTuple):
+    """A replay sample (:meth:`ReplayBuffer.sample`), B sub-trajectories ending at a drawn step t."""
+    seq: torch.Tensor  # (length+1, B, D): the observations up to t, then the one after t
+    resets: torch.Tensor  # (length+1, B) bool: true at an episode's first step
+    obs: torch.Tensor  # (B, D): the transition at t
+    actions: torch.Tensor  # (B, A)
+    rewards: torch.Tensor  # (B,)
+    next_obs: torch.Tensor  # (B, D)
+    terminated: torch.Tensor  # (B,)
+    last_actions: torch.Tensor  # (length+1, B, K * A): the last actions each position read
+
+
 class ReplayBuffer:
     """Transitions of one env, with what a sub-trajectory needs: the step's absolute index and
     the absolute index of its episode's first step."""
@@ -128,8 +140,8 @@ class ReplayBuffer:
     def sample(self, batch: int, length: int, rng: np.random.Generator, num_last_actions: int = 0):
         """``length`` observations ending at a uniformly drawn step t, plus the one after t.
 
-        Returns ``obs (length+1, B, D)``, ``resets (length+1, B)`` (true at the episode's first
-        step, if it lies in the window), the transition at t, and ``last_actions (length+1, B, K * A)``
+        Returns a :class:`Batch`: ``seq (length+1, B, D)``, ``resets (length+1, B)`` (true at the episode's
+        first step, if it lies in the window), the transition at t, and ``last_actions (length+1, B, K * A)``
         with K = ``num_last_actions``: at the position of step s, the actions of steps s-1 ... s-K
         (zero where they lie before the episode's first step).
         """
@@ -155,10 +167,10 @@ class ReplayBuffer:
             slots.append(np.where(ok[..., None], self.actions[np.where(ok, before, t[None, :]) % self.capacity], 0.0))
         last_actions = (np.concatenate(slots, axis=-1) if slots
                         else np.zeros((length + 1, batch, 0), np.float32)).astype(np.float32)
-        return (torch.as_tensor(obs), torch.as_tensor(resets), torch.as_tensor(self.obs[j]),
-                torch.as_tensor(self.actions[j]), torch.as_tensor(self.rewards[j]),
-                torch.as_tensor(self.next_obs[j]), torch.as_tensor(self.terminated[j]),
-                torch.as_tensor(last_actions))
+        return Batch(torch.as_tensor(obs), torch.as_tensor(resets), torch.as_tensor(self.obs[j]),
+                     torch.as_tensor(self.actions[j]), torch.as_tensor(self.rewards[j]),
+                     torch.as_tensor(self.next_obs[j]), torch.as_tensor(self.terminated[j]),
+                     torch.as_tensor(last_actions))
 
 
 def squash(out: torch.Tensor, scale, bias, generator=None, deterministic=False):
@@ -184,6 +196,157 @@ METRIC_FIELDS = ["agent_steps", "env_steps", "episodes", "recent_return", "q_los
 Config = SACConfig  # the settings this file's train takes (minirt.rl.algorithm)
 
 
+@dataclass
+class LoopState:
+    """What the loop carries from one agent step to the next, and a checkpoint keeps, field by field."""
+    episode_start: int  # the agent step the current episode began at
+    new_episode: bool  # whether obs starts an episode
+    act_state: dict  # the actor's latches (batch 1)
+    action_history: torch.Tensor  # (1, k * A): the actor's own last k actions
+    obs: np.ndarray  # the env's last observation
+    losses: list  # (q loss, actor loss, alpha) of each update since the last metrics row
+    env_steps: int
+
+
+@dataclass
+class Learner:
+    """What SAC learns with besides the actor: the twin critics and their targets, the optimisers, the
+    temperature, and the action space's affine map (tanh's (-1, 1) onto it)."""
+    qs: nn.Module
+    q_targets: nn.Module
+    actor_params: list
+    target_pairs: list  # (trained, target) parameters
+    actor_opt: torch.optim.Optimizer
+    q_opt: torch.optim.Optimizer
+    log_alpha: torch.Tensor
+    alpha_opt: torch.optim.Optimizer
+    target_entropy: float
+    scale: torch.Tensor
+    bias: torch.Tensor
+
+
+def act(cfg: SACConfig, agent, loop: LoopState, step: int, act_space, learn: Learner, rng, gen, k: int):
+    """The action of agent step ``step``: the pipeline is stepped in every case (so that its state is right
+    when learning starts); uniform from ``rng`` before ``learning_starts``, else drawn with ``gen``."""
+    with torch.no_grad():
+        x = torch.as_tensor(loop.obs, dtype=torch.float32)[None]
+        if loop.new_episode:
+            loop.action_history = torch.zeros_like(loop.action_history)
+        out_now, loop.act_state = agent.step(x, loop.act_state, torch.tensor([loop.new_episode]), loop.action_history)
+        if step < cfg.learning_starts:
+            action = torch.as_tensor(rng.uniform(act_space.low, act_space.high), dtype=torch.float32)
+        else:
+            action = squash(out_now, learn.scale, learn.bias, generator=gen)[0][0]
+    if k:
+        loop.action_history = push_action(loop.action_history, action[None])
+    return action
+
+
+def store(env, buffer, loop: LoopState, step: int, action, run) -> None:
+    """Step the env with ``action``, keep the transition in ``buffer``, and start a new episode where one
+    ended (its return in ``run.episodes``)."""
+    next_obs, reward, term, trunc, info = env.step(action.numpy())
+    loop.env_steps = int(info.get("env_steps", loop.env_steps))
+    buffer.add(loop.obs, next_obs, action.numpy(), reward, float(term), loop.episode_start)
+    loop.new_episode = bool(term or trunc)
+    if loop.new_episode:
+        run.episodes.append((loop.env_steps, float(info["episode"]["r"]), int(info["episode"]["l"])))
+        next_obs, _ = env.reset()
+        loop.episode_start = step + 1
+    loop.obs = next_obs
+
+
+def update_critics(cfg: SACConfig, agent, learn: Learner, batch: Batch, alpha, gen):
+    """One step of both critics towards the soft Bellman target, the next action from the actor's last
+    output over the sampled sub-trajectory; returns the summed mean squared errors."""
+    with torch.no_grad(), autocast(cfg):
+        nxt = agent.last_output(batch.seq[1:], batch.resets[1:], batch.last_actions[1:]).float()
+        a2, logp2 = squash(nxt, learn.scale, learn.bias, generator=gen)
+        q_next = learn.q_targets(batch.next_obs, a2).min(dim=0).values - alpha * logp2
+        target = batch.rewards + cfg.gamma * (1 - batch.terminated) * q_next
+    with autocast(cfg):
+        q_loss = (learn.qs(batch.obs, batch.actions) - target).pow(2).mean(dim=1).sum()
+    learn.q_opt.zero_grad()
+    q_loss.backward()
+    learn.q_opt.step()
+    return q_loss
+
+
+def update_actor(cfg: SACConfig, agent, learn: Learner, batch: Batch, alpha, gen):
+    """``policy_frequency`` actor steps (as CleanRL: catching up on the skipped ones), each followed by the
+    temperature's step where it is tuned. Returns ``(actor loss, alpha)``."""
+    actor_loss = torch.tensor(float("nan"))
+    for _ in range(cfg.policy_frequency):
+        with autocast(cfg):  # a region per update: autocast casts each weight once per region
+            now = agent.last_output(batch.seq[:-1], batch.resets[:-1], batch.last_actions[:-1]).float()
+            a_pi, logp = squash(now, learn.scale, learn.bias, generator=gen)
+            q_pi = learn.qs(batch.obs, a_pi).min(dim=0).values
+            actor_loss = (alpha * logp - q_pi).mean()
+        learn.actor_opt.zero_grad()
+        actor_loss.backward(inputs=learn.actor_params)  # the critics' gradients are not needed
+        learn.actor_opt.step()
+        if cfg.autotune:
+            alpha_loss = -(learn.log_alpha.exp() * (logp.detach() + learn.target_entropy)).mean()
+            learn.alpha_opt.zero_grad()
+            alpha_loss.backward()
+            learn.alpha_opt.step()
+            alpha = learn.log_alpha.exp().detach()
+    return actor_loss, alpha
+
+
+def metrics_row(run, loop: LoopState, since_s: float) -> dict:
+    """The metrics row at this agent step, from the updates since the last row (``since_s`` seconds)."""
+    recent = [ret for _, ret, _ in run.episodes[-10:]]
+    losses = np.array(loop.losses) if loop.losses else np.full((1, 3), np.nan)
+    actor_losses = losses[np.isfinite(losses[:, 1]), 1]
+    since = run.agent_steps - (run.rows[-1]["agent_steps"] if run.rows else 0)  # the last row may be short
+    return dict(agent_steps=run.agent_steps, env_steps=loop.env_steps, episodes=len(run.episodes),
+                recent_return=float(np.mean(recent)) if recent else float("nan"), q_loss=float(losses[:, 0].mean()),
+                actor_loss=float(actor_losses.mean()) if actor_losses.size else float("nan"),
+                alpha=float(losses[-1, 2]), steps_per_sec=since / max(since_s, 1e-9))
+
+
+def make_agent(cfg: SACConfig, obs_space, act_space):
+    """The agent (its kind's wrapper around the pipelined MLP actor) and the env repeats of its delta."""
+    obs_dim, act_dim = obs_space.shape[0], act_space.shape[0]
+    kind = agent_kind(cfg.agent)
+    repeats, layers_per_tick = kind.timing(cfg.delta, cfg.num_layers)
+    k = actor_last_actions(cfg)  # the actor's own last k actions, read undelayed
+    agent = kind(PipelinedMLP(obs_dim, 2 * act_dim, hidden=cfg.hidden, num_layers=cfg.num_layers, skip=cfg.skip,
+                              lstm=cfg.lstm, layers_per_tick=layers_per_tick, last_action_dim=k * act_dim,
+                              num_last_actions=max(k, 1)))
+    return agent, repeats
+
+
+def make_learner(cfg: SACConfig, agent, obs_dim: int, act_space) -> Learner:
+    """The critics, their targets (copies), the three optimisers and the temperature."""
+    act_dim = act_space.shape[0]
+    qs = TwinQNetwork(obs_dim, act_dim, cfg.hidden)
+    q_targets = copy.deepcopy(qs)
+    actor_params = list(agent.actor.parameters())
+    log_alpha = torch.zeros(1, requires_grad=True)
+    return Learner(qs=qs, q_targets=q_targets, actor_params=actor_params,
+                   target_pairs=list(zip(qs.parameters(), q_targets.parameters())),  # load_state_dict keeps them
+                   actor_opt=torch.optim.Adam(actor_params, lr=cfg.policy_lr, fused=True),
+                   q_opt=torch.optim.Adam(qs.parameters(), lr=cfg.q_lr, fused=True), log_alpha=log_alpha,
+                   alpha_opt=torch.optim.Adam([log_alpha], lr=cfg.q_lr, fused=True), target_entropy=-float(act_dim),
+                   scale=torch.as_tensor((act_space.high - act_space.low) / 2, dtype=torch.float32),
+                   bias=torch.as_tensor((act_space.high + act_space.low) / 2, dtype=torch.float32))
+
+
+def evaluation_policy(agent, learn: Learner, k: int, generator=None):
+    """The actor stepped one tick (or undelayed): the mean action, or with a ``generator`` an action drawn
+    from the actor's tanh-Gaussian (the policy it trains)."""
+    def policy(obs, policy_state, reset):
+        act_state, recent = policy_state  # recent: the last k actions, (B, k * A)
+        recent = clear_ended(recent, reset)
+        out, act_state = agent.step(obs.to(torch.float32), act_state, reset, recent)
+        action = squash(out, learn.scale, learn.bias, generator=generator, deterministic=generator is None)[0]
+        return action.numpy(), (act_state, push_action(recent, action) if k else recent)
+
+    return policy
+
+
 def train(cfg: SACConfig, out: str | os.PathLike | None = None, resume: bool = False, progress: bool = True,
           stop_after: int | None = None, callback=None, tensorboard: bool = False, overwrite: bool = False,
           check_finite: bool = False, origin: dict | None = None):
@@ -198,63 +361,33 @@ def train(cfg: SACConfig, out: str | os.PathLike | None = None, resume: bool = F
     (:class:`minirt.envs.FiniteCheck`). ``origin`` as in :func:`minirt.rl.ppo.train`. Returns the metric rows.
     """
     run = RunLoop(cfg, "sac", METRIC_FIELDS, cfg.total_steps, out=out, resume=resume, progress=progress,
-              stop_after=stop_after, callback=callback, tensorboard=tensorboard, overwrite=overwrite, origin=origin)
+                  stop_after=stop_after, callback=callback, tensorboard=tensorboard, overwrite=overwrite, origin=origin)
     gen, rng = run.gen, run.rng
 
-    # ----- environment and networks
+    # ----- environment, networks, the loop's state
     obs_space, act_space = probe_spaces(cfg)
     if not isinstance(act_space, spaces.Box) or len(act_space.shape) != 1:
         raise ValueError(f"SAC here needs a 1-D Box action space; {cfg.env_id} has {act_space}")
     if len(obs_space.shape) != 1:
         raise ValueError(f"SAC here needs vector observations; {cfg.env_id} gives shape {obs_space.shape}")
-    obs_dim, act_dim = obs_space.shape[0], act_space.shape[0]
-    kind = agent_kind(cfg.agent)
-    repeats, layers_per_tick = kind.timing(cfg.delta, cfg.num_layers)
+    agent, repeats = make_agent(cfg, obs_space, act_space)
     env = make_env(cfg.env_id, delta=repeats, num_last_actions=env_last_actions(cfg), num_frames=cfg.frames,
                    seed=cfg.seed, check_finite=check_finite)
-    k = actor_last_actions(cfg)  # the actor's own last k actions, read undelayed
-    agent = kind(PipelinedMLP(obs_dim, 2 * act_dim, hidden=cfg.hidden, num_layers=cfg.num_layers, skip=cfg.skip,
-                              lstm=cfg.lstm, layers_per_tick=layers_per_tick, last_action_dim=k * act_dim,
-                              num_last_actions=max(k, 1)))
-    actor = agent.actor
-    qs = TwinQNetwork(obs_dim, act_dim, cfg.hidden)
-    q_targets = copy.deepcopy(qs)
-    actor_params = list(actor.parameters())
-    target_pairs = list(zip(qs.parameters(), q_targets.parameters()))  # (trained, target); load_state_dict keeps them
-    actor_opt = torch.optim.Adam(actor_params, lr=cfg.policy_lr, fused=True)
-    q_opt = torch.optim.Adam(qs.parameters(), lr=cfg.q_lr, fused=True)
-    log_alpha = torch.zeros(1, requires_grad=True)
-    alpha_opt = torch.optim.Adam([log_alpha], lr=cfg.q_lr, fused=True)
-    modules = dict(actor=actor, qs=qs, q_targets=q_targets, actor_opt=actor_opt, q_opt=q_opt, alpha_opt=alpha_opt)
-    target_entropy = -float(act_dim)
-    scale = torch.as_tensor((act_space.high - act_space.low) / 2, dtype=torch.float32)
-    bias = torch.as_tensor((act_space.high + act_space.low) / 2, dtype=torch.float32)
+    k, act_dim = actor_last_actions(cfg), act_space.shape[0]
+    learn = make_learner(cfg, agent, obs_space.shape[0], act_space)
+    modules = dict(actor=agent.actor, qs=learn.qs, q_targets=learn.q_targets, actor_opt=learn.actor_opt,
+                   q_opt=learn.q_opt, alpha_opt=learn.alpha_opt)
     length = agent.replay_length(cfg.history)
-    buffer = ReplayBuffer(min(cfg.buffer_size, cfg.total_steps), obs_dim, act_dim)
-
-    # ----- the loop's state: the env's last observation, the actor's latches and last actions, the buffer
+    buffer = ReplayBuffer(min(cfg.buffer_size, cfg.total_steps), obs_space.shape[0], act_dim)
     obs, _ = env.reset(seed=cfg.seed)
-    loop = dict(episode_start=0, new_episode=True, act_state=agent.initial_state(1),
-                action_history=torch.zeros(1, k * act_dim), obs=obs, losses=[], env_steps=0)
+    loop = LoopState(0, True, agent.initial_state(1), torch.zeros(1, k * act_dim), obs, [], 0)
     saved = run.begin(modules)
     if saved is not None:
         with torch.no_grad():
-            log_alpha.copy_(saved.pop("log_alpha"))
+            learn.log_alpha.copy_(saved.pop("log_alpha"))
         restore_env(env, saved.pop("env"))
         buffer = saved.pop("buffer")
-        loop = saved
-
-    def evaluation_policy(generator=None):
-        """The actor stepped one tick (or undelayed): the mean action, or with a ``generator`` an
-        action drawn from the actor's tanh-Gaussian (the policy it trains)."""
-        def policy(obs, policy_state, reset):
-            act_state, recent = policy_state  # recent: the last k actions, (B, k * A)
-            recent = clear_ended(recent, reset)
-            out, act_state = agent.step(obs.to(torch.float32), act_state, reset, recent)
-            action = squash(out, scale, bias, generator=generator, deterministic=generator is None)[0]
-            return action.numpy(), (act_state, push_action(recent, action) if k else recent)
-
-        return policy
+        loop = LoopState(**saved)
 
     def make_eval_envs(n, seed):
         return make_vec_env(cfg.env_id, n, delta=repeats, num_last_actions=env_last_actions(cfg),
@@ -263,91 +396,40 @@ def train(cfg: SACConfig, out: str | os.PathLike | None = None, resume: bool = F
     t_log = time.perf_counter()
     while run.agent_steps < cfg.total_steps and not run.stopped(run.agent_steps):
         step = run.agent_steps
-        # ----- act (the pipeline runs in every case, so its state is right when learning starts)
-        with torch.no_grad():
-            x = torch.as_tensor(loop["obs"], dtype=torch.float32)[None]
-            if loop["new_episode"]:
-                loop["action_history"] = torch.zeros_like(loop["action_history"])
-            out_now, loop["act_state"] = agent.step(x, loop["act_state"], torch.tensor([loop["new_episode"]]),
-                                                    loop["action_history"])
-            if step < cfg.learning_starts:
-                action = torch.as_tensor(rng.uniform(act_space.low, act_space.high), dtype=torch.float32)
-            else:
-                action = squash(out_now, scale, bias, generator=gen)[0][0]
-        if k:
-            loop["action_history"] = push_action(loop["action_history"], action[None])
-        next_obs, reward, term, trunc, info = env.step(action.numpy())
-        loop["env_steps"] = int(info.get("env_steps", loop["env_steps"]))
-        buffer.add(loop["obs"], next_obs, action.numpy(), reward, float(term), loop["episode_start"])
-        loop["new_episode"] = bool(term or trunc)
-        if loop["new_episode"]:
-            run.episodes.append((loop["env_steps"], float(info["episode"]["r"]), int(info["episode"]["l"])))
-            next_obs, _ = env.reset()
-            loop["episode_start"] = step + 1
-        loop["obs"] = next_obs
+        # ----- act, store
+        action = act(cfg, agent, loop, step, act_space, learn, rng, gen, k)
+        store(env, buffer, loop, step, action, run)
         run.agent_steps = step + 1
-        # ----- learn
+        # ----- update the critics, the actor, the targets
         if run.agent_steps > cfg.learning_starts:
-            seq, resets, o, a, r, o2, done, hist = buffer.sample(cfg.batch_size, length, rng, k)
-            alpha = log_alpha.exp().detach() if cfg.autotune else torch.tensor(cfg.alpha)
-            with torch.no_grad(), autocast(cfg):
-                nxt = agent.last_output(seq[1:], resets[1:], hist[1:]).float()
-                a2, logp2 = squash(nxt, scale, bias, generator=gen)
-                q_next = q_targets(o2, a2).min(dim=0).values - alpha * logp2
-                target = r + cfg.gamma * (1 - done) * q_next
-            with autocast(cfg):
-                q_loss = (qs(o, a) - target).pow(2).mean(dim=1).sum()  # the critics' mean squared errors, summed
-            q_opt.zero_grad()
-            q_loss.backward()
-            q_opt.step()
+            batch = buffer.sample(cfg.batch_size, length, rng, k)
+            alpha = learn.log_alpha.exp().detach() if cfg.autotune else torch.tensor(cfg.alpha)
+            q_loss = update_critics(cfg, agent, learn, batch, alpha, gen)
             actor_loss = torch.tensor(float("nan"))
             if run.agent_steps % cfg.policy_frequency == 0:
-                for _ in range(cfg.policy_frequency):  # as CleanRL: catch up on the skipped updates
-                    with autocast(cfg):  # a region per update: autocast casts each weight once per region
-                        now = agent.last_output(seq[:-1], resets[:-1], hist[:-1]).float()
-                        a_pi, logp = squash(now, scale, bias, generator=gen)
-                        q_pi = qs(o, a_pi).min(dim=0).values
-                        actor_loss = (alpha * logp - q_pi).mean()
-                    actor_opt.zero_grad()
-                    actor_loss.backward(inputs=actor_params)  # the critics' gradients are not needed
-                    actor_opt.step()
-                    if cfg.autotune:
-                        alpha_loss = -(log_alpha.exp() * (logp.detach() + target_entropy)).mean()
-                        alpha_opt.zero_grad()
-                        alpha_loss.backward()
-                        alpha_opt.step()
-                        alpha = log_alpha.exp().detach()
+                actor_loss, alpha = update_actor(cfg, agent, learn, batch, alpha, gen)
             if run.agent_steps % cfg.target_frequency == 0:
                 with torch.no_grad():
-                    for p, pt in target_pairs:
+                    for p, pt in learn.target_pairs:
                         pt.lerp_(p, cfg.tau)
-            loop["losses"].append((q_loss.item(), actor_loss.item(), float(alpha)))
+            loop.losses.append((q_loss.item(), actor_loss.item(), float(alpha)))
         # ----- log, evaluate, checkpoint
         at_row = run.agent_steps % cfg.log_every == 0 or run.agent_steps == cfg.total_steps
         if at_row:
-            recent = [ret for _, ret, _ in run.episodes[-10:]]
-            losses = np.array(loop["losses"]) if loop["losses"] else np.full((1, 3), np.nan)
-            actor_losses = losses[np.isfinite(losses[:, 1]), 1]
             now = time.perf_counter()
-            since = run.agent_steps - (run.rows[-1]["agent_steps"] if run.rows else 0)  # the last row may be short
-            row = dict(agent_steps=run.agent_steps, env_steps=loop["env_steps"], episodes=len(run.episodes),
-                       recent_return=float(np.mean(recent)) if recent else float("nan"),
-                       q_loss=float(losses[:, 0].mean()),
-                       actor_loss=float(actor_losses.mean()) if actor_losses.size else float("nan"),
-                       alpha=float(losses[-1, 2]), steps_per_sec=since / max(now - t_log, 1e-9))
-            t_log = now
-            loop["losses"] = []
+            row, t_log, loop.losses = metrics_row(run, loop, now - t_log), now, []
             run.log(row)
         if run.due_for_eval(run.agent_steps - 1, run.agent_steps):
             t_eval = time.perf_counter()
-            run.evaluate(make_eval_envs, evaluation_policy(),
+            run.evaluate(make_eval_envs, evaluation_policy(agent, learn, k),
                          (agent.initial_state(cfg.eval_episodes), torch.zeros(cfg.eval_episodes, k * act_dim)),
-                         sampled=evaluation_policy, digits=1)
+                         sampled=lambda generator: evaluation_policy(agent, learn, k, generator), digits=1)
             t_log += time.perf_counter() - t_eval  # steps/s counts training only
         if at_row and (run.agent_steps == cfg.total_steps
                        or (cfg.checkpoint_every and run.agent_steps % cfg.checkpoint_every == 0)):
-            run.save(modules, **loop, log_alpha=log_alpha.detach().clone(), buffer=buffer, env=env_snapshot(env))
+            run.save(modules, **vars(loop), log_alpha=learn.log_alpha.detach().clone(), buffer=buffer,
+                     env=env_snapshot(env))
         run.advance(1, **({"steps_per_s": f"{row['steps_per_sec']:.0f}", "ret": f"{row['recent_return']:.1f}"}
                           if at_row else {}))
     env.close()
-    return run.finish(loop["env_steps"])
+    return run.finish(loop.env_steps)
