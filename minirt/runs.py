@@ -40,13 +40,21 @@ except ImportError:  # Windows: no advisory locks, and no check
 from .checks import atomic_write, check_writable, naming, remove_stale_temps, write_json
 from .provenance import command_line, git_commit, record
 
+#: The run's provenance (command, config, seed, commit, machine, versions; steps and wall time when finished).
 PROVENANCE = "provenance.json"
+#: One row per metrics row of the training loop (the algorithm's ``METRIC_FIELDS``).
 METRICS = "metrics.csv"
+#: One row per episode that ended (:data:`EPISODE_FIELDS`).
 EPISODES = "episodes.csv"
+#: One row per evaluation and policy (:data:`EVAL_FIELDS`).
 EVALS = "eval.csv"
+#: The last checkpoint (:func:`write_checkpoint`).
 CHECKPOINT = "checkpoint.pt"
+#: The checkpoint before the last one, kept in case the last one is damaged.
 PREVIOUS_CHECKPOINT = "checkpoint.prev.pt"
+#: The lock file a training process holds (:func:`hold_folder`).
 LOCK = ".lock"
+#: The folder of TensorBoard's event files (``tensorboard=True``).
 TENSORBOARD = "tensorboard"
 #: What the archive (``results/runs/<name>/<run>/``) keeps of a finished run, all but the checkpoint.
 RECORD_FILES = (PROVENANCE, METRICS, EPISODES, EVALS)

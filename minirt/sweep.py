@@ -230,7 +230,7 @@ def _same_record(run_dir: Path, target: Path) -> bool:
 
 
 def archive_run(run_dir: Path, target: Path) -> bool:
-    """Copy a finished run's record files (:data:`RECORD_FILES`, no checkpoint) to ``target``.
+    """Copy a finished run's record files (:data:`minirt.runs.RECORD_FILES`, no checkpoint) to ``target``.
 
     The copy is made in a temporary folder and renamed into place, so the archive never holds
     half a run. Returns whether anything was copied (False: not finished, or already there).
