@@ -565,9 +565,9 @@ def net_table(data: dict, layers=(3, 10, 30, 100), batch: int = 1, threads: int 
     """A :class:`minirt.results.Table` of minirt's own :class:`minirt.PipelinedMLP` beside the lean
     kernels, for the chosen rows: the median time per action (us) of its tick (``net_tick``), of the lean
     tick that carries its latches (``carried``) and of the lean stacked product (``stacked``), and the
-    paired ratios (median and range over the repeats, :data:`PAIRED_RATIOS`): its tick over the carried
-    one, the carried tick over the product alone, its own forward pass over its tick, and its per-layer
-    tick over its stacked one. Rows stored before ``carried`` was timed show "-" there."""
+    paired ratios (:data:`PAIRED_RATIOS`; the median over the repeats, and for the first also its range):
+    its tick over the carried one, the carried tick over the product alone, its own forward pass over its
+    tick, and its per-layer tick over its stacked one. Rows stored before ``carried`` was timed show "-" there."""
     from .results import Table
 
     def ratio(r, name):
@@ -577,16 +577,22 @@ def net_table(data: dict, layers=(3, 10, 30, 100), batch: int = 1, threads: int 
     def micros(r, m):
         return f"{r[m]['median_s'] * 1e6:.1f}" if r.get(m) else "-"
 
+    def median(r, name):
+        v = r.get(name)
+        return "-" if v is None else f"{v['median']:.2f}"
+
     header = ["N", "net tick (us)", "carried (us)", "stacked (us)", "net tick / carried", "carried / stacked",
               "net pass / net tick", "per-layer / net tick"]
     body = []
     for r in _rows(data, layers, batch, threads, needs=("net_tick",)):
         body.append([str(r["layers"]), *(micros(r, m) for m in ("net_tick", "carried", "stacked")),
-                     *(ratio(r, name) for name in ("net_tick_over_carried", "carried_over_stacked",
-                                                   "net_pass_over_net_tick", "net_layers_over_net_tick"))])
+                     ratio(r, "net_tick_over_carried"),
+                     *(median(r, name) for name in ("carried_over_stacked", "net_pass_over_net_tick",
+                                                    "net_layers_over_net_tick"))])
     return Table(header, body, numeric=header,
                  caption=f"minirt.PipelinedMLP (width = hidden = output, as the kernels), batch {batch}, {threads} "
-                 "thread(s): median time per action, and the ratios of paired repeats (median, min-max)")
+                 "thread(s): median time per action, and the medians of the ratios of paired repeats (for the "
+                 "net's tick over the carried one also their range, min-max)")
 
 
 def net_findings(data: dict, min_layers: int = 3, batch: int = 1, threads: int = 1) -> dict:
