@@ -168,23 +168,24 @@ def read_csv(path, required: tuple[str, ...], key: tuple[str, ...] = (), summary
                 ([f"the header repeats {doubled}"] if doubled else [])
                 + ([f"the header lacks the columns {lacking}"] if lacking else [])))
                 + f" (a file of this kind has {', '.join(required)})")
+        # the columns to check, from the header once (every row has its fields: checked first)
+        numbers = [(name, int if name in _INTS else float) for name in _FLOATS + _INTS if name in header]
+        pairs = [name for name in _PAIRS if f"{name}_mean" in header and f"{name}_se" in header]
         rows, seen = [], {}
         for row in reader:
             line = reader.line_num
             if None in row or None in row.values():
                 got = len(row) - (None in row) + len(row.get(None, ())) - sum(v is None for v in row.values())
                 raise ValueError(f"{path}, line {line}: {got} fields, the header has {len(header)}")
-            for name in _FLOATS + _INTS:
-                if name in row:
-                    row[name] = _number(path, line, name, row[name], int if name in _INTS else float)
+            for name, kind in numbers:
+                row[name] = _number(path, line, name, row[name], kind)
             n = row.get("n_seeds", row.get("episodes"))  # what a standard error is over: seeds, or episodes
-            for name in _PAIRS:
-                if f"{name}_mean" in row and f"{name}_se" in row:
-                    mean, se = row[f"{name}_mean"], row[f"{name}_se"]
-                    if se < 0 or (math.isnan(mean) and not math.isnan(se)) or (
-                            math.isnan(se) and not math.isnan(mean) and not (isinstance(n, int) and n < 2)):
-                        raise ValueError(f"{path}, line {line}: {name}_se = {se} with {name}_mean = {mean}; a "
-                                         "standard error is >= 0, and missing exactly where its mean is")
+            for name in pairs:
+                mean, se = row[f"{name}_mean"], row[f"{name}_se"]
+                if se < 0 or (math.isnan(mean) and not math.isnan(se)) or (
+                        math.isnan(se) and not math.isnan(mean) and not (isinstance(n, int) and n < 2)):
+                    raise ValueError(f"{path}, line {line}: {name}_se = {se} with {name}_mean = {mean}; a "
+                                     "standard error is >= 0, and missing exactly where its mean is")
             if "delta" in row:
                 _check_delta(row["delta"], f"{path}, line {line}, column delta")
             if row.get("final_returns"):
@@ -248,6 +249,7 @@ def logged_steps(run_dir) -> int:
     path = Path(run_dir) / METRICS
     if not path.exists():
         return 0
+    # not read_csv: a status needs only the last row's first field, of a file a running job may be appending to
     with open(path, newline="") as f:
         last = None
         for last in csv.DictReader(f):
@@ -269,9 +271,10 @@ def read_eval(run_dir) -> list[dict]:
     return rows
 
 
-def final_return(run_dir, fraction: float = 0.1) -> float:
-    """Mean return of the episodes that ended in the last ``fraction`` of the run's env steps."""
-    rows = read_episodes(run_dir)
+def final_return(run_dir, fraction: float = 0.1, episodes=None) -> float:
+    """Mean return of the episodes that ended in the last ``fraction`` of the run's env steps. ``episodes``:
+    the run's :func:`read_episodes`, where the caller has read them already."""
+    rows = read_episodes(run_dir) if episodes is None else episodes
     if not rows:
         return float("nan")
     total = read_provenance(run_dir).get("env_steps") or rows[-1][0]
@@ -279,19 +282,22 @@ def final_return(run_dir, fraction: float = 0.1) -> float:
     return float(np.mean(tail)) if tail else rows[-1][1]
 
 
-def final_eval(run_dir, policy: str = "deterministic") -> tuple[float, int, float]:
+def final_eval(run_dir, policy: str = "deterministic", evals=None) -> tuple[float, int, float]:
     """The last evaluation of a run with ``policy`` (mean return, episodes, mean episode length), or
-    (nan, 0, nan) if it has none."""
-    rows = read_eval(run_dir) if (Path(run_dir) / EVALS).exists() else []
+    (nan, 0, nan) if it has none. ``evals``: the run's :func:`read_eval`, where the caller has read it already."""
+    if evals is None:
+        evals = read_eval(run_dir) if (Path(run_dir) / EVALS).exists() else []
+    rows = evals
     rows = [r for r in rows if r["policy"] == policy]
     if not rows:
         return float("nan"), 0, float("nan")
     return rows[-1]["return_mean"], rows[-1]["episodes"], rows[-1]["length_mean"]
 
 
-def binned_returns(run_dir, total_env_steps: float, bins: int = CURVE_BINS) -> np.ndarray:
-    """Mean return of the episodes ending in each of ``bins`` equal spans of env steps (nan if none)."""
-    rows = np.array(read_episodes(run_dir), dtype=float).reshape(-1, 2)
+def binned_returns(run_dir, total_env_steps: float, bins: int = CURVE_BINS, episodes=None) -> np.ndarray:
+    """Mean return of the episodes ending in each of ``bins`` equal spans of env steps (nan if none).
+    ``episodes`` as in :func:`final_return`."""
+    rows = np.array(read_episodes(run_dir) if episodes is None else episodes, dtype=float).reshape(-1, 2)
     which = np.minimum((rows[:, 0] / total_env_steps * bins).astype(int), bins - 1)
     return np.array([rows[which == b, 1].mean() if (which == b).any() else np.nan for b in range(bins)])
 

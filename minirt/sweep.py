@@ -55,9 +55,9 @@ import yaml
 
 from .checks import atomic_write, check_writable, write_json
 from .compare import mean_se
-from .runs import (CURVE_BINS, CURVE_FIELDS, PROVENANCE, RECORD_FILES, SUMMARY_FIELDS, binned_returns, final_eval,
-                   final_return, has_checkpoint, is_finished, logged_steps, read_csv, read_provenance, run_commits,
-                   write_csv)
+from .runs import (CURVE_BINS, CURVE_FIELDS, EVALS, PROVENANCE, RECORD_FILES, SUMMARY_FIELDS, binned_returns,
+                   final_eval, final_return, has_checkpoint, is_finished, logged_steps, read_csv, read_episodes,
+                   read_eval, read_provenance, run_commits, write_csv)
 from .rl import ALGOS, algorithm
 
 FILTER_KEYS = ("env_id", "variant", "delta", "seed")
@@ -565,11 +565,15 @@ def aggregate(path, runs_dir="runs", results_dir="results") -> Path:
                else " ".join(["python -m minirt sweep", str(path)]))
     rows, curves = [], []
     for (env_id, variant, delta), items in groups.items():
-        finals = [final_return(d) for _, d, _ in items]
+        # each run's episodes and evaluations, read once: the summary and the curves use both
+        episodes = [read_episodes(d) for _, d, _ in items]
+        run_evals = [read_eval(d) if (d / EVALS).exists() else [] for _, d, _ in items]
+        finals = [final_return(d, episodes=e) for (_, d, _), e in zip(items, episodes)]
         final_mean, final_se, n = mean_se(finals)
-        evals = [final_eval(d) for _, d, _ in items]
+        evals = [final_eval(d, evals=e) for (_, d, _), e in zip(items, run_evals)]
         eval_mean, eval_se, _ = mean_se([e for e, _, _ in evals])
-        sampled_mean, sampled_se, _ = mean_se([final_eval(d, "sampled")[0] for _, d, _ in items])
+        sampled_mean, sampled_se, _ = mean_se([final_eval(d, "sampled", evals=e)[0]
+                                               for (_, d, _), e in zip(items, run_evals)])
         env_steps = max(int(p.get("env_steps") or 0) for _, _, p in items)
         rows.append(dict(env_id=env_id, variant=variant, delta=delta, n_seeds=len(items),
                          seeds=" ".join(str(r.seed) for r, _, _ in items), steps=items[0][2].get("steps"),
@@ -582,7 +586,8 @@ def aggregate(path, runs_dir="runs", results_dir="results") -> Path:
                          wall_time_s=round(sum(p.get("wall_time_s", 0.0) for _, _, p in items), 1),
                          minirt_commit=" ".join(sorted({_short(c) for _, _, p in items for c in run_commits(p)})),
                          command=command))
-        per_run = np.array([binned_returns(d, env_steps) for _, d, _ in items])  # (seeds, bins)
+        per_run = np.array([binned_returns(d, env_steps, episodes=e)
+                            for (_, d, _), e in zip(items, episodes)])  # (seeds, bins)
         for b in range(CURVE_BINS):
             mean, se, k = mean_se(per_run[:, b])
             curves.append(dict(env_id=env_id, variant=variant, delta=delta,
