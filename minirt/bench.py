@@ -104,19 +104,26 @@ def sac_anatomy(steps, repeats, narrow_hidden=16, threads=1):
                 repeats=[[round(f, 3), round(n, 3)] for f, n in pairs])
 
 
+TRAINING_DEFAULTS = {"algos": ["ppo", "sac"], "ppo_steps": 8192, "sac_steps": 3000, "precision": None,
+                     "threads": 1, "anatomy": False}
+"""The defaults of the flags that choose the pipelined-against-instantaneous measurement (and that the
+side-by-side mode refuses when they are changed)."""
+
+
 def add_arguments(parser):
     """The ``python -m minirt bench-training`` flags on ``parser``; returns the handler, :func:`main`."""
-    parser.add_argument("--algos", nargs="+", choices=("ppo", "sac"), default=["ppo", "sac"],
+    d = TRAINING_DEFAULTS
+    parser.add_argument("--algos", nargs="+", choices=("ppo", "sac"), default=list(d["algos"]),
                         help="algorithms to measure")
-    parser.add_argument("--ppo-steps", type=int, default=8192, help="agent steps per PPO run (multiple of 1024)")
-    parser.add_argument("--sac-steps", type=int, default=3000, help="agent steps per SAC run (> 1000)")
-    parser.add_argument("--precision", nargs="+", choices=PRECISIONS, default=None,
+    parser.add_argument("--ppo-steps", type=int, default=d["ppo_steps"], help="agent steps per PPO run (multiple of 1024)")
+    parser.add_argument("--sac-steps", type=int, default=d["sac_steps"], help="agent steps per SAC run (> 1000)")
+    parser.add_argument("--precision", nargs="+", choices=PRECISIONS, default=d["precision"],
                         help="precisions to measure, for each algorithm (default: fp32, and bf16 where the CPU "
                              "runs it natively; emulated bf16 is many times slower)")
     parser.add_argument("--repeats", type=int, default=1,
                         help="measure each case this many times (pipelined, then instantaneous) and report medians; "
                              "a shared machine's speed drifts by tens of percent")
-    parser.add_argument("--threads", type=int, default=1,
+    parser.add_argument("--threads", type=int, default=d["threads"],
                         help="torch threads (default 1, as training runs use unless told otherwise)")
     parser.add_argument("--anatomy", action="store_true",
                         help="also say where a float32 SAC step's time goes (needs --algos sac and fp32)")
@@ -210,10 +217,8 @@ def main_side_by_side(args) -> int:
     import subprocess
     from pathlib import Path
 
-    given = {"--algos": args.algos != ["ppo", "sac"], "--ppo-steps": args.ppo_steps != 8192,
-             "--sac-steps": args.sac_steps != 3000, "--precision": args.precision is not None,
-             "--threads": args.threads != 1, "--anatomy": args.anatomy}
-    unused = [flag for flag, yes in given.items() if yes]
+    unused = ["--" + name.replace("_", "-") for name, default in TRAINING_DEFAULTS.items()
+              if getattr(args, name) != default]
     if unused:
         raise ValueError(f"{', '.join(unused)} do not apply beside the public code (it runs its own cases at one "
                          "thread, float32; choose them with --cases)")

@@ -251,7 +251,8 @@ def run_method(w: PipelineWeights, method: str, latches: torch.Tensor, prepared=
     ``sequential`` returns the action ``(1, B, H)`` of a full forward pass on ``latches[:1]``.
     """
     if method not in METHODS or method in NET_METHODS:
-        raise ValueError(f"method must be one of {METHODS[:5]} (the nets are timed by time_method); got {method!r}")
+        raise ValueError(f"method must be one of {(*KERNELS, 'carried')} (the nets are timed by time_method); "
+                         f"got {method!r}")
     prepared = prepare(w, method) if prepared is None else prepared
     if method == "sequential":
         return sequential_action(w, latches[:1], prepared)
@@ -539,8 +540,9 @@ def benchmark(layers=(1, 2, 3, 5, 10, 20, 30, 50, 100), batches=(1, 64), threads
 
 
 def _rows(data: dict, layers, batch: int, threads: int, needs=("stacked", "sequential", "read_s")):
-    """The stored rows at ``layers``, ``batch`` and ``threads`` that hold every measurement in ``needs``."""
-    return [r for r in data["results"] if r["layers"] in layers and r["batch"] == batch
+    """The stored rows at ``layers`` (None: every depth), ``batch`` and ``threads`` that hold every measurement
+    in ``needs``."""
+    return [r for r in data["results"] if (layers is None or r["layers"] in layers) and r["batch"] == batch
             and r["threads"] == threads and all(r.get(k) for k in needs)]
 
 
@@ -602,8 +604,7 @@ def net_findings(data: dict, min_layers: int = 3, batch: int = 1, threads: int =
     and to the lean carried tick, each as ``(ratio, N)``; None where no row has it), ``carried_over_stacked``
     (``(least, most)`` of what carrying the latches costs), ``pass_not_slower`` (the N where the net's forward
     pass is not slower than its tick) and ``least_layers_gain`` (the smallest per-layer tick / stacked tick)."""
-    rows = [r for r in _rows(data, [r["layers"] for r in data["results"]], batch, threads, needs=("net_tick",))
-            if r["layers"] >= min_layers]
+    rows = [r for r in _rows(data, None, batch, threads, needs=("net_tick",)) if r["layers"] >= min_layers]
 
     def most(name):
         found = [(r[name]["median"], r["layers"]) for r in rows if r.get(name)]
