@@ -28,6 +28,8 @@ $(STAMP): requirements.txt pyproject.toml
 	touch $(STAMP)
 
 # The notebooks' kernel (python3) is the venv's Python, shown as "minirt" in JupyterLab's kernel picker.
+# Every target that runs a kernel (unit, nbval, notebooks, lab) needs it made with the install, so that it
+# is never older than the stamp: a test's clean copy (a link to this venv) would rewrite it otherwise.
 $(KERNEL): $(STAMP)
 	$(BIN)/python -m ipykernel install --sys-prefix --name python3 --display-name "minirt" >/dev/null
 
@@ -68,19 +70,19 @@ test:
 # each file's tests, so that its module fixtures, e.g. the archives' re-runs, are built once), except
 # where a file names groups of its own: tests/test_assignments.py grades each assignment in its own.
 # The 20 slowest tests are listed at the end, to show where the suite spends its time.
-unit: $(STAMP)
+unit: $(STAMP) $(KERNEL)
 	$(BIN)/python -m pytest -q -n auto --dist loadgroup --durations=20 tests
 
 # nbval over every notebook under two of torch's CPU kernel sets at once (one thread each): a stored
 # output that only one of them reproduces would fail on another CPU. NBVAL_CAPABILITIES picks them.
 NBVAL_CAPABILITIES ?= default avx2
-nbval: $(STAMP)
+nbval: $(STAMP) $(KERNEL)
 	$(BIN)/python scripts/nbval.py $(NBVAL_CAPABILITIES)
 
 # Re-execute every notebook in quick mode and store its outputs (and widget state);
 # NOTEBOOKS names fewer, e.g. make notebooks NOTEBOOKS=notebooks/01_pipelining.ipynb
 NOTEBOOKS ?= notebooks/*.ipynb
-notebooks: $(STAMP)
+notebooks: $(STAMP) $(KERNEL)
 	$(BIN)/python scripts/run_notebooks.py $(NOTEBOOKS)
 
 # JupyterLab on the chapters; its python3 kernel ("minirt") is .venv's Python, with minirt installed.

@@ -6,7 +6,8 @@ The public API, as a course assignment imports it::
     net = minirt.PipelinedMLP(obs_dim=11, out_dim=6, num_layers=3, skip="proj-from-obs")
     minirt.audit(net)                      # the delay constraint, checked on the module
     dag = minirt.PipelineDAG(3, skip="proj-from-obs", delta=2)
-    env = minirt.make_env("Hopper-v4", delta=2, num_last_actions=2)
+    timing = minirt.Timing.pipelined(2, num_layers=3)   # δ = 2: one layer a tick, a tick 2 env steps
+    env = minirt.make_env("Hopper-v4", repeats=timing.env_repeats, num_last_actions=2)
 
 Modules: :mod:`minirt.timing` (δ and what follows from it: env repeats, layers per tick,
 stages, the constraint floor(k/δ)), :mod:`minirt.nets` (pipelined networks), :mod:`minirt.dag` (the delayed-layer
@@ -33,6 +34,7 @@ _EXPORTS = {
     "audit": "audit", "observation_lags": "audit", "measure_paths": "audit", "AuditReport": "audit",
     "make_env": "envs", "make_vec_env": "envs", "LastActionObservation": "envs",
     "RandomDelta": "timing",
+    "Timing": "timing",
 }
 _SUBMODULES = ("audit", "bench", "checks", "compare", "dag", "envs", "nets", "paper", "plotting", "provenance", "regret",
                "results", "rl", "runs", "skips", "speedup", "sweep", "timing")

@@ -55,7 +55,6 @@ from __future__ import annotations
 
 import copy
 import inspect
-import math
 from dataclasses import dataclass, field
 from fractions import Fraction
 
@@ -64,7 +63,7 @@ from torch import nn
 from torch.overrides import TorchFunctionMode
 
 from .dag import DelayConstraintError, PipelineDAG
-from .timing import allowed_layers, as_fraction
+from .timing import Timing, allowed_layers
 
 __all__ = ["observation_lags", "measure_paths", "audit", "AuditReport", "INPUTS"]
 
@@ -524,22 +523,21 @@ def _compare(linear, moved, mode: str, clock) -> list[str]:
 
 
 class _Clock:
-    """The env steps of a module's ticks, by the timing model of :class:`minirt.PipelineDAG`: the module's
-    call tau computes the DAG's tick tau - 1 (a tick lasts ``D = layers_per_tick * delta`` steps), so the
-    observation given at call tau is ``s_floor(tau D)`` and the output of call t is the action of step
-    ``ceil((t - 1) D + r delta)``, r the output layer's place in its macro layer."""
+    """The env steps of a module's calls, by the timing model of :class:`minirt.PipelineDAG` (the
+    arithmetic is :class:`minirt.timing.Timing`'s): the module's call tau computes the DAG's tick tau - 1,
+    so the observation given at call tau is ``s_floor(tau D)`` (a tick lasts ``D = layers_per_tick *
+    delta`` steps) and the output of call t is the action of tick t - 1."""
 
-    def __init__(self, delta: Fraction, layers_per_tick: int, num_layers: int):
-        self.delta, self.tick = delta, layers_per_tick * delta
-        self.last = ((num_layers - 1) % layers_per_tick + 1) * delta
+    def __init__(self, timing: Timing):
+        self.timing = timing
 
     def action_step(self, call: int) -> int:
-        return math.ceil((call - 1) * self.tick + self.last)
+        return self.timing.action_step(call - 1)
 
     def lag(self, source, call: int) -> int:
         """The lag in env steps of ``source`` (see :func:`_sources`) at the output of ``call``."""
         kind, tau, p = source
-        seen = math.floor(tau * self.tick) if kind == "s" else self.action_step(tau - 1 - p)
+        seen = self.timing.observation_time(tau) if kind == "s" else self.action_step(tau - 1 - p)
         return self.action_step(call) - seen
 
     def allowed(self, source, call: int) -> int:
@@ -548,9 +546,31 @@ class _Clock:
         DAG's :meth:`~minirt.PipelineDAG.action_age`: k itself unless ticks end between steps)."""
         kind, tau, p = source
         if kind == "s":
-            return allowed_layers(self.lag(source, call), self.delta)
-        made = (tau - 2 - p) * self.tick + self.last
-        return math.floor((self.action_step(call) - made) / self.delta)
+            return self.timing.allowed_layers(self.lag(source, call))
+        made = self.timing.finish_time(self.timing.num_layers, tau - 2 - p)
+        return self.timing.allowed_layers(self.action_step(call) - made)
+
+
+def _timing(net, dag, delta) -> Timing:
+    """The :class:`minirt.timing.Timing` the audit reads the net at: the net's own (``net.timing``, the one
+    a run built it for) unless ``delta`` or ``dag`` says otherwise, checked against what the net runs."""
+    m = getattr(net, "layers_per_tick", 1)
+    own = getattr(net, "timing", None)
+    own = own if isinstance(own, Timing) and not own.random and own.layers_per_tick == m else None
+    if delta is None:
+        delta = dag.delta if isinstance(dag, PipelineDAG) else (own.delta if own else Fraction(1, m))
+    timing = Timing(delta, getattr(net, "num_layers", 1), m)
+    delta = timing.delta
+    if timing.random:
+        raise ValueError(f"the audit reads a net at a fixed delta; got random tick lengths {delta!r}")
+    if isinstance(dag, PipelineDAG) and dag.delta != delta:
+        raise ValueError(f"delta={delta} differs from the delta of dag ({dag.delta})")
+    if delta < 1 and delta.numerator != 1:
+        raise ValueError(f"delta must be >= 1 or 1/m to audit a module; got {delta}")
+    if delta < 1 and delta != Fraction(1, m):
+        raise ValueError(f"delta={delta} needs a net with layers_per_tick={delta.denominator}; this one has "
+                         f"layers_per_tick={m} (it runs at delta=1/{m} or any delta >= 1)")
+    return timing
 
 
 def audit(net: nn.Module, horizon: int | None = None, dag: PipelineDAG | None = None,
@@ -567,10 +587,11 @@ def audit(net: nn.Module, horizon: int | None = None, dag: PipelineDAG | None = 
     ``dag=False`` to skip). Raises :class:`minirt.DelayConstraintError` on any violation or difference
     unless ``raise_on_failure=False``.
 
-    ``delta``: the neural execution time the net runs at, default that of ``dag`` if given, else
-    1/``net.layers_per_tick``. A net of one layer per tick may run at any δ >= 1 (a tick lasts δ env
-    steps; an integer δ is how a run realises it, the env repeating each action); δ = 1/m needs
-    ``layers_per_tick = m``. Lags in the report are in env steps, by the DAG's timing model (with a
+    ``delta``: the neural execution time the net runs at, default that of ``dag`` if given, else that of
+    the net's own timing (``net.timing``, a :class:`minirt.timing.Timing`: the one a run built it for),
+    else 1/``net.layers_per_tick``. A net of m layers per tick may run at δ = 1/m or at any δ >= 1 (a
+    tick lasts m δ env steps; an integer tick is how a run realises it, the env repeating each action:
+    one layer a tick at an integer δ, or all N layers a tick for the sequential agent). Lags in the report are in env steps, by the DAG's timing model (with a
     fractional δ such as 3/2 they differ from tick to tick). ``seed`` draws the random inputs.
 
     ``net`` must follow the minirt interface (see :func:`measure_paths`): a plain module such as
@@ -586,21 +607,10 @@ def audit(net: nn.Module, horizon: int | None = None, dag: PipelineDAG | None = 
                          f"{', '.join(missing)}. Build it with minirt.PipelinedMLP / PipelinedCNN, or add these")
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         raise ValueError(f"seed must be an integer >= 0; got {seed!r}")
-    m = getattr(net, "layers_per_tick", 1)
-    if delta is None:
-        delta = dag.delta if isinstance(dag, PipelineDAG) else Fraction(1, m)
-    delta = as_fraction(delta)
-    if isinstance(dag, PipelineDAG) and dag.delta != delta:
-        raise ValueError(f"delta={delta} differs from the delta of dag ({dag.delta})")
-    if delta < 1 and delta.numerator != 1:
-        raise ValueError(f"delta must be >= 1 or 1/m to audit a module; got {delta}")
-    if not (m == 1 and delta >= 1) and delta != Fraction(1, m):
-        need = delta.denominator if delta.numerator == 1 else 1
-        runs = f"delta=1/{m}" if m > 1 else "a delta >= 1"
-        raise ValueError(f"delta={delta} needs a net with layers_per_tick={need}; this one has "
-                         f"layers_per_tick={m} (it runs at {runs})")
+    timing = _timing(net, dag, delta)
+    delta = timing.delta
     h = _check_horizon(net, horizon)
-    clock = _Clock(delta, m, getattr(net, "num_layers", 1))
+    clock = _Clock(timing)
 
     def over(found, kind):
         bad = set()

@@ -49,8 +49,8 @@ from .rl.common import PRECISIONS, native_bf16
 from .speedup import machine_description, measure_matmul
 
 
-def ppo_rate(agent, steps, precision="fp32", threads=1):
-    cfg = ppo.PPOConfig(env_id="MinAtar/Breakout-v0", total_steps=steps, skip="proj-to-action-res", agent=agent,
+def ppo_rate(agent_name, steps, precision="fp32", threads=1):
+    cfg = ppo.PPOConfig(env_id="MinAtar/Breakout-v0", total_steps=steps, skip="proj-to-action-res", agent=agent_name,
                         precision=precision, threads=threads)
     rows = ppo.train(cfg, progress=False)
     rates = [r["steps_per_sec"] for r in rows[1:]] or [rows[0]["steps_per_sec"]]
@@ -62,8 +62,8 @@ def sac_config(**overrides):
     return sac.SACConfig(env_id="Hopper-v4", skip="proj-from-obs", **overrides)
 
 
-def sac_rate(agent, steps, precision="fp32", hidden=256, threads=1):
-    cfg = sac_config(total_steps=steps, agent=agent, learning_starts=1000, log_every=500, precision=precision,
+def sac_rate(agent_name, steps, precision="fp32", hidden=256, threads=1):
+    cfg = sac_config(total_steps=steps, agent=agent_name, learning_starts=1000, log_every=500, precision=precision,
                      hidden=hidden, threads=threads)
     rows = sac.train(cfg, progress=False)
     steps = [(b["agent_steps"] - a["agent_steps"], b["steps_per_sec"]) for a, b in zip(rows, rows[1:])

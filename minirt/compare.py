@@ -855,7 +855,7 @@ def exact_rows(name: str, results_dir=None, alpha: float = ALPHA) -> list[dict]:
     ``p_holm``, ``verdict``."""
     from .envs import TOY_ENVS, toy_model
     from .regret import random_delay_gain
-    from .timing import tick_lengths
+    from .timing import Timing
 
     items = []
     for item in run_rows(name, results_dir=results_dir):
@@ -863,7 +863,8 @@ def exact_rows(name: str, results_dir=None, alpha: float = ALPHA) -> list[dict]:
         if env_id not in TOY_ENVS:
             raise ValueError(f"sweep {name!r} runs {env_id!r}; exact_rows takes the toy envs {sorted(TOY_ENVS)}")
         mdp, episode, cfg = toy_model(env_id), TOY_ENVS[env_id]["episode_steps"], item["cfg"]
-        paths = [random_delay_gain(mdp, tick_lengths(cfg.delta).age(k)) for k in range(cfg.mlp_layers + 1)]
+        ticks = Timing.pipelined(cfg.delta, cfg.mlp_layers).tick_lengths
+        paths = [random_delay_gain(mdp, ticks.age(k)) for k in range(cfg.mlp_layers + 1)]
         mean = item["mean"] / episode
         items.append(dict(item, exact=random_delay_gain(mdp, item["fresh"]), mean=mean, se=item["se"] / episode,
                           transient=max(item["fresh"]) / episode, path_values=paths,

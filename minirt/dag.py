@@ -39,7 +39,7 @@ from typing import Iterable
 
 from .checks import check_positive_int
 from .skips import check_skip, default_residual_layers, layer_sources
-from .timing import allowed_layers, as_fraction
+from .timing import Timing, as_fraction
 
 __all__ = ["PipelineDAG", "StepTiming", "DelayConstraintError", "MODES", "READS"]
 
@@ -121,9 +121,9 @@ class PipelineDAG:
             if bad:
                 raise ValueError(f"{name} must hold layer numbers in 1..{n}; got {bad}")
         self.sources = layer_sources(n, skip)
-        m = self.layers_per_tick
-        self.stage_of = tuple([0] + [(j - 1) // m + 1 for j in range(1, n + 1)])
-        self.tick_duration = m * self.delta
+        self.timing = Timing(self.delta, n, self.layers_per_tick)  # the arithmetic of time, minirt.timing's
+        self.stage_of = self.timing.stage_of
+        self.tick_duration = self.timing.tick_steps
         if horizon is None:
             horizon = max(12, math.ceil(3 * n * max(self.delta, Fraction(1))) + 4)
         self.horizon = check_positive_int("horizon", horizon)
@@ -204,13 +204,13 @@ class PipelineDAG:
 
     # ------------------------------------------------------------------ timing
     def observation_time(self, tick: int) -> int:
-        """Index of the observation read at the start of ``tick``."""
-        return math.floor(tick * self.tick_duration)
+        """Index of the observation read at the start of ``tick`` (:meth:`minirt.timing.Timing.observation_time`)."""
+        return self.timing.observation_time(tick)
 
     def finish_time(self, layer: int, tick: int) -> Fraction:
-        """Env time (a fraction of steps) at which ``layer`` finishes its computation of ``tick``."""
-        position = (layer - 1) % self.layers_per_tick + 1
-        return tick * self.tick_duration + position * self.delta
+        """Env time (a fraction of steps) at which ``layer`` finishes its computation of ``tick``
+        (:meth:`minirt.timing.Timing.finish_time`)."""
+        return self.timing.finish_time(layer, tick)
 
     def _action_tick(self, step: int) -> int | None:
         best = None
@@ -283,7 +283,7 @@ class PipelineDAG:
 
     def action_step(self, tick: int) -> int:
         """The env step whose action the output of ``tick`` is (the step in which it finishes)."""
-        return math.ceil(self.finish_time(self.num_layers, tick))
+        return self.timing.action_step(tick)
 
     def action_paths(self, step: int | None = None) -> dict[int, dict[int, int]]:
         """``{lag k: {layers crossed: number of paths}}`` from the agent's own action ``a_{t-k}``
@@ -361,7 +361,7 @@ class PipelineDAG:
                 for sigma, depths in self._action_reach[(self.num_layers, row.tick)].items():
                     age = self.action_age(row.step, sigma)
                     bad += [(row.step, row.step - self.action_step(sigma), d, age)
-                            for d in sorted(depths) if d > math.floor(age / self.delta)]
+                            for d in sorted(depths) if d > self.timing.allowed_layers(age)]
         return bad
 
     def action_age(self, step: int, tick: int) -> Fraction:
@@ -374,7 +374,7 @@ class PipelineDAG:
             if row.actor != "agent":
                 continue
             for k, depths in depths_at(row.step).items():
-                bad += [(row.step, k, d) for d in depths if d > allowed_layers(k, self.delta)]
+                bad += [(row.step, k, d) for d in depths if d > self.timing.allowed_layers(k)]
         return bad
 
     def check(self) -> bool:

@@ -1,6 +1,6 @@
 """Delayed environments: the paper's MuJoCo, MinAtar and MiniGrid set-ups in one call.
 
-``make_env(env_id, delta, num_last_actions, num_frames)`` stacks small gymnasium wrappers,
+``make_env(env_id, repeats, num_last_actions, num_frames)`` stacks small gymnasium wrappers,
 innermost first:
 
 1. the base environment (MiniGrid: the paper's 56x56x3 RGB partial view);
@@ -8,16 +8,18 @@ innermost first:
    or reward is refused where it appears, instead of flowing into the networks;
 3. ``RecordEpisodeStatistics``: episode return and length in *true* env steps, and
    :class:`EnvStepCounter`: the running total of env steps in ``info["env_steps"]``;
-4. integer delta > 1: ``RepeatAction(delta)``; the default policy repeats the agent's
-   action for delta env steps, rewards summed (paper section 3.1); a random delta
+4. ``repeats`` > 1: ``RepeatAction(repeats)``; the default policy repeats the agent's
+   action for that many env steps, rewards summed (paper section 3.1); random tick lengths
    (:class:`minirt.timing.RandomDelta`): :class:`RandomRepeatAction`, each action repeated for a
    random number of steps;
 5. ``FrameStackObservation(num_frames)``, frames merged into the channel (or feature) axis;
 6. :class:`LastActionObservation` (num_last_actions): the agent's last k actions.
 
-delta = 1/m (m layers per env step) needs no wrapper: build the network with
-``layers_per_tick=m`` instead. Other values of delta (1.5, 0.4) are valid for
-:class:`minirt.PipelineDAG` but cannot be run by a fixed wrapper, so ``make_env`` refuses them.
+The env knows nothing of layers: ``repeats`` is how many env steps one tick of the net lasts,
+:attr:`minirt.timing.Timing.env_repeats` of the run's timing. A pipelined net at an integer δ
+repeats δ (``Timing.pipelined(2, N).env_repeats == 2``); at δ = 1/m it computes m layers per env
+step and repeats 1 (build the net with ``layers_per_tick=m``); a sequential one repeats N δ. Other
+values of δ (1.5, 0.4) are valid for :class:`minirt.PipelineDAG` but no env can realise them.
 """
 
 from __future__ import annotations
@@ -25,6 +27,7 @@ from __future__ import annotations
 import collections
 import copy
 import functools
+import numbers
 import re
 import warnings
 
@@ -35,7 +38,7 @@ from gymnasium.wrappers import (FrameStackObservation, RecordEpisodeStatistics, 
                                 TransformObservation)
 
 from .checks import check_positive_int
-from .timing import RandomDelta, env_repeats
+from .timing import RandomDelta, Timing, random_delta
 
 __all__ = ["make_env", "make_vec_env", "LastActionObservation", "EnvStepCounter", "FiniteCheck", "RandomRepeatAction",
            "TabularEnv", "TOY_ENVS", "toy_model", "env_family", "env_snapshot", "restore_env"]
@@ -318,17 +321,38 @@ def _frames_to_channels(env: gym.Env, num_frames: int) -> gym.Env:
     return TransformObservation(stacked, _merge_frames, new_space)
 
 
-def make_env(env_id: str, delta=1, num_last_actions: int = 0, num_frames: int = 1,
-             seed: int | None = None, check_finite: bool = False, **kwargs) -> gym.Env:
+def _env_repeats(repeats=1, delta=None):
+    """The env steps each action is held, checked: ``repeats`` (an integer >= 1, or random tick lengths:
+    a :class:`minirt.timing.RandomDelta` or what it reads, such as ``{1: 0.9, 2: 0.1}``), or, from the
+    older keyword ``delta`` (with a ``DeprecationWarning``), what a pipelined net at that δ repeats."""
+    if delta is not None:
+        if repeats != 1:
+            raise ValueError(f"give repeats or delta, not both; got repeats={repeats!r}, delta={delta!r}")
+        repeats = Timing.pipelined(delta, 1).env_repeats
+        warnings.warn(f"make_env(delta=...) is deprecated: the env takes repeats=, the env steps one tick lasts "
+                      f"(minirt.timing.Timing.env_repeats); delta={delta!r} is repeats={repeats!r}",
+                      DeprecationWarning, stacklevel=3)
+    if not isinstance(repeats, numbers.Number):
+        rd = random_delta(repeats)
+        if rd is not None:
+            return rd
+    return check_positive_int("repeats", repeats)
+
+
+def make_env(env_id: str, repeats=1, num_last_actions: int = 0, num_frames: int = 1,
+             seed: int | None = None, check_finite: bool = False, *, delta=None, **kwargs) -> gym.Env:
     """Make one delayed environment.
 
     Args:
         env_id: ``"Hopper-v4"`` (MuJoCo -v4 as in the paper, or -v5), ``"MinAtar/Breakout-v0"``
             (v0: all 6 actions as in the paper; v1: minimal set), ``"MiniGrid-DoorKey-5x5-v0"``
             (56x56x3 RGB partial view), or any other gymnasium id.
-        delta: neural execution time: a positive integer (repeat each action delta times),
-            1/m (no wrapper; run the net with ``layers_per_tick=m``), or a
-            :class:`minirt.timing.RandomDelta` (repeat each action a random number of times).
+        repeats: env steps one tick of the net lasts, each action held that long: a positive integer,
+            or random tick lengths (a :class:`minirt.timing.RandomDelta`, or a mapping such as
+            ``{1: 0.9, 2: 0.1}``: each action repeated a random number of times). A run takes it
+            from its timing, :attr:`minirt.timing.Timing.env_repeats`.
+        delta: deprecated, read as ``repeats=Timing.pipelined(delta, 1).env_repeats`` (δ for an
+            integer, 1 for δ = 1/m) with a ``DeprecationWarning``.
         num_last_actions: k >= 0 last actions appended to the observation.
         num_frames: number of stacked frames (1 = no stacking).
         seed: seeds the first reset and the action space.
@@ -346,8 +370,7 @@ def make_env(env_id: str, delta=1, num_last_actions: int = 0, num_frames: int = 
         versions = sorted(k for k in gym.registry if isinstance(env_id, str) and k.rsplit("-v", 1)[0] == env_id)
         raise ValueError(f"env_id needs its version, e.g. {', '.join(versions) or 'Hopper-v4'}; got {env_id!r} "
                          "(gymnasium would pick the newest version with a warning)")
-    random_delta = RandomDelta(delta) if isinstance(delta, (RandomDelta, dict)) else None
-    repeats = 1 if random_delta else env_repeats(delta)
+    repeats = _env_repeats(repeats, delta)
     num_last_actions = check_positive_int("num_last_actions", num_last_actions, minimum=0)
     num_frames = check_positive_int("num_frames", num_frames)
     if seed is not None:
@@ -367,8 +390,8 @@ def make_env(env_id: str, delta=1, num_last_actions: int = 0, num_frames: int = 
     if check_finite:
         env = FiniteCheck(env)
     env = EnvStepCounter(RecordEpisodeStatistics(env))
-    if random_delta is not None:
-        env = RandomRepeatAction(env, random_delta)
+    if isinstance(repeats, RandomDelta):
+        env = RandomRepeatAction(env, repeats)
     elif repeats > 1:
         env = RepeatAction(env, repeats)
     if num_frames > 1:
@@ -381,9 +404,10 @@ def make_env(env_id: str, delta=1, num_last_actions: int = 0, num_frames: int = 
     return env
 
 
-def make_vec_env(env_id: str, num_envs: int, delta=1, num_last_actions: int = 0, num_frames: int = 1,
-                 seed: int = 0, check_finite: bool = False, **kwargs) -> gym.vector.SyncVectorEnv:
-    """``num_envs`` copies of :func:`make_env` (env i seeded ``seed + i``) in a ``SyncVectorEnv``.
+def make_vec_env(env_id: str, num_envs: int, repeats=1, num_last_actions: int = 0, num_frames: int = 1,
+                 seed: int = 0, check_finite: bool = False, *, delta=None, **kwargs) -> gym.vector.SyncVectorEnv:
+    """``num_envs`` copies of :func:`make_env` (env i seeded ``seed + i``) in a ``SyncVectorEnv``;
+    ``repeats`` (and the deprecated ``delta``) as there.
 
     Autoreset happens in the same step (``AutoresetMode.SAME_STEP``): the observation returned
     with ``terminated | truncated`` is already the next episode's first one, the final one is
@@ -392,11 +416,8 @@ def make_vec_env(env_id: str, num_envs: int, delta=1, num_last_actions: int = 0,
     num_envs = check_positive_int("num_envs", num_envs)
     seed = check_positive_int("seed", seed, minimum=0)
     env_family(env_id)
-    if isinstance(delta, (RandomDelta, dict)):
-        delta = RandomDelta(delta)
-    else:
-        env_repeats(delta)
-    fns = [functools.partial(make_env, env_id, delta, num_last_actions, num_frames, None, check_finite, **kwargs)
+    repeats = _env_repeats(repeats, delta)
+    fns = [functools.partial(make_env, env_id, repeats, num_last_actions, num_frames, None, check_finite, **kwargs)
            for _ in range(num_envs)]  # partials, not lambdas: the vector env can be pickled
     venv = gym.vector.SyncVectorEnv(fns, autoreset_mode=gym.vector.AutoresetMode.SAME_STEP)
     venv.reset(seed=[seed + i for i in range(num_envs)])

@@ -37,7 +37,9 @@ from torch import nn
 
 from .checks import check_positive_int
 from .skips import SKIPS, check_skip, layer_sources
-from .timing import num_stages
+from fractions import Fraction
+
+from .timing import Timing
 
 MAX_WEIGHTS = 10**9
 MAX_STATE_VALUES = 2**31  # about 8 GB of float32 latches: a batch beyond it is a typo
@@ -129,14 +131,23 @@ def _as_tensor(obs, name: str) -> torch.Tensor:
 class _PipelinedNet(nn.Module):
     """Shared machinery of :class:`PipelinedMLP` and :class:`PipelinedCNN`.
 
-    Subclasses describe their layers (output shape and kind of each) and call ``_build``.
+    Subclasses describe their layers (output shape and type of each) and call ``_build``.
     """
 
     # ------------------------------------------------------------------ construction
     def _init_common(self, skip: str, layers_per_tick: int, lstm: bool, last_action_dim: int,
-                     num_last_actions: int = 1):
+                     num_last_actions: int = 1, timing: Timing | None = None):
         self.skip = check_skip(skip)
         self.layers_per_tick = check_positive_int("layers_per_tick", layers_per_tick)
+        if timing is not None:
+            if not isinstance(timing, Timing):
+                raise ValueError(f"timing must be a minirt.timing.Timing (e.g. Timing.pipelined(delta, num_layers)) "
+                                 f"or None; got {timing!r}")
+            if self.layers_per_tick not in (1, timing.layers_per_tick):
+                raise ValueError(f"layers_per_tick={layers_per_tick} differs from the timing's "
+                                 f"({timing.layers_per_tick}); give the timing alone")
+            self.layers_per_tick = timing.layers_per_tick
+        self._given_timing = timing
         self.last_action_dim = check_positive_int("last_action_dim", last_action_dim, minimum=0)
         self.num_last_actions = check_positive_int("num_last_actions", num_last_actions)
         if self.last_action_dim % self.num_last_actions:
@@ -148,27 +159,34 @@ class _PipelinedNet(nn.Module):
             raise ValueError(f"lstm must be True or False; got {lstm!r}")
         self.lstm = lstm
 
-    def _build(self, shapes: list[tuple[int, ...]], kinds: list[str], make_op, pool_size=None):
+    def _build(self, shapes: list[tuple[int, ...]], layer_types: list[str], make_op, pool_size=None):
         """Create the layers.
 
         shapes[0] is the prepared observation's shape, shapes[j] the output of layer j;
-        kinds[j-1] in {"conv", "fc", "lstm"}; ``make_op(j, in_channels_or_features)`` returns
+        layer_types[j-1] in {"conv", "fc", "lstm"}; ``make_op(j, in_channels_or_features)`` returns
         the conv or linear op of layer j; ``pool_size`` is the last conv's spatial size.
         """
-        n = len(kinds)
+        n = len(layer_types)
         self.num_layers = n
+        given = self._given_timing
+        if given is not None and given.num_layers != n:
+            raise ValueError(f"timing is for {given.num_layers} layers; this net has {n}")
+        #: how the net runs in time (:class:`minirt.timing.Timing`): the one it was built with, else
+        #: ``layers_per_tick`` layers a tick at δ = 1/``layers_per_tick``
+        self.timing = given or Timing(Fraction(1, self.layers_per_tick), n, self.layers_per_tick)
+        del self._given_timing
         self.shapes = tuple(shapes)
         self.sources = layer_sources(n, self.skip)
-        self.stage_of = tuple([0] + [(j - 1) // self.layers_per_tick + 1 for j in range(1, n + 1)])
-        self.recurrent_layers = tuple(j for j in range(1, n + 1) if kinds[j - 1] == "lstm")
+        self.stage_of = self.timing.stage_of
+        self.recurrent_layers = tuple(j for j in range(1, n + 1) if layer_types[j - 1] == "lstm")
         residual = []
         layers = []
         for j in range(1, n + 1):
-            kind = kinds[j - 1]
+            layer_type = layer_types[j - 1]
             adapters, width = [], 0
             for i in self.sources[j - 1]:
                 src = shapes[i]
-                if kind == "conv":
+                if layer_type == "conv":
                     target = shapes[self.sources[j - 1][0]][1:]
                     adapters.append(_pool_to(src[1:], target))
                     width += src[0]
@@ -178,9 +196,9 @@ class _PipelinedNet(nn.Module):
                 else:
                     adapters.append(nn.Identity())
                     width += src[0]
-            if kind != "conv":
+            if layer_type != "conv":
                 width += self.last_action_dim
-            if kind == "lstm":
+            if layer_type == "lstm":
                 layers.append(PipelineLSTMLayer(adapters, width, shapes[j][0]))
                 continue
             res = (self.skip == "proj-to-action-res" and j < n and shapes[j] == shapes[j - 1])
@@ -190,7 +208,7 @@ class _PipelinedNet(nn.Module):
             layers.append(PipelineLayer(adapters, make_op(j, width), act, residual=res))
         self.layers = nn.ModuleList(layers)
         self.residual_layers = tuple(residual)
-        self._fc_layers = tuple(j for j in range(1, n + 1) if kinds[j - 1] != "conv")
+        self._fc_layers = tuple(j for j in range(1, n + 1) if layer_types[j - 1] != "conv")
         self._latch_keys = ("obs",) + tuple(f"h{j}" for j in range(1, n))  # the latches, by the layer that writes
         # whether _stacked_tick can run the net: fully connected layers only, one layer per tick (every
         # layer reads the latches of the previous tick), no recurrent stage
@@ -200,8 +218,8 @@ class _PipelinedNet(nn.Module):
     @property
     def num_stages(self) -> int:
         """The pipeline's stages, ceil(num_layers / layers_per_tick), which is the number of ticks an
-        observation takes to reach the output (:func:`minirt.timing.num_stages`)."""
-        return num_stages(self.num_layers, self.layers_per_tick)
+        observation takes to reach the output (:attr:`minirt.timing.Timing.stages`)."""
+        return self.timing.stages
 
     @property
     def architecture(self) -> dict:
@@ -700,19 +718,21 @@ class PipelinedMLP(_PipelinedNet):
             ``forward``): ``num_last_actions`` actions of ``last_action_dim // num_last_actions``.
         num_last_actions: K, how many past actions the last-action input holds.
         layers_per_tick: m, layers grouped into one macro layer per tick (delta = 1/m).
+        timing: the :class:`minirt.timing.Timing` the net runs at (its ``num_layers`` must be the
+            net's; its ``layers_per_tick`` is used); default: m layers per tick at δ = 1/m.
 
     Shapes: ``obs`` ``(B, obs_dim)``; output ``(B, out_dim)``.
     """
 
     def __init__(self, obs_dim: int, out_dim: int, hidden: int = 256, num_layers: int = 3,
                  skip: str = "none", lstm: bool = False, last_action_dim: int = 0,
-                 layers_per_tick: int = 1, num_last_actions: int = 1):
+                 layers_per_tick: int = 1, num_last_actions: int = 1, timing: Timing | None = None):
         super().__init__()
         self.obs_dim = check_positive_int("obs_dim", obs_dim)
         self.out_dim = check_positive_int("out_dim", out_dim)
         check_positive_int("hidden", hidden)
         check_positive_int("num_layers", num_layers)
-        self._init_common(skip, layers_per_tick, lstm, last_action_dim, num_last_actions)
+        self._init_common(skip, layers_per_tick, lstm, last_action_dim, num_last_actions, timing)
         if lstm and num_layers < 2:
             raise ValueError(f"lstm=True needs num_layers >= 2 (the LSTM replaces layer N-1); got {num_layers}")
         weights = (num_layers - 1) * hidden * hidden + obs_dim * hidden + hidden * out_dim  # without skips
@@ -720,10 +740,10 @@ class PipelinedMLP(_PipelinedNet):
             raise ValueError(f"num_layers={num_layers} x hidden={hidden} needs about {weights:.2g} weights, more than "
                              f"minirt builds ({MAX_WEIGHTS:.0e}, 4 GB in float32)")
         shapes = [(obs_dim,)] + [(hidden,)] * (num_layers - 1) + [(out_dim,)]
-        kinds = ["fc"] * num_layers
+        layer_types = ["fc"] * num_layers
         if lstm:
-            kinds[num_layers - 2] = "lstm"
-        self._build(shapes, kinds, lambda j, width: nn.Linear(width, shapes[j][0]))
+            layer_types[num_layers - 2] = "lstm"
+        self._build(shapes, layer_types, lambda j, width: nn.Linear(width, shapes[j][0]))
 
     def _check_obs(self, obs, batch_dims):
         if obs.dim() != batch_dims + 1 or obs.shape[-1] != self.obs_dim:
@@ -758,6 +778,8 @@ class PipelinedCNN(_PipelinedNet):
             undelayed (see ``forward``).
         num_last_actions: K, how many past actions the last-action input holds.
         layers_per_tick: m, layers grouped into one macro layer per tick (delta = 1/m).
+        timing: the :class:`minirt.timing.Timing` the net runs at, as for :class:`PipelinedMLP` (its
+            ``num_layers`` must be ``len(channels) + 2``, :meth:`depth`).
         input_scale: multiplies the observation; ``None`` means 1/255 for uint8 and 1 otherwise.
 
     Shapes: ``obs`` ``(B, H, W, C)`` of bool, uint8 or float; output ``(B, out_dim)``.
@@ -768,7 +790,7 @@ class PipelinedCNN(_PipelinedNet):
                  channels: Sequence[int] = (32, 64, 64), strides: Sequence[int] = (1, 1, 1),
                  kernel_size: int = 3, hidden: int = 512, lstm: bool = False,
                  last_action_dim: int = 0, layers_per_tick: int = 1, input_scale: float | None = None,
-                 num_last_actions: int = 1):
+                 num_last_actions: int = 1, timing: Timing | None = None):
         super().__init__()
         obs_shape = tuple(obs_shape)
         if len(obs_shape) != 3 or any(not isinstance(s, int) or s < 1 for s in obs_shape):
@@ -785,7 +807,7 @@ class PipelinedCNN(_PipelinedNet):
         self.obs_shape = obs_shape
         self.out_dim = check_positive_int("out_dim", out_dim)
         self.input_scale = input_scale
-        self._init_common(skip, layers_per_tick, lstm, last_action_dim, num_last_actions)
+        self._init_common(skip, layers_per_tick, lstm, last_action_dim, num_last_actions, timing)
         h, w, c = obs_shape
         shapes = [(c, h, w)]
         pad = kernel_size // 2
@@ -796,14 +818,20 @@ class PipelinedCNN(_PipelinedNet):
             shapes.append((ch, h, w))
         shapes += [(hidden,), (out_dim,)]
         n_conv = len(channels)
-        kinds = ["conv"] * n_conv + ["lstm" if lstm else "fc", "fc"]
+        layer_types = ["conv"] * n_conv + ["lstm" if lstm else "fc", "fc"]  # depth(channels) of them
 
         def make_op(j, width):
             if j <= n_conv:
                 return nn.Conv2d(width, channels[j - 1], kernel_size, stride=strides[j - 1], padding=pad)
             return nn.Linear(width, shapes[j][0])
 
-        self._build(shapes, kinds, make_op, pool_size=shapes[n_conv][1:])
+        self._build(shapes, layer_types, make_op, pool_size=shapes[n_conv][1:])
+
+    @staticmethod
+    def depth(channels: Sequence[int] = (32, 64, 64)) -> int:
+        """N, the weight layers of a CNN with these conv ``channels``: the convs, the fully connected
+        layer (or LSTM stage) and the output layer."""
+        return len(tuple(channels)) + 2
 
     def _check_obs(self, obs, batch_dims):
         if obs.dim() != batch_dims + 3 or tuple(obs.shape[-3:]) != self.obs_shape:

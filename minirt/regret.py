@@ -30,7 +30,7 @@ from fractions import Fraction
 import numpy as np
 
 from .dag import PipelineDAG
-from .timing import RandomDelta, as_fraction, layers_per_tick, num_stages, random_delta, tick_lengths
+from .timing import RandomDelta, Timing, as_fraction
 from .checks import check_positive_int
 from .skips import check_skip
 
@@ -682,24 +682,31 @@ def actor_gain(mdp: TabularMDP, num_layers: int, delta=1, skip: str = "none",
                      "partially observed problem with no exact solver here; use augment_actions=True")
 
 
-def age_distribution(num_layers: int, delta, skip: str = "none", agent: str = "pipelined") -> dict[int, Fraction]:
+def age_distribution(num_layers: int, delta, skip: str = "none", agent_name: str = "pipelined", *,
+                     agent: str | None = None) -> dict[int, Fraction]:
     """Distribution of the age of the freshest input behind the action in force at a random env step,
     for an N-layer actor run at ``delta`` (an integer, 1/m, or random tick lengths: a
     :class:`minirt.timing.RandomDelta` or anything it reads, such as ``{1: 0.9, 2: 0.1}``).
 
     The freshest input's path spans N pipeline stages without skips (ceil(N / m) at delta = 1/m), 1
-    with any skip variant, 0 for ``agent="instantaneous"``; each stage is a tick of ``delta`` env
+    with any skip variant, 0 for ``agent_name="instantaneous"`` (a run's ``RunConfig.agent``; the older
+    keyword ``agent=`` is read with a ``DeprecationWarning``); each stage is a tick of ``delta`` env
     steps (1 at delta = 1/m), and the default policy holds the action until the next tick ends
     (:meth:`minirt.timing.RandomDelta.age`). For a fixed integer delta the age is N delta at the
     steps where the agent acts and up to delta - 1 more at the steps between.
     """
     n = check_positive_int("num_layers", num_layers)
     check_skip(skip)
-    if agent not in ("pipelined", "instantaneous"):
-        raise ValueError(f"agent must be 'pipelined' or 'instantaneous'; got {agent!r}")
-    per_tick = 1 if random_delta(delta) is not None else layers_per_tick(delta)
-    stages = 0 if agent == "instantaneous" else (1 if skip != "none" and n > 1 else num_stages(n, per_tick))
-    return tick_lengths(delta).age(stages)
+    if agent is not None:
+        import warnings
+
+        warnings.warn("age_distribution(agent=...) is deprecated: pass agent_name=", DeprecationWarning, stacklevel=2)
+        agent_name = agent
+    if agent_name not in ("pipelined", "instantaneous"):
+        raise ValueError(f"agent_name must be 'pipelined' or 'instantaneous'; got {agent_name!r}")
+    timing = Timing.pipelined(delta, n)
+    stages = 0 if agent_name == "instantaneous" else (1 if skip != "none" and n > 1 else timing.stages)
+    return timing.tick_lengths.age(stages)
 
 
 def _age_weights(ages) -> dict[int, float]:
@@ -792,7 +799,7 @@ def action_pattern(num_layers: int, delta=1, mode: str = "parallel") -> tuple[bo
     does (False), over one period, read off :class:`minirt.PipelineDAG`."""
     n = check_positive_int("num_layers", num_layers)
     d = as_fraction(delta)
-    tick = d * (n if mode == "sequential" else 1)
+    tick = Timing(d, n, n if mode == "sequential" else 1).tick_steps
     period = tick.numerator if tick >= 1 else 1
     horizon = 3 * period + math.ceil(n * d) + 4
     rows = PipelineDAG(n, delta=d, mode=mode, horizon=horizon).timeline()

@@ -139,11 +139,10 @@ def _number(path, line, key, text, kind):
 
 def _check_delta(text: str, name: str) -> None:
     """``text`` is a δ of a run: a rational (``1/2``) or a random one (``1:1/4,2:3/4``)."""
-    from .timing import as_fraction, random_delta
+    from .timing import Timing
 
     try:
-        if random_delta(text) is None:
-            as_fraction(text, name=name)
+        Timing(text, num_layers=1)  # reads either form, as a run's config does
     except ValueError as error:
         raise ValueError(f"{name}: {text[:40]!r} is not a delta ({str(error)[:200]})") from None
 

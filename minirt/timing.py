@@ -13,19 +13,24 @@ all ask it:
 - :func:`allowed_layers`: the delay constraint, an input from k steps back may reach the action
   through at most floor(k / δ) layers;
 - :class:`RandomDelta`: a random execution time (the paper assumes δ fixed: its section 6, Limitations):
-  each tick lasts a random whole number of env steps, and the lags become distributions.
+  each tick lasts a random whole number of env steps, and the lags become distributions;
+- :class:`Timing`: all of it for one net, as one frozen value built once (δ, N layers, m layers per
+  tick, and what follows: env repeats, stages, the env step of each tick's observation and action).
+  A run builds it from its config (:meth:`Timing.pipelined`, :meth:`Timing.sequential`); the env
+  takes its :attr:`~Timing.env_repeats`, the net is built for it, and the audit reads the net's.
 """
 
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from fractions import Fraction
 from typing import Mapping
 
 import numpy as np
 
 __all__ = ["as_fraction", "env_repeats", "layers_per_tick", "num_stages", "allowed_layers", "RandomDelta",
-           "random_delta", "tick_lengths", "convolve"]
+           "random_delta", "tick_lengths", "convolve", "Timing"]
 
 _MAX_DECIMAL_DENOMINATOR = 10**6   # floats with at most 6 decimals are read as written
 _MAX_SNAP_DENOMINATOR = 1000       # others must be within rounding of p/q with q <= this
@@ -291,5 +296,143 @@ def tick_lengths(delta) -> RandomDelta:
     """How long a tick lasts when a run realises ``delta``, as a :class:`RandomDelta`: an integer
     delta lasts delta steps (``{delta: 1}``), delta = 1/m one step (m layers share it), a random
     delta its own distribution."""
-    rd = random_delta(delta)
-    return rd if rd is not None else RandomDelta({env_repeats(delta): 1})
+    return Timing.pipelined(delta, 1).tick_lengths
+
+
+# --------------------------------------------------------------------------- one net's timing
+def _count(name: str, value) -> int:
+    if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+        raise ValueError(f"{name} must be an integer >= 1; got {value!r}")
+    return value
+
+
+@dataclass(frozen=True)
+class Timing:
+    """How a net of ``num_layers`` layers runs in time: one frozen value, built once, that the env, the
+    net and the audit all read.
+
+    A tick is one step of the pipeline: every macro layer of ``layers_per_tick`` consecutive layers
+    computes once, all at the same time, each layer taking ``delta`` env steps (the paper's section
+    3). A tick thus lasts ``layers_per_tick * delta`` env steps (:attr:`tick_steps`), and an
+    observation takes :attr:`stages` ticks to reach the action.
+
+    Build it for a run with :meth:`pipelined` (every layer its own tick at an integer δ, m layers a
+    tick at δ = 1/m, or random tick lengths) or :meth:`sequential` (all N layers in one tick, one
+    action per N δ env steps). The constructor itself takes any positive δ and m, as the DAG and
+    the audit do (δ = 3/2 keeps exact time there, though no env can repeat an action 1.5 times).
+
+    Args:
+        delta: δ, env steps per layer: anything :func:`as_fraction` reads, or random tick lengths
+            (a :class:`RandomDelta`, a mapping such as ``{1: 0.9, 2: 0.1}``, or the string
+            ``"1:0.9,2:0.1"``; one layer per tick then). Stored as a ``Fraction`` or a
+            :class:`RandomDelta`.
+        num_layers: N, weight layers from observation to action.
+        layers_per_tick: m, layers computed in one tick.
+
+    >>> t = Timing.pipelined("1/2", 3)
+    >>> t.layers_per_tick, t.env_repeats, t.stages
+    (2, 1, 2)
+    >>> Timing.sequential(2, 5).env_repeats
+    10
+    """
+
+    delta: Fraction | RandomDelta
+    num_layers: int
+    layers_per_tick: int = 1
+
+    def __post_init__(self):
+        rd = random_delta(self.delta)
+        object.__setattr__(self, "delta", rd if rd is not None else as_fraction(self.delta))
+        _count("num_layers", self.num_layers)
+        _count("layers_per_tick", self.layers_per_tick)
+        if rd is not None and self.layers_per_tick != 1:
+            raise ValueError(f"a random delta runs one layer per tick; got layers_per_tick={self.layers_per_tick}")
+
+    @classmethod
+    def pipelined(cls, delta, num_layers: int) -> "Timing":
+        """Every layer its own tick, each action from the net's latches: at an integer δ one layer per
+        tick, the env repeating each action δ times; at δ = 1/m, m layers per tick, one tick per env
+        step; at a random δ one layer per tick of random length. Any other δ: ``ValueError``."""
+        rd = random_delta(delta)
+        if rd is not None:
+            return cls(rd, num_layers)
+        return cls(as_fraction(delta), num_layers, layers_per_tick(delta))
+
+    @classmethod
+    def sequential(cls, delta, num_layers: int) -> "Timing":
+        """Layer after layer: all N layers in one tick of N δ env steps, the env repeating each action N δ
+        times (the default policy in between). Needs a fixed integer δ."""
+        if random_delta(delta) is not None:
+            raise ValueError("the sequential agent needs a fixed integer delta, not a random one")
+        d = as_fraction(delta)
+        if d.denominator != 1:
+            raise ValueError(f"the sequential agent needs an integer delta; got {delta!r}")
+        return cls(d, num_layers, _count("num_layers", num_layers))
+
+    @property
+    def random(self) -> bool:
+        """Whether tick lengths are drawn at random (:class:`RandomDelta`)."""
+        return isinstance(self.delta, RandomDelta)
+
+    def _fixed(self, what: str) -> Fraction:
+        if self.random:
+            raise ValueError(f"{what} of a random delta ({self.delta!r}) is a distribution: see tick_lengths")
+        return self.delta
+
+    @property
+    def tick_steps(self) -> Fraction:
+        """Env steps one tick lasts, ``layers_per_tick * delta`` (a fixed δ only)."""
+        return self.layers_per_tick * self._fixed("the length of a tick")
+
+    @property
+    def env_repeats(self) -> int | RandomDelta:
+        """How many env steps the env holds each action for: the tick's length when it is a whole number
+        of steps, the :class:`RandomDelta` itself for random ticks (drawn per tick). ``ValueError``
+        where no env can realise the tick (it lasts a fraction of a step, or 1.5 steps)."""
+        if self.random:
+            return self.delta
+        tick = self.tick_steps
+        if tick.denominator != 1:
+            raise ValueError(f"a tick of {self.layers_per_tick} layer(s) at delta={self.delta} lasts {tick} env "
+                             "steps, which no env can repeat an action for: a run needs a whole number of steps "
+                             "(an integer delta, or delta = 1/m with m layers per tick)")
+        return tick.numerator
+
+    @property
+    def tick_lengths(self) -> RandomDelta:
+        """How long a tick lasts, in env steps, as a distribution: ``{env_repeats: 1}`` for a fixed δ."""
+        repeats = self.env_repeats
+        return repeats if isinstance(repeats, RandomDelta) else RandomDelta({repeats: 1})
+
+    @property
+    def stages(self) -> int:
+        """Ticks an observation takes to reach the output, ceil(N / m) (:func:`num_stages`)."""
+        return num_stages(self.num_layers, self.layers_per_tick)
+
+    @property
+    def stage_of(self) -> tuple[int, ...]:
+        """``stage_of[j]``: the macro layer (stage) that layer j computes in, 1 .. :attr:`stages`; the input
+        is layer 0, stage 0."""
+        m = self.layers_per_tick
+        return tuple([0] + [(j - 1) // m + 1 for j in range(1, self.num_layers + 1)])
+
+    def allowed_layers(self, lag: int) -> int:
+        """The delay constraint: an input ``lag`` env steps old may reach the action through at most
+        floor(lag / δ) layers (:func:`allowed_layers`; a fixed δ only)."""
+        return allowed_layers(lag, self._fixed("the delay constraint"))
+
+    def observation_time(self, tick: int) -> int:
+        """The env step whose observation the net reads at the start of ``tick`` (0, 1, ...):
+        floor(tick × tick_steps) (the timing model of :class:`minirt.PipelineDAG`)."""
+        return math.floor(tick * self.tick_steps)
+
+    def finish_time(self, layer: int, tick: int) -> Fraction:
+        """Env time (a fraction of steps) at which ``layer`` (1 .. N) finishes its computation of ``tick``:
+        tick × tick_steps + r δ, r the layer's place in its macro layer (1 .. m)."""
+        position = (layer - 1) % self.layers_per_tick + 1
+        return tick * self.tick_steps + position * self._fixed("the time of a layer")
+
+    def action_step(self, tick: int) -> int:
+        """The env step whose action the output of ``tick`` is: the step in which the output layer
+        finishes, ceil(:meth:`finish_time` of layer N)."""
+        return math.ceil(self.finish_time(self.num_layers, tick))

@@ -45,6 +45,11 @@ def clean_copy(tmp_path_factory):
     stamp = prefix / ".minirt-installed"
     if not stamp.exists():
         pytest.skip(f"the tests run in an environment that make did not set up ({prefix}): run them with make")
+    kernel = prefix / "share" / "jupyter" / "kernels" / "python3" / "kernel.json"
+    if not kernel.exists() or kernel.stat().st_mtime < stamp.stat().st_mtime:
+        # make in the copy would write the kernel spec again, into the environment, naming the copy's path
+        pytest.fail(f"the environment's notebook kernel ({kernel}) is missing or older than its install: run "
+                    "make venv (or make unit, which makes both) first")
     copy = tmp_path_factory.mktemp("clean") / "minirt"
     listed = subprocess.run(["git", "ls-files", "-z", "--cached", "--others", "--exclude-standard"], cwd=ROOT,
                             capture_output=True, check=True).stdout.decode().split("\0")

@@ -243,8 +243,8 @@ def test_audit_at_an_integer_delta_counts_lags_in_env_steps(skip, delta):
 def test_audit_refuses_what_it_cannot_audit():
     net = PipelinedMLP(3, 2, hidden=6, num_layers=4, layers_per_tick=2)
     assert minirt.audit(net, delta="1/2").ok
-    with pytest.raises(ValueError, match="layers_per_tick=1"):
-        minirt.audit(net, delta=1)
+    with pytest.raises(ValueError, match="layers_per_tick=4"):
+        minirt.audit(net, delta="1/4")
     with pytest.raises(ValueError, match="delta must be >= 1 or 1/m"):
         minirt.audit(net, delta="2/5")
     with pytest.raises(ValueError, match="differs from the delta of dag"):
@@ -512,3 +512,29 @@ def test_the_audit_leaves_the_module_as_it_was():
     state = torch.random.get_rng_state()
     minirt.audit(honest)
     assert torch.equal(state, torch.random.get_rng_state())
+
+
+@pytest.mark.parametrize("delta", [1, 2, "3/2"])
+def test_several_layers_a_tick_at_a_delta_of_one_or_more_follow_the_dag(delta):
+    # two layers a tick at δ >= 1: a tick lasts 2 δ env steps, the observation crosses both in it
+    net = PipelinedMLP(3, 2, hidden=6, num_layers=4, layers_per_tick=2, skip="proj-to-action")
+    report = minirt.audit(net, delta=delta, horizon=8)
+    assert report.ok and report.paths == report.dag_paths
+    assert report.paths == PipelineDAG.from_net(net, delta=delta).path_depths()
+
+
+def test_the_audit_reads_a_net_at_the_timing_it_was_built_for():
+    from minirt.timing import Timing
+
+    # the sequential agent's actor: all N layers in one tick of N δ env steps
+    net = PipelinedMLP(3, 2, hidden=6, num_layers=3, timing=Timing.sequential(2, 3))
+    report = minirt.audit(net)
+    assert report.ok and report.delta == 2 and report.paths == report.dag_paths == {6: (3,)}
+    # an integer δ of one layer a tick: the lags in env steps are δ times the ticks
+    net = PipelinedMLP(3, 2, hidden=6, num_layers=3, skip="proj-to-action", timing=Timing.pipelined(3, 3))
+    assert minirt.audit(net).paths == {3: (1,), 6: (2,), 9: (3,)}
+    # a random timing has no fixed clock: the audit reads the net at 1/m, as for a net without one
+    net = PipelinedMLP(3, 2, hidden=6, num_layers=3, timing=Timing.pipelined({1: 0.5, 2: 0.5}, 3))
+    assert minirt.audit(net).delta == 1
+    with pytest.raises(ValueError, match="fixed delta"):
+        minirt.audit(net, delta={1: 0.5, 2: 0.5})

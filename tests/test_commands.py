@@ -14,6 +14,7 @@ import json
 import re
 import shlex
 import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -69,12 +70,15 @@ def test_readme_command_runs_as_written(clean_copy, command):
     prefix, _ = runner(command)
     cut = CUTS.get(prefix)
     out = words(command)[words(command).index("--out") + 1] if "--out" in words(command) else None
+    kernel = Path(sys.prefix) / "share" / "jupyter" / "kernels" / "python3" / "kernel.json"
+    kernel_before = kernel.read_bytes()
     if prefix == ("make", "venv"):
         command += ' && python -c "import minirt, sys; print(sys.prefix)"'
     line = command.split(" #")[0] + (f" {cut}" if cut else "")  # the flag goes before the comment
     done = subprocess.run(["bash", "-c", line], cwd=clean_copy, env=shell_environment(clean_copy),
                           capture_output=True, text=True, timeout=900)
     assert done.returncode == 0, f"{line}\n{done.stdout[-2000:]}\n{done.stderr[-3000:]}"
+    assert kernel.read_bytes() == kernel_before, "a command in the copy rewrote the environment's kernel spec"
     if prefix == ("make", "venv"):
         assert Path(done.stdout.strip().splitlines()[-1]).resolve() == (clean_copy / ".venv").resolve()
     elif prefix[-1] == "train":

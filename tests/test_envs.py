@@ -24,7 +24,7 @@ def run_episode(env, actions, limit=2000):
     ("Hopper-v4", dict(num_last_actions=2, num_frames=2), (11 * 2 + 3 * 2,)),
 ])
 def test_each_family_with_delta_two(env_id, kwargs, shape):
-    env = minirt.make_env(env_id, delta=2, seed=0, **kwargs)
+    env = minirt.make_env(env_id, repeats=2, seed=0, **kwargs)
     obs, _ = env.reset(seed=1)
     assert obs.shape == shape and env.observation_space.shape == shape
     assert env.observation_space.contains(obs)
@@ -37,7 +37,7 @@ def test_each_family_with_delta_two(env_id, kwargs, shape):
 
 
 def test_delta_two_repeats_the_action_in_the_base_env():
-    env = minirt.make_env("MinAtar/Breakout-v0", delta=2, seed=0)
+    env = minirt.make_env("MinAtar/Breakout-v0", repeats=2, seed=0)
     base_steps = []
     inner = env.unwrapped
     original = inner.step
@@ -50,8 +50,8 @@ def test_delta_two_repeats_the_action_in_the_base_env():
 
 def test_returns_match_an_undelayed_replay():
     """The delta=2 env with actions a0, a1, ... equals the plain env with a0, a0, a1, a1, ..."""
-    slow = minirt.make_env("MinAtar/Breakout-v0", delta=2, sticky_action_prob=0.0)
-    fast = minirt.make_env("MinAtar/Breakout-v0", delta=1, sticky_action_prob=0.0)
+    slow = minirt.make_env("MinAtar/Breakout-v0", repeats=2, sticky_action_prob=0.0)
+    fast = minirt.make_env("MinAtar/Breakout-v0", repeats=1, sticky_action_prob=0.0)
     slow.reset(seed=3)
     fast.reset(seed=3)
     rng = np.random.default_rng(0)
@@ -104,8 +104,8 @@ def test_frames_are_stacked_in_channels_newest_last():
 
 
 def test_vector_env_and_seeding_reproduce():
-    a = minirt.make_vec_env("MinAtar/Breakout-v0", 3, delta=2, num_last_actions=1, seed=5)
-    b = minirt.make_vec_env("MinAtar/Breakout-v0", 3, delta=2, num_last_actions=1, seed=5)
+    a = minirt.make_vec_env("MinAtar/Breakout-v0", 3, repeats=2, num_last_actions=1, seed=5)
+    b = minirt.make_vec_env("MinAtar/Breakout-v0", 3, repeats=2, num_last_actions=1, seed=5)
     assert a.observation_space.shape == (3, 10, 10, 10)
     for _ in range(20):
         acts = np.array([1, 2, 3])
@@ -132,6 +132,12 @@ def test_delta_helpers():
     (dict(env_id="Hopper-v4", delta=-2), "delta"),
     (dict(env_id="Hopper-v4", delta=1.5), "delta"),
     (dict(env_id="Hopper-v4", delta=0.4), "delta"),
+    (dict(env_id="Hopper-v4", repeats=0), "repeats"),
+    (dict(env_id="Hopper-v4", repeats=1.5), "repeats"),
+    (dict(env_id="Hopper-v4", repeats="2"), "repeats"),
+    (dict(env_id="Hopper-v4", repeats=True), "repeats"),
+    (dict(env_id="Hopper-v4", repeats={1: 0.5}), "sum to 1"),
+    (dict(env_id="Hopper-v4", repeats=2, delta=2), "repeats or delta"),
     (dict(env_id="Hopper-v4", num_last_actions=-1), "num_last_actions"),
     (dict(env_id="Hopper-v4", num_frames=0), "num_frames"),
     (dict(env_id="Hopper-v4", seed=-1), "seed"),
@@ -139,6 +145,23 @@ def test_delta_helpers():
 def test_bad_input(kwargs, word):
     with pytest.raises(ValueError, match=word):
         minirt.make_env(**kwargs)
+
+
+def test_the_older_keyword_delta_still_makes_the_env_with_a_warning():
+    with pytest.warns(DeprecationWarning, match="repeats=2"):
+        env = minirt.make_env("CartPole-v1", delta=2)
+    assert env.get_wrapper_attr("num_repeats") == 2
+    with pytest.warns(DeprecationWarning, match="repeats=1"):
+        venv = minirt.make_vec_env("CartPole-v1", 2, delta="1/2")  # two layers a one-step tick: no repeat
+    from gymnasium.wrappers import RepeatAction
+
+    assert not any(isinstance(w, RepeatAction) for w in _wrappers(venv.envs[0]))
+
+
+def _wrappers(env):
+    while hasattr(env, "env"):
+        yield env
+        env = env.env
 
 
 def test_bad_vector_input():

@@ -6,7 +6,6 @@ import pytest
 from minirt.__main__ import main
 from minirt import runs
 from minirt.rl import ppo
-from minirt.rl.agent import agent_kind
 
 TINY = dict(num_envs=4, num_steps=8, num_minibatches=2, update_epochs=2, channels=(4, 8, 8), hidden=16)
 
@@ -45,9 +44,10 @@ def test_short_runs(kwargs):
 
 def test_sequential_agent_acts_every_n_steps():
     config = cfg(agent="sequential", total_steps=32)
-    repeats, layers_per_tick = agent_kind("sequential").timing(config.delta, num_layers=5)
-    assert (repeats, layers_per_tick) == (5, 5)  # 5 layers x delta 1, all in one tick
-    envs = ppo.make_envs(config, repeats)
+    agent, timing, _, _ = ppo.make_agent(config)
+    assert (timing.env_repeats, timing.layers_per_tick) == (5, 5)  # 5 layers x delta 1, all in one tick
+    assert agent.actor.timing is timing and agent.actor.num_stages == 1
+    envs = ppo.make_envs(config, timing)
     assert envs.envs[0].get_wrapper_attr("num_repeats") == 5
     rows = ppo.train(config, progress=False)
     # each agent step is five env steps, fewer when an episode ends inside the repeat
@@ -407,3 +407,22 @@ def test_evaluate_actor_with_a_connection_cut():
     kept = {k: v.clone() for k, v in state.items()}
     assert ppo.evaluate_actor(config, state, 5, edit=cut_all) == ppo.evaluate_actor(config, state, 5, edit=zero_weights)
     assert all(torch.equal(state[k], kept[k]) for k in state)  # the caller's weights are left as they were
+
+
+@pytest.mark.parametrize("kwargs", [
+    dict(skip="proj-to-action"), dict(skip="all", delta="2"), dict(skip="proj-to-action-res", delta="1/2"),
+    dict(agent="sequential", delta="2"), dict(lstm=True, delta="3"),
+    dict(skip="proj-to-action", last_actions=2, last_actions_input="actor", delta="2"),
+])
+def test_a_runs_actor_passes_the_audit_at_the_timing_its_env_runs(kwargs):
+    """One timing, built once: the actor is built for it, the env repeats its ticks, the audit reads it."""
+    import minirt
+
+    config = cfg(**{"env_id": "CartPole-v1", "hidden": 8, **kwargs})  # MLP actors: the CNN's audit is slow
+    agent, timing, _, _ = ppo.make_agent(config)
+    assert agent.actor.timing is timing == config.timing(agent.actor.num_layers)
+    report = minirt.audit(agent.actor, horizon=4 * timing.stages + 4)
+    assert report.ok and report.delta == timing.delta and report.paths == report.dag_paths
+    envs = ppo.make_envs(config, timing, num_envs=1)
+    repeats = envs.envs[0].get_wrapper_attr("num_repeats") if timing.env_repeats > 1 else 1
+    assert repeats == timing.env_repeats == timing.tick_steps

@@ -142,7 +142,7 @@ def test_the_env_repeats_each_action_a_random_number_of_steps():
     d = RandomDelta({1: 0.5, 3: 0.5})
 
     def steps_taken(seed):
-        env = minirt.make_env("CartPole-v1", delta=d, seed=seed)
+        env = minirt.make_env("CartPole-v1", repeats=d, seed=seed)
         out = []
         for _ in range(60):
             obs, reward, terminated, truncated, info = env.step(env.action_space.sample())
@@ -159,7 +159,7 @@ def test_the_env_repeats_each_action_a_random_number_of_steps():
     rewards = [r for _, r, _ in first]
     assert counts == rewards  # CartPole pays 1 per env step: the reward is summed over the repeat
     assert all(c <= k for c, (k, _, _) in zip(counts, first))  # fewer only where the episode ended
-    venv = minirt.make_vec_env("CartPole-v1", 2, delta={1: 0.5, 3: 0.5})
+    venv = minirt.make_vec_env("CartPole-v1", 2, repeats={1: 0.5, 3: 0.5})
     assert venv.step(np.array([0, 1]))[4]["tick_steps"].shape == (2,)
 
 

@@ -1,6 +1,6 @@
-"""The three kinds of agent, behind one small interface, so that PPO and SAC hold no branch on the kind.
+"""The three agents, behind one small interface, so that PPO and SAC hold no branch on which one runs.
 
-Each kind wraps the actor network (a :class:`minirt.PipelinedMLP` or :class:`minirt.PipelinedCNN`) and
+Each wraps the actor network (a :class:`minirt.PipelinedMLP` or :class:`minirt.PipelinedCNN`) and
 says how it runs in time:
 
 - :class:`PipelinedAgent` (``agent="pipelined"``): the parallel computation framework, every layer
@@ -12,8 +12,9 @@ says how it runs in time:
   default policy (repeat the last action) in between: a one-stage pipeline (``layers_per_tick=N``)
   on an env that repeats each action N δ times.
 
-The interface: :meth:`~PipelinedAgent.timing` (before the net is built: env repeats and layers per
-tick), :meth:`~PipelinedAgent.step` (one tick, acting), :meth:`~PipelinedAgent.unroll` (the outputs
+The interface: :meth:`~PipelinedAgent.timing` (before the net is built: how the agent realises δ, a
+:class:`minirt.timing.Timing` whose env repeats the env takes and whose layers per tick the net is built
+with), :meth:`~PipelinedAgent.step` (one tick, acting), :meth:`~PipelinedAgent.unroll` (the outputs
 over a ``(T, B)`` sequence, for PPO's update), :meth:`~PipelinedAgent.last_output` (the output at
 the end of a replayed sub-trajectory, for SAC), and the two lengths the algorithms derive from the
 pipeline (:meth:`~PipelinedAgent.burn_in`, :meth:`~PipelinedAgent.replay_length`).
@@ -21,9 +22,11 @@ pipeline (:meth:`~PipelinedAgent.burn_in`, :meth:`~PipelinedAgent.replay_length`
 
 from __future__ import annotations
 
-from ..timing import env_repeats, layers_per_tick, random_delta
+import warnings
 
-__all__ = ["AGENTS", "PipelinedAgent", "InstantaneousAgent", "SequentialAgent", "agent_kind"]
+from ..timing import Timing
+
+__all__ = ["AGENTS", "PipelinedAgent", "InstantaneousAgent", "SequentialAgent", "agent_class"]
 
 
 class PipelinedAgent:
@@ -33,19 +36,17 @@ class PipelinedAgent:
     K * A)`` over a sequence); they are passed on only when the net reads them (``last_action_dim``).
     """
 
-    kind = "pipelined"
+    #: the agent's name, its ``RunConfig.agent``
+    name = "pipelined"
 
     def __init__(self, actor):
         self.actor = actor
 
     @staticmethod
-    def timing(delta, num_layers: int) -> tuple[int, int]:
-        """``(env repeats, layers per tick)`` that realise ``delta`` (:mod:`minirt.timing`); for a random
-        delta (``"1:0.9,2:0.1"``) the repeats are that :class:`~minirt.timing.RandomDelta`, drawn per tick."""
-        rd = random_delta(delta)
-        if rd is not None:
-            return rd, 1
-        return env_repeats(delta), layers_per_tick(delta)
+    def timing(delta, num_layers: int) -> Timing:
+        """How this agent runs an actor of ``num_layers`` layers at ``delta`` (an integer, 1/m, or random
+        tick lengths ``"1:0.9,2:0.1"``): :meth:`minirt.timing.Timing.pipelined`."""
+        return Timing.pipelined(delta, num_layers)
 
     def _actions(self, last_actions):
         return last_actions if self.actor.last_action_dim else None
@@ -87,22 +88,19 @@ class SequentialAgent(PipelinedAgent):
     """One action per N δ env steps: all N layers in one tick (a one-stage pipeline), each action from
     the observation at the start of its forward pass, the last action repeated meanwhile."""
 
-    kind = "sequential"
+    name = "sequential"
 
     @staticmethod
-    def timing(delta, num_layers: int) -> tuple[int, int]:
-        if random_delta(delta) is not None:
-            raise ValueError("the sequential agent needs a fixed integer delta, not a random one")
-        if layers_per_tick(delta) != 1:
-            raise ValueError("the sequential agent needs an integer delta")
-        return env_repeats(delta) * num_layers, num_layers
+    def timing(delta, num_layers: int) -> Timing:
+        """All ``num_layers`` layers in one tick of N δ env steps: :meth:`minirt.timing.Timing.sequential`."""
+        return Timing.sequential(delta, num_layers)
 
 
 class InstantaneousAgent(PipelinedAgent):
     """No delay: every output is the whole network on the current observation; the latches are
     left as they are."""
 
-    kind = "instantaneous"
+    name = "instantaneous"
 
     def step(self, obs, state, reset, last_actions=None):
         return self.actor.instantaneous(obs), state
@@ -124,12 +122,19 @@ class InstantaneousAgent(PipelinedAgent):
         return 1  # the current observation is all the actor reads
 
 
-AGENTS = {cls.kind: cls for cls in (PipelinedAgent, InstantaneousAgent, SequentialAgent)}
-"""The agent kinds by name (``RunConfig.agent``)."""
+AGENTS = {cls.name: cls for cls in (PipelinedAgent, InstantaneousAgent, SequentialAgent)}
+"""The agent classes by name (``RunConfig.agent``)."""
 
 
-def agent_kind(name: str) -> type[PipelinedAgent]:
+def agent_class(name: str) -> type[PipelinedAgent]:
     """The class of agent ``name``, one of :data:`AGENTS`."""
-    if name not in AGENTS:
+    if not isinstance(name, str) or name not in AGENTS:
         raise ValueError(f"agent must be one of {tuple(AGENTS)}; got {name!r}")
     return AGENTS[name]
+
+
+def __getattr__(name: str):
+    if name == "agent_kind":  # its older name
+        warnings.warn("minirt.rl.agent.agent_kind is deprecated: use agent_class", DeprecationWarning, stacklevel=2)
+        return agent_class
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

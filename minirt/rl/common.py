@@ -19,7 +19,8 @@ import torch
 from ..envs import env_family, make_env
 from ..runs import RunFiles
 from ..skips import SKIPS, check_skip
-from .agent import AGENTS, agent_kind
+from ..timing import Timing
+from .agent import AGENTS, agent_class
 
 PRECISIONS = ("fp32", "bf16")
 #: Where ``last_actions`` go, appended to the observation (so a pipelined actor receives them as late
@@ -46,7 +47,7 @@ class RunConfig:
     env_id: str = field(default="", metadata={"help": "environment id (see minirt.make_env)"})
     total_steps: int = field(default=1_000_000, metadata={"help": "agent steps (summed over all envs)"})
     seed: int = field(default=0, metadata={"help": "seeds torch, numpy and the envs"})
-    agent: str = field(default="pipelined", metadata={"help": f"one of {tuple(AGENTS)}"})
+    agent: str = field(default="pipelined", metadata={"help": f"the agent's name, one of {tuple(AGENTS)}"})
     skip: str = field(default="none", metadata={"help": f"skip connections of the actor, one of {SKIPS}"})
     delta: str = field(default="1", metadata={"help": "neural execution time: an integer, 1/m, or random tick "
                                                "lengths 'steps:probability,...' such as '1:0.9,2:0.1'"})
@@ -80,11 +81,16 @@ class RunConfig:
     def __post_init__(self):
         self.check()
 
+    def timing(self, num_layers: int) -> Timing:
+        """How this run's agent runs an actor of ``num_layers`` layers at its ``delta``
+        (:meth:`minirt.rl.agent.PipelinedAgent.timing`): the one value the env, the actor and the audit read."""
+        return agent_class(self.agent).timing(self.delta, num_layers)
+
     def check(self) -> None:
         """Raise ``ValueError`` for settings no agent can run (called when the config is made, and
         again when a run starts, in case a field was changed since)."""
         env_family(self.env_id)  # a registered env id, with its version
-        agent_kind(self.agent).timing(self.delta, 1)  # a kind that exists, a delta it can run
+        self.timing(1)  # an agent that exists, a delta it can run
         if self.precision not in PRECISIONS:
             raise ValueError(f"precision must be one of {PRECISIONS}; got {self.precision!r}")
         check_skip(self.skip)
@@ -163,18 +169,24 @@ def actor_last_actions(cfg: RunConfig) -> int:
     return cfg.last_actions if cfg.last_actions_input == "actor" else 0
 
 
-def push_action(history: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
-    """The last-action input of the next tick: ``action (B, W)`` in front of ``history (B, K * W)``,
+def push_action(last_actions: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
+    """The last-action input of the next tick: ``action (B, W)`` in front of ``last_actions (B, K * W)``,
     the oldest dropped (most recent first, as the nets read it)."""
     width = action.shape[1]
-    return torch.cat([action.to(history.dtype), history[:, :history.shape[1] - width]], dim=1)
+    return torch.cat([action.to(last_actions.dtype), last_actions[:, :last_actions.shape[1] - width]], dim=1)
 
 
-def clear_ended(history: torch.Tensor, ended) -> torch.Tensor:
-    """``history (B, K * W)`` with the rows of the envs whose episode ended (``ended (B,)`` bool, a
+def clear_ended(last_actions: torch.Tensor, ended) -> torch.Tensor:
+    """``last_actions (B, K * W)`` with the rows of the envs whose episode ended (``ended (B,)`` bool, a
     tensor or an array) set to zero: a new episode starts with no last actions."""
     ended = torch.as_tensor(ended, dtype=torch.bool)
-    return history * (~ended).to(history.dtype)[:, None]
+    return last_actions * (~ended).to(last_actions.dtype)[:, None]
+
+
+def renamed(saved: dict, **old_to_new: str) -> dict:
+    """A checkpoint's loop state with the fields an older minirt named otherwise under their names now
+    (``renamed(saved, next_history="next_last_actions")``), so that its checkpoints still resume."""
+    return {old_to_new.get(key, key): value for key, value in saved.items()}
 
 
 def train_env_seed(cfg: RunConfig, num_envs: int) -> int:
@@ -326,12 +338,12 @@ class RunLoop:
     ``total_steps`` is the agent steps of the whole run (its last evaluation, its finish);
     ``stop_after`` stops the loop early, as an interruption would, once :meth:`stopped` is asked
     with that count (in the loop's unit: PPO iterations, SAC agent steps). The other arguments are
-    those of :func:`minirt.rl.ppo.train`.
+    those of :func:`minirt.rl.ppo.train`, which checks ``cfg`` (:meth:`RunConfig.check`) before it
+    makes the loop, as SAC's does.
     """
 
     def __init__(self, cfg: RunConfig, algo: str, metric_fields, total_steps: int, out=None, resume=False,
                  progress=True, stop_after=None, callback=None, tensorboard=False, overwrite=False, origin=None):
-        cfg.check()
         if cfg.precision == "bf16" and native_bf16() is False:
             warnings.warn("precision='bf16' on a CPU without bf16 instructions (no avx512_bf16 or amx_bf16 in "
                           "/proc/cpuinfo): torch emulates bfloat16 here, which can be many times slower than "

@@ -35,10 +35,11 @@ from torch import nn
 
 from ..envs import env_snapshot, make_vec_env, restore_env
 from ..nets import PipelinedCNN, PipelinedMLP
+from ..timing import Timing
 from ..checks import check_positive_int
-from .agent import agent_kind
+from .agent import agent_class
 from .common import (RunConfig, RunLoop, actor_last_actions, autocast, clear_ended, env_last_actions, evaluate,
-                     probe_spaces, push_action, train_env_seed)
+                     probe_spaces, push_action, renamed, train_env_seed)
 
 NETS = ("auto", "cnn", "mlp")
 
@@ -89,61 +90,71 @@ class PPOConfig(RunConfig):
                              f"{self.num_steps} = {self.num_envs * self.num_steps}; got {self.total_steps}")
 
 
-def make_envs(cfg: PPOConfig, repeats: int, num_envs: int | None = None, seed: int | None = None,
+def make_envs(cfg: PPOConfig, timing: Timing, num_envs: int | None = None, seed: int | None = None,
               check_finite: bool = False):
-    """The vector env the agent acts in, each action repeated ``repeats`` env steps (the agent's timing);
-    ``check_finite`` as in :func:`minirt.envs.make_env`."""
+    """The vector env the agent acts in, each action held for ``timing.env_repeats`` env steps (the
+    run's :class:`minirt.timing.Timing`); ``check_finite`` as in :func:`minirt.envs.make_env`."""
     num_envs = num_envs or cfg.num_envs
-    return make_vec_env(cfg.env_id, num_envs, delta=repeats, num_last_actions=env_last_actions(cfg),
+    return make_vec_env(cfg.env_id, num_envs, repeats=timing.env_repeats, num_last_actions=env_last_actions(cfg),
                         num_frames=cfg.frames, seed=train_env_seed(cfg, num_envs) if seed is None else seed,
                         check_finite=check_finite)
 
 
-def make_net(cfg: PPOConfig, obs_space, out_dim: int, layers_per_tick: int = 1, actor: bool = True):
-    """A pipelined CNN (image observations) or MLP (vectors) for the actor or the critic.
+def net_type(cfg: PPOConfig, obs_space) -> str:
+    """``"cnn"`` or ``"mlp"``: ``cfg.net``, or for ``"auto"`` a CNN for image observations ``(H, W, C)``
+    and an MLP for vectors; a ``ValueError`` for a net the observations do not fit."""
+    image = len(obs_space.shape) == 3
+    chosen = ("cnn" if image else "mlp") if cfg.net == "auto" else cfg.net
+    if chosen == "cnn" and not image:
+        raise ValueError(f"net='cnn' needs (H, W, C) image observations; {cfg.env_id} gives shape {obs_space.shape}")
+    if chosen == "mlp" and len(obs_space.shape) != 1:
+        raise ValueError(f"net='mlp' needs vector observations; {cfg.env_id} gives shape {obs_space.shape}")
+    return chosen
+
+
+def net_depth(cfg: PPOConfig, obs_space) -> int:
+    """N, the layers of the net :func:`make_net` builds: the CNN's (:meth:`minirt.PipelinedCNN.depth`) or
+    ``cfg.mlp_layers``."""
+    return PipelinedCNN.depth(cfg.channels) if net_type(cfg, obs_space) == "cnn" else cfg.mlp_layers
+
+
+def make_net(cfg: PPOConfig, obs_space, out_dim: int, timing: Timing | None = None, actor: bool = True):
+    """A pipelined CNN (image observations) or MLP (vectors) for the actor or the critic, run at
+    ``timing`` (a :class:`minirt.timing.Timing` of :func:`net_depth` layers; default one layer a tick).
 
     With ``last_actions_input="actor"`` the actor also reads its last K actions, one-hot over the
     ``out_dim`` actions, undelayed in its fully connected layers."""
-    image = len(obs_space.shape) == 3
-    kind = ("cnn" if image else "mlp") if cfg.net == "auto" else cfg.net
-    if kind == "cnn" and not image:
-        raise ValueError(f"net='cnn' needs (H, W, C) image observations; {cfg.env_id} gives shape {obs_space.shape}")
-    if kind == "mlp" and len(obs_space.shape) != 1:
-        raise ValueError(f"net='mlp' needs vector observations; {cfg.env_id} gives shape {obs_space.shape}")
     skip = cfg.skip if actor else "none"
     lstm = cfg.lstm and actor
     k = actor_last_actions(cfg) if actor else 0
-    actions = dict(last_action_dim=k * out_dim, num_last_actions=max(k, 1))
-    if kind == "cnn":
+    common = dict(skip=skip, hidden=cfg.hidden, lstm=lstm, timing=timing, last_action_dim=k * out_dim,
+                  num_last_actions=max(k, 1))
+    if net_type(cfg, obs_space) == "cnn":
         strides = tuple(cfg.strides) or ((4, 2, 1) if obs_space.shape[0] >= 40 else (1,) * len(cfg.channels))
-        return PipelinedCNN(obs_space.shape, out_dim, skip=skip, channels=tuple(cfg.channels), strides=strides,
-                            hidden=cfg.hidden, lstm=lstm, layers_per_tick=layers_per_tick, **actions)
-    return PipelinedMLP(obs_space.shape[0], out_dim, hidden=cfg.hidden, num_layers=cfg.mlp_layers, skip=skip,
-                        lstm=lstm, layers_per_tick=layers_per_tick, **actions)
+        return PipelinedCNN(obs_space.shape, out_dim, channels=tuple(cfg.channels), strides=strides, **common)
+    return PipelinedMLP(obs_space.shape[0], out_dim, num_layers=cfg.mlp_layers, **common)
 
 
 def make_agent(cfg: PPOConfig):
-    """The agent of a run (its actor freshly initialised) and its timing: ``(agent, repeats, n_actions,
-    obs_space)``, ``repeats`` being the env steps each action is held (the agent kind's ``timing``)."""
+    """The agent of a run (its actor freshly initialised) and its timing: ``(agent, timing, n_actions,
+    obs_space)``. The timing (a :class:`minirt.timing.Timing`) is built once, from ``cfg.delta`` by the
+    agent's class (:meth:`minirt.rl.common.RunConfig.timing`); the actor is built for it and the
+    envs (:func:`make_envs`) take its env repeats."""
     obs_space, act_space = probe_spaces(cfg)
     if not isinstance(act_space, spaces.Discrete):
         raise ValueError(f"PPO here needs discrete actions; {cfg.env_id} has {act_space}")
     n_actions = int(act_space.n)
-    image = (len(obs_space.shape) == 3) if cfg.net == "auto" else cfg.net == "cnn"
-    num_layers = len(cfg.channels) + 2 if image else cfg.mlp_layers  # convs + fc + output, or the MLP's
-    kind = agent_kind(cfg.agent)
-    repeats, layers_per_tick = kind.timing(cfg.delta, num_layers)
-    agent = kind(make_net(cfg, obs_space, n_actions, layers_per_tick=layers_per_tick))
-    assert agent.actor.num_layers == num_layers, (agent.actor.num_layers, num_layers)
-    return agent, repeats, n_actions, obs_space
+    timing = cfg.timing(net_depth(cfg, obs_space))
+    agent = agent_class(cfg.agent)(make_net(cfg, obs_space, n_actions, timing=timing))
+    return agent, timing, n_actions, obs_space
 
 
-def history_after(actor, n_actions: int, history, action, done):
+def last_actions_after(actor, n_actions: int, last_actions, action, done):
     """The next tick's last actions ``(B, K * n_actions)``: ``action (B,)`` pushed in front (one-hot),
     all cleared where an episode ended (``done (B,)``); unchanged for an actor without them."""
     if not actor.last_action_dim:
-        return history
-    return clear_ended(push_action(history, nn.functional.one_hot(action, n_actions).float()), done)
+        return last_actions
+    return clear_ended(push_action(last_actions, nn.functional.one_hot(action, n_actions).float()), done)
 
 
 def acting_policy(cfg: PPOConfig, agent, n_actions: int, generator=None):
@@ -151,17 +162,17 @@ def acting_policy(cfg: PPOConfig, agent, n_actions: int, generator=None):
     action, or with a ``generator`` an action drawn from the actor's distribution (the policy it trains).
     Its state is ``(actor state, last actions)``; :func:`evaluation_start` gives the first."""
     def policy(obs, policy_state, reset):
-        actor_state, history = policy_state
-        history = clear_ended(history, reset)
+        actor_state, last_actions = policy_state
+        last_actions = clear_ended(last_actions, reset)
         with autocast(cfg):
-            logits, actor_state = agent.unroll(obs[None], actor_state, reset[None], history[None])
+            logits, actor_state = agent.unroll(obs[None], actor_state, reset[None], last_actions[None])
         logits = logits.float()
         if generator is None:
             action = logits[0].argmax(-1)
         else:
             action = torch.multinomial(torch.softmax(logits[0], -1), 1, generator=generator).squeeze(1)
         done = np.zeros(len(action), bool)
-        return action.numpy(), (actor_state, history_after(agent.actor, n_actions, history, action, done))
+        return action.numpy(), (actor_state, last_actions_after(agent.actor, n_actions, last_actions, action, done))
 
     return policy
 
@@ -188,12 +199,12 @@ def evaluate_actor(cfg: PPOConfig, actor_state: dict, seed: int, episodes: int |
     """
     cfg.check()
     episodes = check_positive_int("episodes", cfg.eval_episodes if episodes is None else episodes)
-    agent, repeats, n_actions, _ = make_agent(cfg)
+    agent, timing, n_actions, _ = make_agent(cfg)
     agent.actor.load_state_dict(actor_state)
     if edit is not None:
         edit(agent.actor)
     with autocast(cfg):
-        return evaluate(make_envs(cfg, repeats, episodes, seed), acting_policy(cfg, agent, n_actions),
+        return evaluate(make_envs(cfg, timing, episodes, seed), acting_policy(cfg, agent, n_actions),
                         evaluation_start(agent), seed)
 
 
@@ -210,7 +221,7 @@ class LoopState:
     iteration: int
     next_obs: torch.Tensor  # (B, *obs_shape): what the next tick acts on
     next_reset: torch.Tensor  # (B,) bool: true where next_obs starts an episode
-    next_history: torch.Tensor  # (B, last_action_dim): a_(t-1) ... a_(t-K) one-hot; width 0 if unused
+    next_last_actions: torch.Tensor  # (B, last_action_dim): a_(t-1) ... a_(t-K) one-hot; width 0 if unused
     env_steps_seen: np.ndarray  # (B,) int64: each env's env steps so far
     actor_state: dict  # the actor's latches
 
@@ -220,7 +231,7 @@ class Rollout:
     """T ticks of the pipelined actor in B envs, as the update reads them; every tensor ``(T, B, ...)``."""
     obs: torch.Tensor  # (T, B, *obs_shape)
     resets: torch.Tensor  # (T, B) bool
-    histories: torch.Tensor  # (T, B, last_action_dim): the last actions each tick read
+    last_actions: torch.Tensor  # (T, B, last_action_dim): the last actions each tick read
     actions: torch.Tensor  # (T, B) long
     logprobs: torch.Tensor  # (T, B): of the actions, when they were taken
     rewards: torch.Tensor  # (T, B)
@@ -232,21 +243,23 @@ def collect_rollout(cfg: PPOConfig, agent, envs, loop: LoopState, run, gen, n_ac
     """Act for ``cfg.num_steps`` ticks in every env (actions sampled with ``gen``), moving ``loop`` on and
     adding the episodes that end to ``run.episodes``. Called without gradients, in autocast."""
     T, B = cfg.num_steps, cfg.num_envs
-    next_obs, next_reset, next_history, actor_state = loop.next_obs, loop.next_reset, loop.next_history, loop.actor_state
+    next_obs, next_reset, actor_state = loop.next_obs, loop.next_reset, loop.actor_state
+    next_last_actions = loop.next_last_actions
     ro = Rollout(obs=torch.zeros((T, B, *next_obs.shape[1:]), dtype=next_obs.dtype),
-                 resets=torch.zeros((T, B), dtype=torch.bool), histories=torch.zeros((T, B, agent.actor.last_action_dim)),
+                 resets=torch.zeros((T, B), dtype=torch.bool), last_actions=torch.zeros((T, B, agent.actor.last_action_dim)),
                  actions=torch.zeros((T, B), dtype=torch.long), logprobs=torch.zeros((T, B)),
                  rewards=torch.zeros((T, B)), dones=torch.zeros((T, B)),
                  start_state={k: v.clone() for k, v in actor_state.items()})
     for t in range(T):
-        ro.obs[t], ro.resets[t], ro.histories[t] = next_obs, next_reset, next_history
-        logits, actor_state = actor_logits(cfg, agent, next_obs[None], actor_state, next_reset[None], next_history[None])
+        ro.obs[t], ro.resets[t], ro.last_actions[t] = next_obs, next_reset, next_last_actions
+        logits, actor_state = actor_logits(cfg, agent, next_obs[None], actor_state, next_reset[None],
+                                           next_last_actions[None])
         dist = torch.distributions.Categorical(logits=logits[0])
         action = torch.multinomial(dist.probs, 1, generator=gen).squeeze(1)
         ro.actions[t], ro.logprobs[t] = action, dist.log_prob(action)
         obs_np, reward, term, trunc, info = envs.step(action.numpy())
         done = np.logical_or(term, trunc)
-        next_history = history_after(agent.actor, n_actions, next_history, action, done)
+        next_last_actions = last_actions_after(agent.actor, n_actions, next_last_actions, action, done)
         ro.rewards[t] = torch.as_tensor(reward, dtype=torch.float32)
         ro.dones[t] = torch.as_tensor(done, dtype=torch.float32)
         next_obs, next_reset = torch.as_tensor(obs_np), torch.as_tensor(done)
@@ -256,15 +269,16 @@ def collect_rollout(cfg: PPOConfig, agent, envs, loop: LoopState, run, gen, n_ac
             ep = info["final_info"]["episode"]
             for i in np.nonzero(info["final_info"]["_episode"])[0]:
                 run.episodes.append((int(loop.env_steps_seen.sum()), float(ep["r"][i]), int(ep["l"][i])))
-    loop.next_obs, loop.next_reset, loop.next_history, loop.actor_state = next_obs, next_reset, next_history, actor_state
+    loop.next_obs, loop.next_reset, loop.actor_state = next_obs, next_reset, actor_state
+    loop.next_last_actions = next_last_actions
     return ro
 
 
-def actor_logits(cfg: PPOConfig, agent, obs_seq, start_state, resets, histories):
+def actor_logits(cfg: PPOConfig, agent, obs_seq, start_state, resets, last_actions):
     """The actor's outputs (float32) over a ``(T, B)`` sequence from ``start_state``, and its end state;
-    ``histories (T, B, K * actions)``: the last actions read at each tick (unused when K = 0)."""
+    ``last_actions (T, B, K * actions)``: the last actions read at each tick (unused when K = 0)."""
     with autocast(cfg):
-        logits, end_state = agent.unroll(obs_seq, start_state, resets, histories)
+        logits, end_state = agent.unroll(obs_seq, start_state, resets, last_actions)
         return logits.float(), end_state
 
 
@@ -306,7 +320,7 @@ def update(cfg: PPOConfig, ro: Rollout, advantages, returns, agent, critic, opti
         for k in range(cfg.num_minibatches):
             mb = torch.as_tensor(order[k * envs_per_mb:(k + 1) * envs_per_mb])
             mb_state = {key: v[mb] for key, v in ro.start_state.items()}
-            logits, _ = actor_logits(cfg, agent, ro.obs[:, mb], mb_state, ro.resets[:, mb], ro.histories[:, mb])
+            logits, _ = actor_logits(cfg, agent, ro.obs[:, mb], mb_state, ro.resets[:, mb], ro.last_actions[:, mb])
             dist = torch.distributions.Categorical(logits=logits)
             new_logprob = dist.log_prob(ro.actions[:, mb])
             ratio = (new_logprob - ro.logprobs[:, mb]).exp()
@@ -356,9 +370,9 @@ def train(cfg: PPOConfig, out: str | os.PathLike | None = None, resume: bool = F
                   stop_after=stop_after, callback=callback, tensorboard=tensorboard, overwrite=overwrite, origin=origin)
 
     # ----- environments, networks, the loop's state
-    agent, repeats, n_actions, obs_space = make_agent(cfg)
+    agent, timing, n_actions, obs_space = make_agent(cfg)
     actor, critic = agent.actor, make_net(cfg, obs_space, 1, actor=False)
-    envs = make_envs(cfg, repeats, check_finite=check_finite)
+    envs = make_envs(cfg, timing, check_finite=check_finite)
     burn_in = agent.burn_in(cfg.burn_in)
     if burn_in >= T:
         raise ValueError(f"burn_in ({burn_in}) must be smaller than num_steps ({T})")
@@ -375,7 +389,7 @@ def train(cfg: PPOConfig, out: str | os.PathLike | None = None, resume: bool = F
     saved = run.begin(modules)
     if saved is not None:
         restore_env(envs, saved.pop("envs"))
-        loop = LoopState(**saved)
+        loop = LoopState(**renamed(saved, next_history="next_last_actions"))
 
     while loop.iteration < iterations and not run.stopped(loop.iteration):
         it_start = time.perf_counter()
@@ -399,7 +413,7 @@ def train(cfg: PPOConfig, out: str | os.PathLike | None = None, resume: bool = F
         run.log(row)
         if run.due_for_eval(run.agent_steps - T * B, run.agent_steps):
             with autocast(cfg):  # one autocast region: the weights are cast once, not at every step
-                run.evaluate(lambda n, seed: make_envs(cfg, repeats, n, seed, check_finite),
+                run.evaluate(lambda n, seed: make_envs(cfg, timing, n, seed, check_finite),
                              acting_policy(cfg, agent, n_actions), evaluation_start(agent),
                              sampled=lambda generator: acting_policy(cfg, agent, n_actions, generator))
         if loop.iteration == iterations or (cfg.checkpoint_every and loop.iteration % cfg.checkpoint_every == 0):

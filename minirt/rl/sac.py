@@ -36,8 +36,9 @@ from torch import nn
 
 from ..envs import env_snapshot, make_env, make_vec_env, restore_env
 from ..nets import PipelinedMLP
-from .agent import agent_kind
-from .common import RunConfig, RunLoop, actor_last_actions, autocast, clear_ended, env_last_actions, probe_spaces, push_action
+from .agent import agent_class
+from .common import (RunConfig, RunLoop, actor_last_actions, autocast, clear_ended, env_last_actions, probe_spaces,
+                     push_action, renamed)
 
 LOG_STD_MIN, LOG_STD_MAX = -5.0, 2.0
 
@@ -202,7 +203,7 @@ class LoopState:
     episode_start: int  # the agent step the current episode began at
     new_episode: bool  # whether obs starts an episode
     act_state: dict  # the actor's latches (batch 1)
-    action_history: torch.Tensor  # (1, k * A): the actor's own last k actions
+    last_actions: torch.Tensor  # (1, k * A): the actor's own last k actions
     obs: np.ndarray  # the env's last observation
     losses: list  # (q loss, actor loss, alpha) of each update since the last metrics row
     env_steps: int
@@ -231,14 +232,14 @@ def act(cfg: SACConfig, agent, loop: LoopState, step: int, act_space, learn: Lea
     with torch.no_grad():
         x = torch.as_tensor(loop.obs, dtype=torch.float32)[None]
         if loop.new_episode:
-            loop.action_history = torch.zeros_like(loop.action_history)
-        out_now, loop.act_state = agent.step(x, loop.act_state, torch.tensor([loop.new_episode]), loop.action_history)
+            loop.last_actions = torch.zeros_like(loop.last_actions)
+        out_now, loop.act_state = agent.step(x, loop.act_state, torch.tensor([loop.new_episode]), loop.last_actions)
         if step < cfg.learning_starts:
             action = torch.as_tensor(rng.uniform(act_space.low, act_space.high), dtype=torch.float32)
         else:
             action = squash(out_now, learn.scale, learn.bias, generator=gen)[0][0]
     if k:
-        loop.action_history = push_action(loop.action_history, action[None])
+        loop.last_actions = push_action(loop.last_actions, action[None])
     return action
 
 
@@ -307,15 +308,16 @@ def metrics_row(run, loop: LoopState, since_s: float) -> dict:
 
 
 def make_agent(cfg: SACConfig, obs_space, act_space):
-    """The agent (its kind's wrapper around the pipelined MLP actor) and the env repeats of its delta."""
+    """The agent (its class's wrapper around the pipelined MLP actor) and its timing, a
+    :class:`minirt.timing.Timing` built once from ``cfg.delta`` (the actor is built for it, the env takes its
+    env repeats): ``(agent, timing)``."""
     obs_dim, act_dim = obs_space.shape[0], act_space.shape[0]
-    kind = agent_kind(cfg.agent)
-    repeats, layers_per_tick = kind.timing(cfg.delta, cfg.num_layers)
+    timing = cfg.timing(cfg.num_layers)
     k = actor_last_actions(cfg)  # the actor's own last k actions, read undelayed
-    agent = kind(PipelinedMLP(obs_dim, 2 * act_dim, hidden=cfg.hidden, num_layers=cfg.num_layers, skip=cfg.skip,
-                              lstm=cfg.lstm, layers_per_tick=layers_per_tick, last_action_dim=k * act_dim,
-                              num_last_actions=max(k, 1)))
-    return agent, repeats
+    agent = agent_class(cfg.agent)(PipelinedMLP(obs_dim, 2 * act_dim, hidden=cfg.hidden, num_layers=cfg.num_layers,
+                                                skip=cfg.skip, lstm=cfg.lstm, timing=timing,
+                                                last_action_dim=k * act_dim, num_last_actions=max(k, 1)))
+    return agent, timing
 
 
 def make_learner(cfg: SACConfig, agent, obs_dim: int, act_space) -> Learner:
@@ -360,6 +362,7 @@ def train(cfg: SACConfig, out: str | os.PathLike | None = None, resume: bool = F
     ``check_finite=True`` refuses a NaN or infinite observation or reward where the env returns it
     (:class:`minirt.envs.FiniteCheck`). ``origin`` as in :func:`minirt.rl.ppo.train`. Returns the metric rows.
     """
+    cfg.check()
     run = RunLoop(cfg, "sac", METRIC_FIELDS, cfg.total_steps, out=out, resume=resume, progress=progress,
                   stop_after=stop_after, callback=callback, tensorboard=tensorboard, overwrite=overwrite, origin=origin)
     gen, rng = run.gen, run.rng
@@ -370,8 +373,8 @@ def train(cfg: SACConfig, out: str | os.PathLike | None = None, resume: bool = F
         raise ValueError(f"SAC here needs a 1-D Box action space; {cfg.env_id} has {act_space}")
     if len(obs_space.shape) != 1:
         raise ValueError(f"SAC here needs vector observations; {cfg.env_id} gives shape {obs_space.shape}")
-    agent, repeats = make_agent(cfg, obs_space, act_space)
-    env = make_env(cfg.env_id, delta=repeats, num_last_actions=env_last_actions(cfg), num_frames=cfg.frames,
+    agent, timing = make_agent(cfg, obs_space, act_space)
+    env = make_env(cfg.env_id, repeats=timing.env_repeats, num_last_actions=env_last_actions(cfg), num_frames=cfg.frames,
                    seed=cfg.seed, check_finite=check_finite)
     k, act_dim = actor_last_actions(cfg), act_space.shape[0]
     learn = make_learner(cfg, agent, obs_space.shape[0], act_space)
@@ -387,10 +390,10 @@ def train(cfg: SACConfig, out: str | os.PathLike | None = None, resume: bool = F
             learn.log_alpha.copy_(saved.pop("log_alpha"))
         restore_env(env, saved.pop("env"))
         buffer = saved.pop("buffer")
-        loop = LoopState(**saved)
+        loop = LoopState(**renamed(saved, action_history="last_actions"))
 
     def make_eval_envs(n, seed):
-        return make_vec_env(cfg.env_id, n, delta=repeats, num_last_actions=env_last_actions(cfg),
+        return make_vec_env(cfg.env_id, n, repeats=timing.env_repeats, num_last_actions=env_last_actions(cfg),
                             num_frames=cfg.frames, seed=seed, check_finite=check_finite)
 
     t_log = time.perf_counter()
