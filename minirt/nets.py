@@ -171,8 +171,8 @@ class _PipelinedNet(nn.Module):
         given = self._given_timing
         if given is not None and given.num_layers != n:
             raise ValueError(f"timing is for {given.num_layers} layers; this net has {n}")
-        #: how the net runs in time (:class:`minirt.timing.Timing`): the one it was built with, else
-        #: ``layers_per_tick`` layers a tick at δ = 1/``layers_per_tick``
+        # how the net runs in time, a minirt.timing.Timing: the one it was built with, else
+        # layers_per_tick layers a tick at delta = 1/layers_per_tick
         self.timing = given or Timing(Fraction(1, self.layers_per_tick), n, self.layers_per_tick)
         del self._given_timing
         self.shapes = tuple(shapes)
