@@ -38,7 +38,7 @@ from gymnasium.wrappers import (FrameStackObservation, RecordEpisodeStatistics, 
                                 TransformObservation)
 
 from .checks import check_positive_int
-from .timing import RandomDelta, Timing, random_delta
+from .timing import MAX_TICK_STEPS, RandomDelta, Timing, random_delta
 
 __all__ = ["make_env", "make_vec_env", "LastActionObservation", "EnvStepCounter", "FiniteCheck", "RandomRepeatAction",
            "TabularEnv", "TOY_ENVS", "toy_model", "env_family", "env_snapshot", "restore_env"]
@@ -336,7 +336,10 @@ def _env_repeats(repeats=1, delta=None):
         rd = random_delta(repeats)
         if rd is not None:
             return rd
-    return check_positive_int("repeats", repeats)
+    repeats = check_positive_int("repeats", repeats)
+    if repeats > MAX_TICK_STEPS:
+        raise ValueError(f"repeats must be at most {MAX_TICK_STEPS} (env steps an action is held); got {repeats}")
+    return repeats
 
 
 def make_env(env_id: str, repeats=1, num_last_actions: int = 0, num_frames: int = 1,

@@ -23,6 +23,7 @@ all ask it:
 from __future__ import annotations
 
 import math
+import numbers
 from dataclasses import dataclass
 from fractions import Fraction
 from typing import Mapping
@@ -122,7 +123,7 @@ def allowed_layers(lag: int, delta) -> int:
 
 # --------------------------------------------------------------------------- random execution time
 MAX_TICK_STEPS = 1000
-"""The longest tick a :class:`RandomDelta` may draw, in env steps."""
+"""The longest tick a :class:`RandomDelta` may draw, and the most env steps a run holds an action for."""
 MAX_LAG_VALUES = 2000
 """The most values a lag distribution may take (exact fractions, and a convolution costs their square)."""
 
@@ -301,9 +302,9 @@ def tick_lengths(delta) -> RandomDelta:
 
 # --------------------------------------------------------------------------- one net's timing
 def _count(name: str, value) -> int:
-    if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral) or value < 1:
         raise ValueError(f"{name} must be an integer >= 1; got {value!r}")
-    return value
+    return int(value)
 
 
 @dataclass(frozen=True)
@@ -343,8 +344,8 @@ class Timing:
     def __post_init__(self):
         rd = random_delta(self.delta)
         object.__setattr__(self, "delta", rd if rd is not None else as_fraction(self.delta))
-        _count("num_layers", self.num_layers)
-        _count("layers_per_tick", self.layers_per_tick)
+        object.__setattr__(self, "num_layers", _count("num_layers", self.num_layers))  # numpy ints as int
+        object.__setattr__(self, "layers_per_tick", _count("layers_per_tick", self.layers_per_tick))
         if rd is not None and self.layers_per_tick != 1:
             raise ValueError(f"a random delta runs one layer per tick; got layers_per_tick={self.layers_per_tick}")
 
@@ -396,6 +397,9 @@ class Timing:
             raise ValueError(f"a tick of {self.layers_per_tick} layer(s) at delta={self.delta} lasts {tick} env "
                              "steps, which no env can repeat an action for: a run needs a whole number of steps "
                              "(an integer delta, or delta = 1/m with m layers per tick)")
+        if tick > MAX_TICK_STEPS:
+            raise ValueError(f"a tick of {self.layers_per_tick} layer(s) at delta={self.delta} lasts {tick} env steps, "
+                             f"more than the {MAX_TICK_STEPS} a run repeats an action for")
         return tick.numerator
 
     @property

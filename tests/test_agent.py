@@ -93,6 +93,11 @@ def test_one_timing_value_holds_what_follows_from_delta():
     for bad in (0, True, 1.5):
         with pytest.raises(ValueError, match="num_layers"):
             timing.Timing(1, bad)
+    with pytest.raises(ValueError, match="more than the 1000"):
+        timing.Timing.sequential(10**4, 3).env_repeats
+    import numpy as np
+
+    assert timing.Timing(np.int64(2), np.int64(3)).num_layers == 3 and type(t.num_layers) is int
     with pytest.raises(dataclasses.FrozenInstanceError):
         t.delta = 3
     assert t == timing.Timing(Fraction(2), 3) and hash(t) == hash(timing.Timing("2", 3))

@@ -136,6 +136,7 @@ def test_delta_helpers():
     (dict(env_id="Hopper-v4", repeats=1.5), "repeats"),
     (dict(env_id="Hopper-v4", repeats="2"), "repeats"),
     (dict(env_id="Hopper-v4", repeats=True), "repeats"),
+    (dict(env_id="Hopper-v4", repeats=10**6), "at most 1000"),
     (dict(env_id="Hopper-v4", repeats={1: 0.5}), "sum to 1"),
     (dict(env_id="Hopper-v4", repeats=2, delta=2), "repeats or delta"),
     (dict(env_id="Hopper-v4", num_last_actions=-1), "num_last_actions"),
