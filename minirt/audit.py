@@ -55,6 +55,7 @@ from __future__ import annotations
 
 import copy
 import inspect
+import numbers
 from dataclasses import dataclass, field
 from fractions import Fraction
 
@@ -556,7 +557,10 @@ def _timing(net, dag, delta) -> Timing:
     a run built it for) unless ``delta`` or ``dag`` says otherwise, checked against what the net runs."""
     m = getattr(net, "layers_per_tick", 1)
     own = getattr(net, "timing", None)
-    own = own if isinstance(own, Timing) and not own.random and own.layers_per_tick == m else None
+    own = own if isinstance(own, Timing) and own.layers_per_tick == m else None
+    if delta is None and not isinstance(dag, PipelineDAG) and own is not None and own.random:
+        raise ValueError(f"the net runs at random tick lengths ({own.delta!r}) and the audit reads a net at a "
+                         "fixed delta: pass delta= (e.g. its shortest tick, min(net.timing.delta.probs))")
     if delta is None:
         delta = dag.delta if isinstance(dag, PipelineDAG) else (own.delta if own else Fraction(1, m))
     timing = Timing(delta, getattr(net, "num_layers", 1), m)
@@ -605,8 +609,14 @@ def audit(net: nn.Module, horizon: int | None = None, dag: PipelineDAG | None = 
         raise ValueError(f"audit needs a pipelined module with the minirt interface (initial_state(batch), "
                          f"net(obs, state) -> (out, state), obs_dim or obs_shape); {type(net).__name__} lacks "
                          f"{', '.join(missing)}. Build it with minirt.PipelinedMLP / PipelinedCNN, or add these")
-    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
-        raise ValueError(f"seed must be an integer >= 0; got {seed!r}")
+    if isinstance(seed, bool) or not isinstance(seed, numbers.Integral) or not 0 <= seed < 2**63:
+        raise ValueError(f"seed must be an integer in 0..2^63 - 1; got {seed!r}")
+    seed = int(seed)
+    if not (dag is None or dag is False or isinstance(dag, PipelineDAG)):
+        raise ValueError(f"dag must be a minirt.PipelineDAG, None (the net's own) or False (no comparison); "
+                         f"got {dag!r}")
+    if not isinstance(raise_on_failure, bool):
+        raise ValueError(f"raise_on_failure must be True or False; got {raise_on_failure!r}")
     timing = _timing(net, dag, delta)
     delta = timing.delta
     h = _check_horizon(net, horizon)

@@ -106,7 +106,8 @@ class PipelineDAG:
         check_positive_int("layers_per_tick", layers_per_tick)
         if mode == "sequential" and layers_per_tick != 1:
             raise ValueError("layers_per_tick applies to mode='parallel' only")
-        self.layers_per_tick = n if mode == "sequential" else min(layers_per_tick, n)
+        # m > N is kept as given, as a net built with it runs: all N layers in a tick of m δ env steps
+        self.layers_per_tick = n if mode == "sequential" else layers_per_tick
         self.residual_layers = tuple(sorted(default_residual_layers(n, skip) if residual_layers is None
                                             else residual_layers))
         self.recurrent_layers = tuple(sorted(recurrent_layers))
@@ -145,10 +146,13 @@ class PipelineDAG:
 
     @classmethod
     def from_net(cls, net, delta=None, **kwargs) -> "PipelineDAG":
-        """The DAG a minirt net declares (``net.architecture``); delta defaults to 1/layers_per_tick."""
+        """The DAG a minirt net declares (``net.architecture``); ``delta`` defaults to that of the net's own
+        timing (``net.timing``, where it is a fixed one), else 1/layers_per_tick, as :func:`minirt.audit` reads it."""
         arch = dict(net.architecture)
+        own = getattr(net, "timing", None)
         if delta is None:
-            delta = Fraction(1, arch["layers_per_tick"])
+            fixed = isinstance(own, Timing) and not own.random and own.layers_per_tick == arch["layers_per_tick"]
+            delta = own.delta if fixed else Fraction(1, arch["layers_per_tick"])
         return cls(delta=delta, **arch, **kwargs)
 
     # ------------------------------------------------------------------ structure
@@ -313,12 +317,14 @@ class PipelineDAG:
         the lag in env steps}`` for each path of :meth:`tick_spans`, the action applied when its tick
         ends (:meth:`minirt.timing.RandomDelta.lag`). Needs a DAG of one layer per tick (or
         ``mode="sequential"``)."""
-        from .timing import RandomDelta
+        from .timing import RandomDelta, random_delta
 
         if self.layers_per_tick != 1 and self.mode != "sequential":
             raise ValueError(f"random_lags needs layers_per_tick=1 (one layer per tick); this DAG has "
                              f"layers_per_tick={self.layers_per_tick}")
-        delta = RandomDelta(delta)
+        delta = random_delta(delta) if isinstance(delta, str) else RandomDelta(delta)
+        if delta is None:
+            raise ValueError("random_lags needs random tick lengths, e.g. {1: 0.9, 2: 0.1} or '1:0.9,2:0.1'")
         return {span: delta.lag(span) for span in self.tick_spans(step)}
 
     def observation_lags(self, step: int | None = None) -> list[int]:

@@ -321,17 +321,19 @@ def _frames_to_channels(env: gym.Env, num_frames: int) -> gym.Env:
     return TransformObservation(stacked, _merge_frames, new_space)
 
 
-def _env_repeats(repeats=1, delta=None):
+def _env_repeats(repeats=None, delta=None):
     """The env steps each action is held, checked: ``repeats`` (an integer >= 1, or random tick lengths:
     a :class:`minirt.timing.RandomDelta` or what it reads, such as ``{1: 0.9, 2: 0.1}``), or, from the
     older keyword ``delta`` (with a ``DeprecationWarning``), what a pipelined net at that δ repeats."""
     if delta is not None:
-        if repeats != 1:
+        if repeats is not None:
             raise ValueError(f"give repeats or delta, not both; got repeats={repeats!r}, delta={delta!r}")
         repeats = Timing.pipelined(delta, 1).env_repeats
         warnings.warn(f"make_env(delta=...) is deprecated: the env takes repeats=, the env steps one tick lasts "
                       f"(minirt.timing.Timing.env_repeats); delta={delta!r} is repeats={repeats!r}",
                       DeprecationWarning, stacklevel=3)
+    if repeats is None:
+        return 1
     if not isinstance(repeats, numbers.Number):
         rd = random_delta(repeats)
         if rd is not None:
@@ -342,7 +344,7 @@ def _env_repeats(repeats=1, delta=None):
     return repeats
 
 
-def make_env(env_id: str, repeats=1, num_last_actions: int = 0, num_frames: int = 1,
+def make_env(env_id: str, repeats=None, num_last_actions: int = 0, num_frames: int = 1,
              seed: int | None = None, check_finite: bool = False, *, delta=None, **kwargs) -> gym.Env:
     """Make one delayed environment.
 
@@ -350,8 +352,8 @@ def make_env(env_id: str, repeats=1, num_last_actions: int = 0, num_frames: int 
         env_id: ``"Hopper-v4"`` (MuJoCo -v4 as in the paper, or -v5), ``"MinAtar/Breakout-v0"``
             (v0: all 6 actions as in the paper; v1: minimal set), ``"MiniGrid-DoorKey-5x5-v0"``
             (56x56x3 RGB partial view), or any other gymnasium id.
-        repeats: env steps one tick of the net lasts, each action held that long: a positive integer,
-            or random tick lengths (a :class:`minirt.timing.RandomDelta`, or a mapping such as
+        repeats: env steps one tick of the net lasts, each action held that long: an integer in
+            1..:data:`minirt.timing.MAX_TICK_STEPS` (default 1, each action once), or random tick lengths (a :class:`minirt.timing.RandomDelta`, or a mapping such as
             ``{1: 0.9, 2: 0.1}``: each action repeated a random number of times). A run takes it
             from its timing, :attr:`minirt.timing.Timing.env_repeats`.
         delta: deprecated, read as ``repeats=Timing.pipelined(delta, 1).env_repeats`` (δ for an
@@ -407,7 +409,7 @@ def make_env(env_id: str, repeats=1, num_last_actions: int = 0, num_frames: int 
     return env
 
 
-def make_vec_env(env_id: str, num_envs: int, repeats=1, num_last_actions: int = 0, num_frames: int = 1,
+def make_vec_env(env_id: str, num_envs: int, repeats=None, num_last_actions: int = 0, num_frames: int = 1,
                  seed: int = 0, check_finite: bool = False, *, delta=None, **kwargs) -> gym.vector.SyncVectorEnv:
     """``num_envs`` copies of :func:`make_env` (env i seeded ``seed + i``) in a ``SyncVectorEnv``;
     ``repeats`` (and the deprecated ``delta``) as there.

@@ -135,18 +135,18 @@ class _PipelinedNet(nn.Module):
     """
 
     # ------------------------------------------------------------------ construction
-    def _init_common(self, skip: str, layers_per_tick: int, lstm: bool, last_action_dim: int,
+    def _init_common(self, skip: str, layers_per_tick: int | None, lstm: bool, last_action_dim: int,
                      num_last_actions: int = 1, timing: Timing | None = None):
         self.skip = check_skip(skip)
-        self.layers_per_tick = check_positive_int("layers_per_tick", layers_per_tick)
         if timing is not None:
             if not isinstance(timing, Timing):
                 raise ValueError(f"timing must be a minirt.timing.Timing (e.g. Timing.pipelined(delta, num_layers)) "
                                  f"or None; got {timing!r}")
-            if self.layers_per_tick not in (1, timing.layers_per_tick):
-                raise ValueError(f"layers_per_tick={layers_per_tick} differs from the timing's "
-                                 f"({timing.layers_per_tick}); give the timing alone")
-            self.layers_per_tick = timing.layers_per_tick
+            if layers_per_tick is not None:
+                raise ValueError(f"give layers_per_tick or timing, not both (the timing has layers_per_tick="
+                                 f"{timing.layers_per_tick}); got layers_per_tick={layers_per_tick!r}")
+            layers_per_tick = timing.layers_per_tick
+        self.layers_per_tick = check_positive_int("layers_per_tick", 1 if layers_per_tick is None else layers_per_tick)
         self._given_timing = timing
         self.last_action_dim = check_positive_int("last_action_dim", last_action_dim, minimum=0)
         self.num_last_actions = check_positive_int("num_last_actions", num_last_actions)
@@ -171,9 +171,7 @@ class _PipelinedNet(nn.Module):
         given = self._given_timing
         if given is not None and given.num_layers != n:
             raise ValueError(f"timing is for {given.num_layers} layers; this net has {n}")
-        # how the net runs in time, a minirt.timing.Timing: the one it was built with, else
-        # layers_per_tick layers a tick at delta = 1/layers_per_tick
-        self.timing = given or Timing(Fraction(1, self.layers_per_tick), n, self.layers_per_tick)
+        self._timing = given or Timing(Fraction(1, self.layers_per_tick), n, self.layers_per_tick)
         del self._given_timing
         self.shapes = tuple(shapes)
         self.sources = layer_sources(n, self.skip)
@@ -214,6 +212,12 @@ class _PipelinedNet(nn.Module):
         # layer reads the latches of the previous tick), no recurrent stage
         self._stackable = self.layers_per_tick == 1 and not self.recurrent_layers and len(self._fc_layers) == n
         self.action_layers = self._fc_layers if self.last_action_dim else ()
+
+    @property
+    def timing(self) -> Timing:
+        """How the net runs in time (:class:`minirt.timing.Timing`, read-only): the one it was built with,
+        else ``layers_per_tick`` layers a tick at δ = 1/``layers_per_tick``."""
+        return self._timing
 
     @property
     def num_stages(self) -> int:
@@ -717,16 +721,17 @@ class PipelinedMLP(_PipelinedNet):
         last_action_dim: if > 0, every layer also reads the last actions, undelayed (see
             ``forward``): ``num_last_actions`` actions of ``last_action_dim // num_last_actions``.
         num_last_actions: K, how many past actions the last-action input holds.
-        layers_per_tick: m, layers grouped into one macro layer per tick (delta = 1/m).
-        timing: the :class:`minirt.timing.Timing` the net runs at (its ``num_layers`` must be the
-            net's; its ``layers_per_tick`` is used); default: m layers per tick at δ = 1/m.
+        layers_per_tick: m, layers grouped into one macro layer per tick (delta = 1/m); default 1.
+        timing: the :class:`minirt.timing.Timing` the net runs at, instead of ``layers_per_tick`` (its
+            ``num_layers`` must be the net's; its ``layers_per_tick`` is used); default: m layers per
+            tick at δ = 1/m.
 
     Shapes: ``obs`` ``(B, obs_dim)``; output ``(B, out_dim)``.
     """
 
     def __init__(self, obs_dim: int, out_dim: int, hidden: int = 256, num_layers: int = 3,
                  skip: str = "none", lstm: bool = False, last_action_dim: int = 0,
-                 layers_per_tick: int = 1, num_last_actions: int = 1, timing: Timing | None = None):
+                 layers_per_tick: int | None = None, num_last_actions: int = 1, timing: Timing | None = None):
         super().__init__()
         self.obs_dim = check_positive_int("obs_dim", obs_dim)
         self.out_dim = check_positive_int("out_dim", out_dim)
@@ -777,7 +782,7 @@ class PipelinedCNN(_PipelinedNet):
         last_action_dim: if > 0, the fully connected layers also read the last actions,
             undelayed (see ``forward``).
         num_last_actions: K, how many past actions the last-action input holds.
-        layers_per_tick: m, layers grouped into one macro layer per tick (delta = 1/m).
+        layers_per_tick: m, layers grouped into one macro layer per tick (delta = 1/m); default 1.
         timing: the :class:`minirt.timing.Timing` the net runs at, as for :class:`PipelinedMLP` (its
             ``num_layers`` must be ``len(channels) + 2``, :meth:`depth`).
         input_scale: multiplies the observation; ``None`` means 1/255 for uint8 and 1 otherwise.
@@ -789,7 +794,7 @@ class PipelinedCNN(_PipelinedNet):
     def __init__(self, obs_shape: Sequence[int], out_dim: int, skip: str = "none",
                  channels: Sequence[int] = (32, 64, 64), strides: Sequence[int] = (1, 1, 1),
                  kernel_size: int = 3, hidden: int = 512, lstm: bool = False,
-                 last_action_dim: int = 0, layers_per_tick: int = 1, input_scale: float | None = None,
+                 last_action_dim: int = 0, layers_per_tick: int | None = None, input_scale: float | None = None,
                  num_last_actions: int = 1, timing: Timing | None = None):
         super().__init__()
         obs_shape = tuple(obs_shape)
@@ -831,7 +836,11 @@ class PipelinedCNN(_PipelinedNet):
     def depth(channels: Sequence[int] = (32, 64, 64)) -> int:
         """N, the weight layers of a CNN with these conv ``channels``: the convs, the fully connected
         layer (or LSTM stage) and the output layer."""
-        return len(tuple(channels)) + 2
+        if isinstance(channels, (str, bytes)) or not isinstance(channels, Sequence) or not channels:
+            raise ValueError(f"channels must be a non-empty sequence of positive ints; got {channels!r}")
+        for c in channels:
+            check_positive_int("channels", c)
+        return len(channels) + 2
 
     def _check_obs(self, obs, batch_dims):
         if obs.dim() != batch_dims + 3 or tuple(obs.shape[-3:]) != self.obs_shape:

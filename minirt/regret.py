@@ -682,28 +682,37 @@ def actor_gain(mdp: TabularMDP, num_layers: int, delta=1, skip: str = "none",
                      "partially observed problem with no exact solver here; use augment_actions=True")
 
 
-def age_distribution(num_layers: int, delta, skip: str = "none", agent_name: str = "pipelined", *,
+def age_distribution(num_layers: int, delta, skip: str = "none", agent_name: str | None = None, *,
                      agent: str | None = None) -> dict[int, Fraction]:
     """Distribution of the age of the freshest input behind the action in force at a random env step,
     for an N-layer actor run at ``delta`` (an integer, 1/m, or random tick lengths: a
     :class:`minirt.timing.RandomDelta` or anything it reads, such as ``{1: 0.9, 2: 0.1}``).
 
-    The freshest input's path spans N pipeline stages without skips (ceil(N / m) at delta = 1/m), 1
-    with any skip variant, 0 for ``agent_name="instantaneous"`` (a run's ``RunConfig.agent``; the older
-    keyword ``agent=`` is read with a ``DeprecationWarning``); each stage is a tick of ``delta`` env
-    steps (1 at delta = 1/m), and the default policy holds the action until the next tick ends
+    ``agent_name`` is a run's ``RunConfig.agent``: ``"pipelined"`` (the default), ``"instantaneous"``
+    or ``"sequential"`` (the older keyword ``agent=`` is read with a ``DeprecationWarning``).
+    Pipelined, the freshest input's path spans N pipeline stages without skips (ceil(N / m) at
+    delta = 1/m), 1 with any skip variant; each stage is a tick of ``delta`` env steps (1 at delta =
+    1/m), and the default policy holds the action until the next tick ends
     (:meth:`minirt.timing.RandomDelta.age`). For a fixed integer delta the age is N delta at the
-    steps where the agent acts and up to delta - 1 more at the steps between.
+    steps where the agent acts and up to delta - 1 more at the steps between. Instantaneous, the
+    age is that of one tick's hold with no lag (0 at an integer delta of 1). Sequential (a fixed
+    integer delta), one tick of N delta env steps: N delta where it acts, up to N delta - 1 more
+    in between, with skips or without.
     """
     n = check_positive_int("num_layers", num_layers)
     check_skip(skip)
     if agent is not None:
         import warnings
 
+        if agent_name is not None:
+            raise ValueError(f"give agent_name or agent, not both; got agent_name={agent_name!r}, agent={agent!r}")
         warnings.warn("age_distribution(agent=...) is deprecated: pass agent_name=", DeprecationWarning, stacklevel=2)
         agent_name = agent
-    if agent_name not in ("pipelined", "instantaneous"):
-        raise ValueError(f"agent_name must be 'pipelined' or 'instantaneous'; got {agent_name!r}")
+    agent_name = "pipelined" if agent_name is None else agent_name
+    if agent_name not in ("pipelined", "instantaneous", "sequential"):
+        raise ValueError(f"agent_name must be 'pipelined', 'instantaneous' or 'sequential'; got {agent_name!r}")
+    if agent_name == "sequential":
+        return Timing.sequential(delta, n).tick_lengths.age(1)
     timing = Timing.pipelined(delta, n)
     stages = 0 if agent_name == "instantaneous" else (1 if skip != "none" and n > 1 else timing.stages)
     return timing.tick_lengths.age(stages)

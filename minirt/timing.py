@@ -26,6 +26,7 @@ import math
 import numbers
 from dataclasses import dataclass
 from fractions import Fraction
+from types import MappingProxyType
 from typing import Mapping
 
 import numpy as np
@@ -195,16 +196,25 @@ class RandomDelta:
                              f"e.g. {{1: 0.9, 2: 0.1}}; got {probs!r}")
         clean = {}
         for steps, p in probs.items():
-            if isinstance(steps, bool) or not isinstance(steps, int) or not 1 <= steps <= MAX_TICK_STEPS:
+            if isinstance(steps, bool) or not isinstance(steps, numbers.Integral) or not 1 <= steps <= MAX_TICK_STEPS:
                 raise ValueError(f"probs' tick lengths must be integers in 1..{MAX_TICK_STEPS} (env steps); got "
                                  f"{steps!r}")
+            if int(steps) in clean:
+                raise ValueError(f"probs names the tick length {int(steps)} twice")
             p = _probability(p, f"probs[{steps}]")
             if p:
-                clean[steps] = p
+                clean[int(steps)] = p
         total = sum(clean.values())
         if total != 1:
             raise ValueError(f"probs must sum to 1; they sum to {total} ({float(total):.6g})")
-        self.probs: dict[int, Fraction] = dict(sorted(clean.items()))
+        # read-only: a Timing holding this value is frozen, and hashes by it
+        object.__setattr__(self, "probs", MappingProxyType(dict(sorted(clean.items()))))
+
+    def __setattr__(self, name, value):
+        raise AttributeError(f"a RandomDelta is immutable; make a new one instead of setting {name!r}")
+
+    def __reduce__(self):  # the read-only mapping does not pickle; its dict does
+        return RandomDelta, (dict(self.probs),)
 
     @classmethod
     def parse(cls, text: str) -> "RandomDelta":
@@ -275,6 +285,8 @@ class RandomDelta:
 
     def sample(self, rng, size=None):
         """Tick lengths drawn with ``rng`` (a ``numpy.random.Generator``)."""
+        if not isinstance(rng, np.random.Generator):
+            raise ValueError(f"rng must be a numpy.random.Generator (numpy.random.default_rng(seed)); got {rng!r}")
         values = list(self.probs)
         weights = [float(p) for p in self.probs.values()]
         return rng.choice(values, size=size, p=weights)
@@ -301,10 +313,31 @@ def tick_lengths(delta) -> RandomDelta:
 
 
 # --------------------------------------------------------------------------- one net's timing
-def _count(name: str, value) -> int:
-    if isinstance(value, bool) or not isinstance(value, numbers.Integral) or value < 1:
-        raise ValueError(f"{name} must be an integer >= 1; got {value!r}")
+MAX_LAYERS = 10_000
+"""The most layers (and layers per tick) a :class:`Timing` describes."""
+
+
+def _count(name: str, value, low: int = 1, high: int | None = MAX_LAYERS) -> int:
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral) or value < low or (
+            high is not None and value > high):
+        allowed = f">= {low}" if high is None else f"in {low}..{high:,}" + (" (minirt's limit)" if high == MAX_LAYERS else "")
+        shown = repr(value) if len(repr(value)) <= 40 else repr(value)[:40] + "..."
+        raise ValueError(f"{name} must be an integer {allowed}; got {shown}")
     return int(value)
+
+
+def _tick(value) -> int:
+    """A tick's number: an integer (negative ticks, before the first, are where the arithmetic needs them)."""
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral):
+        raise ValueError(f"tick must be an integer; got {value!r}")
+    return int(value)
+
+
+def _time(name: str, value) -> Fraction:
+    """A time in env steps (a lag, an age): an int or a Fraction >= 0."""
+    if isinstance(value, bool) or not isinstance(value, numbers.Rational) or value < 0:
+        raise ValueError(f"{name} must be a whole or fractional number of env steps >= 0; got {value!r}")
+    return Fraction(value)
 
 
 @dataclass(frozen=True)
@@ -355,9 +388,9 @@ class Timing:
         tick, the env repeating each action δ times; at δ = 1/m, m layers per tick, one tick per env
         step; at a random δ one layer per tick of random length. Any other δ: ``ValueError``."""
         rd = random_delta(delta)
-        if rd is not None:
-            return cls(rd, num_layers)
-        return cls(as_fraction(delta), num_layers, layers_per_tick(delta))
+        timing = cls(rd, num_layers) if rd is not None else cls(as_fraction(delta), num_layers, layers_per_tick(delta))
+        timing.env_repeats  # a tick an env can realise
+        return timing
 
     @classmethod
     def sequential(cls, delta, num_layers: int) -> "Timing":
@@ -368,11 +401,14 @@ class Timing:
         d = as_fraction(delta)
         if d.denominator != 1:
             raise ValueError(f"the sequential agent needs an integer delta; got {delta!r}")
-        return cls(d, num_layers, _count("num_layers", num_layers))
+        timing = cls(d, num_layers, _count("num_layers", num_layers))
+        timing.env_repeats  # a tick an env can realise
+        return timing
 
     @property
     def random(self) -> bool:
-        """Whether tick lengths are drawn at random (:class:`RandomDelta`)."""
+        """Whether tick lengths are drawn at random (:class:`RandomDelta`; one of a single length, such as
+        ``{2: 1}``, is still drawn per tick by the env, and is not equal to the fixed ``delta=2``)."""
         return isinstance(self.delta, RandomDelta)
 
     def _fixed(self, what: str) -> Fraction:
@@ -422,17 +458,19 @@ class Timing:
 
     def allowed_layers(self, lag: int) -> int:
         """The delay constraint: an input ``lag`` env steps old may reach the action through at most
-        floor(lag / δ) layers (:func:`allowed_layers`; a fixed δ only)."""
-        return allowed_layers(lag, self._fixed("the delay constraint"))
+        floor(lag / δ) layers (:func:`allowed_layers`; a fixed δ only; ``lag`` an int or a ``Fraction`` >= 0)."""
+        return allowed_layers(_time("lag", lag), self._fixed("the delay constraint"))
 
     def observation_time(self, tick: int) -> int:
         """The env step whose observation the net reads at the start of ``tick`` (0, 1, ...):
         floor(tick × tick_steps) (the timing model of :class:`minirt.PipelineDAG`)."""
-        return math.floor(tick * self.tick_steps)
+        return math.floor(_tick(tick) * self.tick_steps)
 
     def finish_time(self, layer: int, tick: int) -> Fraction:
         """Env time (a fraction of steps) at which ``layer`` (1 .. N) finishes its computation of ``tick``:
         tick × tick_steps + r δ, r the layer's place in its macro layer (1 .. m)."""
+        layer = _count("layer", layer, high=self.num_layers)
+        tick = _tick(tick)
         position = (layer - 1) % self.layers_per_tick + 1
         return tick * self.tick_steps + position * self._fixed("the time of a layer")
 

@@ -98,6 +98,20 @@ def test_one_timing_value_holds_what_follows_from_delta():
     import numpy as np
 
     assert timing.Timing(np.int64(2), np.int64(3)).num_layers == 3 and type(t.num_layers) is int
+    for call, arg, word in ((t.allowed_layers, -1, "lag"), (t.allowed_layers, 2.5, "lag"), (t.observation_time, 1.5, "tick"),
+                            (t.action_step, None, "tick"), (t.action_step, True, "tick")):
+        with pytest.raises(ValueError, match=word):
+            call(arg)
+    for layer in (0, 4, -1):
+        with pytest.raises(ValueError, match="layer must be an integer in 1..3"):
+            t.finish_time(layer, 1)
+    assert t.allowed_layers(Fraction(5, 2)) == 1 and t.action_step(-1) == 0  # ages, and ticks before the first
+    for bad in (10**100, 10**5):
+        with pytest.raises(ValueError, match="num_layers must be an integer in 1..10,000"):
+            timing.Timing(1, bad)
+    for build in (lambda: timing.Timing.pipelined(1001, 3), lambda: timing.Timing.sequential(334, 3)):
+        with pytest.raises(ValueError, match="more than the 1000"):
+            build()  # refused when built, not later when an env asks
     with pytest.raises(dataclasses.FrozenInstanceError):
         t.delta = 3
     assert t == timing.Timing(Fraction(2), 3) and hash(t) == hash(timing.Timing("2", 3))
@@ -126,7 +140,35 @@ def test_a_net_takes_the_timing_it_runs_at():
     assert minirt.PipelinedMLP(3, 2, num_layers=3).timing == timing.Timing(1, 3)  # the default
     with pytest.raises(ValueError, match="timing is for 4 layers; this net has 3"):
         minirt.PipelinedMLP(3, 2, num_layers=3, timing=t)
-    with pytest.raises(ValueError, match="differs from the timing"):
-        minirt.PipelinedMLP(3, 2, num_layers=4, timing=t, layers_per_tick=3)
+    for m in (1, 2, 3):  # even one equal to the default, or to the timing's: one way to say it
+        with pytest.raises(ValueError, match="layers_per_tick or timing, not both"):
+            minirt.PipelinedMLP(3, 2, num_layers=4, timing=t, layers_per_tick=m)
+    with pytest.raises(AttributeError):
+        net.timing = timing.Timing(1, 7)  # read-only: its stages are the net's
+    import copy
+    import pickle
+
+    assert pickle.loads(pickle.dumps(net)).timing == copy.deepcopy(net).timing == t
+    for bad in (3, None, "abc", (), (-1,)):
+        with pytest.raises(ValueError, match="channels"):
+            minirt.PipelinedCNN.depth(bad)
     with pytest.raises(ValueError, match="timing must be"):
         minirt.PipelinedMLP(3, 2, num_layers=4, timing="1/2")
+
+
+def test_random_tick_lengths_are_immutable_so_a_timing_holding_them_stays_frozen():
+    import pickle
+
+    ticks = timing.RandomDelta({1: 0.5, 2: 0.5})
+    t = timing.Timing(ticks, 3)
+    seen = {t}
+    with pytest.raises(TypeError):
+        ticks.probs[1] = 0.25
+    with pytest.raises(AttributeError, match="immutable"):
+        ticks.probs = {7: 1}
+    assert t in seen and pickle.loads(pickle.dumps(t)) == t
+    with pytest.raises(ValueError, match="rng must be a numpy.random.Generator"):
+        ticks.sample(0, 5)
+    import numpy as np
+
+    assert timing.RandomDelta({np.int64(2): 1}) == timing.RandomDelta({2: 1})

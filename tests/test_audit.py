@@ -533,8 +533,36 @@ def test_the_audit_reads_a_net_at_the_timing_it_was_built_for():
     # an integer δ of one layer a tick: the lags in env steps are δ times the ticks
     net = PipelinedMLP(3, 2, hidden=6, num_layers=3, skip="proj-to-action", timing=Timing.pipelined(3, 3))
     assert minirt.audit(net).paths == {3: (1,), 6: (2,), 9: (3,)}
-    # a random timing has no fixed clock: the audit reads the net at 1/m, as for a net without one
-    net = PipelinedMLP(3, 2, hidden=6, num_layers=3, timing=Timing.pipelined({1: 0.5, 2: 0.5}, 3))
-    assert minirt.audit(net).delta == 1
+    # a random timing has no fixed clock: the audit asks for one instead of reading the net at 1/m
+    net = PipelinedMLP(3, 2, hidden=6, num_layers=3, timing=Timing.pipelined({2: 0.5, 3: 0.5}, 3))
+    with pytest.raises(ValueError, match="random tick lengths.*pass delta="):
+        minirt.audit(net)
     with pytest.raises(ValueError, match="fixed delta"):
         minirt.audit(net, delta={1: 0.5, 2: 0.5})
+    assert minirt.audit(net, delta=2).paths == {6: (3,)}
+    # the DAG the net declares is read at the same timing
+    net = PipelinedMLP(3, 2, hidden=6, num_layers=3, timing=Timing.pipelined(2, 3))
+    assert PipelineDAG.from_net(net).delta == 2 and PipelineDAG.from_net(net).timing == net.timing
+
+
+@pytest.mark.parametrize("delta,layers_per_tick", [("1/4", 4), ("1/5", 5), (1, 5), (2, 4)])
+def test_more_layers_a_tick_than_the_net_has_is_read_as_the_net_runs(delta, layers_per_tick):
+    # m > N: all N layers in one tick of m δ env steps, the DAG keeping m as given (as the net runs it)
+    net = PipelinedMLP(3, 2, hidden=6, num_layers=3, layers_per_tick=layers_per_tick)
+    report = minirt.audit(net, delta=delta)
+    dag = PipelineDAG.from_net(net, delta=delta)
+    assert dag.timing == minirt.Timing(delta, 3, layers_per_tick) and report.ok and report.paths == report.dag_paths
+
+
+def test_the_audits_own_arguments_are_checked():
+    net = PipelinedMLP(3, 2, hidden=6, num_layers=2)
+    for dag in (True, "x", 3):
+        with pytest.raises(ValueError, match="dag must be"):
+            minirt.audit(net, dag=dag)
+    with pytest.raises(ValueError, match="seed must be"):
+        minirt.audit(net, seed=10**100)
+    with pytest.raises(ValueError, match="raise_on_failure"):
+        minirt.audit(net, raise_on_failure="no")
+    import numpy as np
+
+    assert minirt.audit(net, seed=np.int64(3)).ok

@@ -139,6 +139,7 @@ def test_delta_helpers():
     (dict(env_id="Hopper-v4", repeats=10**6), "at most 1000"),
     (dict(env_id="Hopper-v4", repeats={1: 0.5}), "sum to 1"),
     (dict(env_id="Hopper-v4", repeats=2, delta=2), "repeats or delta"),
+    (dict(env_id="Hopper-v4", repeats=1, delta=2), "repeats or delta"),
     (dict(env_id="Hopper-v4", num_last_actions=-1), "num_last_actions"),
     (dict(env_id="Hopper-v4", num_frames=0), "num_frames"),
     (dict(env_id="Hopper-v4", seed=-1), "seed"),

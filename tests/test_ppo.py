@@ -426,3 +426,13 @@ def test_a_runs_actor_passes_the_audit_at_the_timing_its_env_runs(kwargs):
     envs = ppo.make_envs(config, timing, num_envs=1)
     repeats = envs.envs[0].get_wrapper_attr("num_repeats") if timing.env_repeats > 1 else 1
     assert repeats == timing.env_repeats == timing.tick_steps
+
+
+def test_make_envs_takes_the_runs_timing_and_the_envs_it_is_told():
+    config = cfg(env_id="CartPole-v1", hidden=8)
+    _, timing, _, _ = ppo.make_agent(config)
+    with pytest.raises(ValueError, match="num_envs"):
+        ppo.make_envs(config, timing, num_envs=0)
+    for bad in (2, None, "2"):
+        with pytest.raises(ValueError, match="timing must be"):
+            ppo.make_envs(config, bad)

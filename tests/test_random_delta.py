@@ -196,3 +196,22 @@ def test_tick_lengths_of_every_runnable_delta():
     assert tick_lengths("1:1/2,3:1/2") == RandomDelta({1: F(1, 2), 3: F(1, 2)})
     with pytest.raises(ValueError, match="delta"):
         tick_lengths("3/2")
+
+
+def test_the_age_behind_each_agents_action():
+    # pipelined, delta 2, 3 layers: the input is 6 steps old when it acts, 7 the step after
+    assert regret.age_distribution(3, 2) == {6: F(1, 2), 7: F(1, 2)}
+    # instantaneous: no lag, only the hold of a 2-step tick
+    assert regret.age_distribution(3, 2, agent_name="instantaneous") == {0: F(1, 2), 1: F(1, 2)}
+    # sequential: one tick of N delta = 6 steps, the action held for all of it, with skips or without
+    expected = {k: F(1, 6) for k in range(6, 12)}
+    for skip in ("none", "proj-to-action"):
+        assert regret.age_distribution(3, 2, skip, "sequential") == expected
+    with pytest.warns(DeprecationWarning, match="agent_name"):
+        assert regret.age_distribution(3, 2, agent="instantaneous") == {0: F(1, 2), 1: F(1, 2)}
+    with pytest.raises(ValueError, match="agent_name or agent, not both"):
+        regret.age_distribution(3, 2, agent_name="pipelined", agent="instantaneous")
+    with pytest.raises(ValueError, match="agent_name must be"):
+        regret.age_distribution(3, 2, agent_name="fast")
+    with pytest.raises(ValueError, match="integer delta"):
+        regret.age_distribution(3, "1/2", agent_name="sequential")

@@ -278,3 +278,14 @@ def test_sac_with_the_last_actions_in_the_actor_resumes_exactly(tmp_path):
     resumed = sac.train(config, out=tmp_path / "cut", progress=False, resume=True)
     assert strip_timing(resumed) == strip_timing(full)
     assert (tmp_path / "cut" / "eval.csv").read_text() == (tmp_path / "full" / "eval.csv").read_text()
+
+
+def test_make_agent_refuses_spaces_sac_cannot_act_in():
+    import gymnasium as gym
+
+    config = sac.SACConfig(env_id="Pendulum-v1")
+    box = gym.spaces.Box(-1, 1, (3,))
+    with pytest.raises(ValueError, match="1-D Box action space"):
+        sac.make_agent(config, box, gym.spaces.Discrete(2))
+    with pytest.raises(ValueError, match="vector observations"):
+        sac.make_agent(config, gym.spaces.Box(0, 1, (4, 4, 3)), box)

@@ -94,7 +94,9 @@ def make_envs(cfg: PPOConfig, timing: Timing, num_envs: int | None = None, seed:
               check_finite: bool = False):
     """The vector env the agent acts in, each action held for ``timing.env_repeats`` env steps (the
     run's :class:`minirt.timing.Timing`); ``check_finite`` as in :func:`minirt.envs.make_env`."""
-    num_envs = num_envs or cfg.num_envs
+    if not isinstance(timing, Timing):
+        raise ValueError(f"timing must be the run's minirt.timing.Timing (make_agent(cfg)[1]); got {timing!r}")
+    num_envs = cfg.num_envs if num_envs is None else num_envs
     return make_vec_env(cfg.env_id, num_envs, repeats=timing.env_repeats, num_last_actions=env_last_actions(cfg),
                         num_frames=cfg.frames, seed=train_env_seed(cfg, num_envs) if seed is None else seed,
                         check_finite=check_finite)
@@ -139,7 +141,8 @@ def make_agent(cfg: PPOConfig):
     """The agent of a run (its actor freshly initialised) and its timing: ``(agent, timing, n_actions,
     obs_space)``. The timing (a :class:`minirt.timing.Timing`) is built once, from ``cfg.delta`` by the
     agent's class (:meth:`minirt.rl.common.RunConfig.timing`); the actor is built for it and the
-    envs (:func:`make_envs`) take its env repeats."""
+    envs (:func:`make_envs`) take its env repeats. The actor's weights are drawn from torch's global
+    generator, which :func:`train` seeds with ``cfg.seed`` first."""
     obs_space, act_space = probe_spaces(cfg)
     if not isinstance(act_space, spaces.Discrete):
         raise ValueError(f"PPO here needs discrete actions; {cfg.env_id} has {act_space}")

@@ -307,10 +307,20 @@ def metrics_row(run, loop: LoopState, since_s: float) -> dict:
                 alpha=float(losses[-1, 2]), steps_per_sec=since / max(since_s, 1e-9))
 
 
+def check_spaces(cfg: SACConfig, obs_space, act_space) -> None:
+    """A ``ValueError`` unless the env has vector observations and a 1-D Box of actions, as SAC here needs."""
+    if not isinstance(act_space, spaces.Box) or len(act_space.shape) != 1:
+        raise ValueError(f"SAC here needs a 1-D Box action space; {cfg.env_id} has {act_space}")
+    if not isinstance(obs_space, spaces.Box) or len(obs_space.shape) != 1:
+        raise ValueError(f"SAC here needs vector observations; {cfg.env_id} gives {obs_space}")
+
+
 def make_agent(cfg: SACConfig, obs_space, act_space):
     """The agent (its class's wrapper around the pipelined MLP actor) and its timing, a
     :class:`minirt.timing.Timing` built once from ``cfg.delta`` (the actor is built for it, the env takes its
-    env repeats): ``(agent, timing)``."""
+    env repeats): ``(agent, timing)``. The actor's weights are drawn from torch's global generator, which
+    :func:`train` seeds with ``cfg.seed`` first."""
+    check_spaces(cfg, obs_space, act_space)
     obs_dim, act_dim = obs_space.shape[0], act_space.shape[0]
     timing = cfg.timing(cfg.num_layers)
     k = actor_last_actions(cfg)  # the actor's own last k actions, read undelayed
@@ -369,10 +379,6 @@ def train(cfg: SACConfig, out: str | os.PathLike | None = None, resume: bool = F
 
     # ----- environment, networks, the loop's state
     obs_space, act_space = probe_spaces(cfg)
-    if not isinstance(act_space, spaces.Box) or len(act_space.shape) != 1:
-        raise ValueError(f"SAC here needs a 1-D Box action space; {cfg.env_id} has {act_space}")
-    if len(obs_space.shape) != 1:
-        raise ValueError(f"SAC here needs vector observations; {cfg.env_id} gives shape {obs_space.shape}")
     agent, timing = make_agent(cfg, obs_space, act_space)
     env = make_env(cfg.env_id, repeats=timing.env_repeats, num_last_actions=env_last_actions(cfg), num_frames=cfg.frames,
                    seed=cfg.seed, check_finite=check_finite)
