@@ -784,7 +784,7 @@ class PipelinedCNN(_PipelinedNet):
         num_last_actions: K, how many past actions the last-action input holds.
         layers_per_tick: m, layers grouped into one macro layer per tick (delta = 1/m); default 1.
         timing: the :class:`minirt.timing.Timing` the net runs at, as for :class:`PipelinedMLP` (its
-            ``num_layers`` must be ``len(channels) + 2``, :meth:`depth`).
+            ``num_layers`` must be ``len(channels) + 2``, :meth:`minirt.PipelinedCNN.depth`).
         input_scale: multiplies the observation; ``None`` means 1/255 for uint8 and 1 otherwise.
 
     Shapes: ``obs`` ``(B, H, W, C)`` of bool, uint8 or float; output ``(B, out_dim)``.

@@ -32,7 +32,7 @@ from typing import Mapping
 import numpy as np
 
 __all__ = ["as_fraction", "env_repeats", "layers_per_tick", "num_stages", "allowed_layers", "RandomDelta",
-           "random_delta", "tick_lengths", "convolve", "Timing"]
+           "random_delta", "tick_lengths", "convolve", "Timing", "MAX_TICK_STEPS", "MAX_LAG_VALUES", "MAX_LAYERS"]
 
 _MAX_DECIMAL_DENOMINATOR = 10**6   # floats with at most 6 decimals are read as written
 _MAX_SNAP_DENOMINATOR = 1000       # others must be within rounding of p/q with q <= this
@@ -423,9 +423,10 @@ class Timing:
 
     @property
     def env_repeats(self) -> int | RandomDelta:
-        """How many env steps the env holds each action for: the tick's length when it is a whole number
-        of steps, the :class:`RandomDelta` itself for random ticks (drawn per tick). ``ValueError``
-        where no env can realise the tick (it lasts a fraction of a step, or 1.5 steps)."""
+        """How many env steps the env holds each action for. That is the tick's length when it is a whole
+        number of steps, at most :data:`minirt.timing.MAX_TICK_STEPS`, or the :class:`RandomDelta` itself for random
+        ticks (drawn per tick). A ``ValueError`` where no env can realise the tick (it lasts a fraction
+        of a step, or 1.5 steps, or longer than that limit)."""
         if self.random:
             return self.delta
         tick = self.tick_steps
@@ -440,7 +441,7 @@ class Timing:
 
     @property
     def tick_lengths(self) -> RandomDelta:
-        """How long a tick lasts, in env steps, as a distribution: ``{env_repeats: 1}`` for a fixed δ."""
+        """How long a tick lasts, in env steps, as a distribution (``{env_repeats: 1}`` for a fixed δ)."""
         repeats = self.env_repeats
         return repeats if isinstance(repeats, RandomDelta) else RandomDelta({repeats: 1})
 
