@@ -63,7 +63,7 @@ import torch
 from torch import nn
 from torch.overrides import TorchFunctionMode
 
-from .dag import DelayConstraintError, PipelineDAG
+from .dag import DelayConstraintError, PipelineDAG, net_delta
 from .timing import Timing, allowed_layers
 
 __all__ = ["observation_lags", "measure_paths", "audit", "AuditReport", "INPUTS"]
@@ -556,13 +556,8 @@ def _timing(net, dag, delta) -> Timing:
     """The :class:`minirt.timing.Timing` the audit reads the net at: the net's own (``net.timing``, the one
     a run built it for) unless ``delta`` or ``dag`` says otherwise, checked against what the net runs."""
     m = getattr(net, "layers_per_tick", 1)
-    own = getattr(net, "timing", None)
-    own = own if isinstance(own, Timing) and own.layers_per_tick == m else None
-    if delta is None and not isinstance(dag, PipelineDAG) and own is not None and own.random:
-        raise ValueError(f"the net runs at random tick lengths ({own.delta!r}) and the audit reads a net at a "
-                         "fixed delta: pass delta= (e.g. its shortest tick, min(net.timing.delta.probs))")
     if delta is None:
-        delta = dag.delta if isinstance(dag, PipelineDAG) else (own.delta if own else Fraction(1, m))
+        delta = dag.delta if isinstance(dag, PipelineDAG) else net_delta(net)
     timing = Timing(delta, getattr(net, "num_layers", 1), m)
     delta = timing.delta
     if timing.random:

@@ -12,10 +12,17 @@ from contextlib import contextmanager
 from pathlib import Path
 
 
-def check_positive_int(name: str, value, minimum: int = 1) -> int:
-    """Return ``value`` as an int if it is an integer >= ``minimum``, else raise ``ValueError``."""
-    if isinstance(value, bool) or not isinstance(value, numbers.Integral) or value < minimum:
-        raise ValueError(f"{name} must be an integer >= {minimum}; got {value!r}")
+def check_positive_int(name: str, value, minimum: int = 1, maximum: int | None = None) -> int:
+    """Return ``value`` as an int if it is an integer >= ``minimum`` (and <= ``maximum``, where one is
+    given), else raise ``ValueError``."""
+    if maximum is None:
+        if isinstance(value, bool) or not isinstance(value, numbers.Integral) or value < minimum:
+            raise ValueError(f"{name} must be an integer >= {minimum}; got {value!r}")
+        return int(value)
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral) or not minimum <= value <= maximum:
+        shown = repr(value) if len(repr(value)) <= 40 else repr(value)[:40] + "..."
+        over = ", over that limit" if isinstance(value, numbers.Integral) and value > maximum else ""
+        raise ValueError(f"{name} must be an integer in {minimum}..{maximum:,}; got {shown}{over}")
     return int(value)
 
 

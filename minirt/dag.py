@@ -41,7 +41,7 @@ from .checks import check_positive_int
 from .skips import check_skip, default_residual_layers, layer_sources
 from .timing import Timing, as_fraction
 
-__all__ = ["PipelineDAG", "StepTiming", "DelayConstraintError", "MODES", "READS"]
+__all__ = ["PipelineDAG", "StepTiming", "DelayConstraintError", "MODES", "READS", "net_delta"]
 
 MODES = ("parallel", "sequential")
 MAX_NODES = 250_000
@@ -61,6 +61,20 @@ class StepTiming:
     actor: str                 # "agent" or "default"
     tick: int | None           # the tick whose output is the action (None for the default policy)
     lags: tuple[int, ...]      # observation lags reaching that action (empty for the default policy)
+
+
+def net_delta(net) -> Fraction:
+    """The δ a net runs at, as :meth:`minirt.PipelineDAG.from_net` and :func:`minirt.audit` read it by default: that
+    of its own timing (``net.timing``, the one a run built it for), else 1/``layers_per_tick``. A
+    ``ValueError`` for a net whose timing is random: no one δ describes it."""
+    m = getattr(net, "layers_per_tick", 1)
+    own = getattr(net, "timing", None)
+    if isinstance(own, Timing) and own.layers_per_tick == m:
+        if own.random:
+            raise ValueError(f"the net runs at random tick lengths ({own.delta!r}) and is read at a fixed delta "
+                             "here: pass delta= (e.g. its shortest tick, min(net.timing.delta.probs))")
+        return own.delta
+    return Fraction(1, m)
 
 
 class PipelineDAG:
@@ -149,11 +163,7 @@ class PipelineDAG:
         """The DAG a minirt net declares (``net.architecture``); ``delta`` defaults to that of the net's own
         timing (``net.timing``, where it is a fixed one), else 1/layers_per_tick, as :func:`minirt.audit` reads it."""
         arch = dict(net.architecture)
-        own = getattr(net, "timing", None)
-        if delta is None:
-            fixed = isinstance(own, Timing) and not own.random and own.layers_per_tick == arch["layers_per_tick"]
-            delta = own.delta if fixed else Fraction(1, arch["layers_per_tick"])
-        return cls(delta=delta, **arch, **kwargs)
+        return cls(delta=net_delta(net) if delta is None else delta, **arch, **kwargs)
 
     # ------------------------------------------------------------------ structure
     def _make_edges(self):

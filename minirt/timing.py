@@ -31,6 +31,8 @@ from typing import Mapping
 
 import numpy as np
 
+from .checks import check_positive_int
+
 __all__ = ["as_fraction", "env_repeats", "layers_per_tick", "num_stages", "allowed_layers", "RandomDelta",
            "random_delta", "tick_lengths", "convolve", "Timing", "MAX_TICK_STEPS", "MAX_LAG_VALUES", "MAX_LAYERS"]
 
@@ -317,15 +319,6 @@ MAX_LAYERS = 10_000
 """The most layers (and layers per tick) a :class:`Timing` describes."""
 
 
-def _count(name: str, value, low: int = 1, high: int | None = MAX_LAYERS) -> int:
-    if isinstance(value, bool) or not isinstance(value, numbers.Integral) or value < low or (
-            high is not None and value > high):
-        allowed = f">= {low}" if high is None else f"in {low}..{high:,}" + (" (minirt's limit)" if high == MAX_LAYERS else "")
-        shown = repr(value) if len(repr(value)) <= 40 else repr(value)[:40] + "..."
-        raise ValueError(f"{name} must be an integer {allowed}; got {shown}")
-    return int(value)
-
-
 def _tick(value) -> int:
     """A tick's number: an integer (negative ticks, before the first, are where the arithmetic needs them)."""
     if isinstance(value, bool) or not isinstance(value, numbers.Integral):
@@ -377,8 +370,8 @@ class Timing:
     def __post_init__(self):
         rd = random_delta(self.delta)
         object.__setattr__(self, "delta", rd if rd is not None else as_fraction(self.delta))
-        object.__setattr__(self, "num_layers", _count("num_layers", self.num_layers))  # numpy ints as int
-        object.__setattr__(self, "layers_per_tick", _count("layers_per_tick", self.layers_per_tick))
+        for name in ("num_layers", "layers_per_tick"):  # numpy ints stored as int
+            object.__setattr__(self, name, check_positive_int(name, getattr(self, name), maximum=MAX_LAYERS))
         if rd is not None and self.layers_per_tick != 1:
             raise ValueError(f"a random delta runs one layer per tick; got layers_per_tick={self.layers_per_tick}")
 
@@ -388,7 +381,11 @@ class Timing:
         tick, the env repeating each action δ times; at δ = 1/m, m layers per tick, one tick per env
         step; at a random δ one layer per tick of random length. Any other δ: ``ValueError``."""
         rd = random_delta(delta)
-        timing = cls(rd, num_layers) if rd is not None else cls(as_fraction(delta), num_layers, layers_per_tick(delta))
+        if rd is None:
+            d = as_fraction(delta)  # once: a float that only rounds to a fraction warns once
+            timing = cls(d, num_layers, layers_per_tick(d))
+        else:
+            timing = cls(rd, num_layers)
         timing.env_repeats  # a tick an env can realise
         return timing
 
@@ -401,7 +398,7 @@ class Timing:
         d = as_fraction(delta)
         if d.denominator != 1:
             raise ValueError(f"the sequential agent needs an integer delta; got {delta!r}")
-        timing = cls(d, num_layers, _count("num_layers", num_layers))
+        timing = cls(d, num_layers, check_positive_int("num_layers", num_layers, maximum=MAX_LAYERS))
         timing.env_repeats  # a tick an env can realise
         return timing
 
@@ -470,7 +467,7 @@ class Timing:
     def finish_time(self, layer: int, tick: int) -> Fraction:
         """Env time (a fraction of steps) at which ``layer`` (1 .. N) finishes its computation of ``tick``:
         tick × tick_steps + r δ, r the layer's place in its macro layer (1 .. m)."""
-        layer = _count("layer", layer, high=self.num_layers)
+        layer = check_positive_int("layer", layer, maximum=self.num_layers)
         tick = _tick(tick)
         position = (layer - 1) % self.layers_per_tick + 1
         return tick * self.tick_steps + position * self._fixed("the time of a layer")

@@ -172,3 +172,23 @@ def test_random_tick_lengths_are_immutable_so_a_timing_holding_them_stays_frozen
     import numpy as np
 
     assert timing.RandomDelta({np.int64(2): 1}) == timing.RandomDelta({2: 1})
+
+
+def test_a_float_delta_is_read_once_when_a_timing_is_built():
+    import warnings
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        t = timing.Timing.pipelined(1 / 3, 3)  # only rounding keeps 1/3 from a short decimal: one warning
+    assert t.layers_per_tick == 3 and len(caught) == 1
+
+
+def test_the_dag_and_the_audit_read_a_nets_delta_alike():
+    from minirt.dag import net_delta
+
+    net = minirt.PipelinedMLP(3, 2, hidden=4, num_layers=3, timing=timing.Timing.pipelined(2, 3))
+    assert net_delta(net) == minirt.PipelineDAG.from_net(net).delta == minirt.audit(net).delta == 2
+    assert net_delta(minirt.PipelinedMLP(3, 2, hidden=4, num_layers=4, layers_per_tick=2)) == Fraction(1, 2)
+    random = minirt.PipelinedMLP(3, 2, hidden=4, num_layers=3, timing=timing.Timing.pipelined({1: 0.5, 2: 0.5}, 3))
+    with pytest.raises(ValueError, match="random tick lengths.*pass delta="):
+        minirt.PipelineDAG.from_net(random)

@@ -90,7 +90,7 @@ class RunConfig:
         """Raise ``ValueError`` for settings no agent can run (called when the config is made, and
         again when a run starts, in case a field was changed since)."""
         env_family(self.env_id)  # a registered env id, with its version
-        self.timing(1).env_repeats  # an agent that exists, a delta it can run, a tick an env can repeat
+        self.timing(1)  # an agent that exists, a delta it can run, a tick an env can repeat
         if self.precision not in PRECISIONS:
             raise ValueError(f"precision must be one of {PRECISIONS}; got {self.precision!r}")
         check_skip(self.skip)
