@@ -34,6 +34,7 @@ parts:
           - file: book/api/agent
           - file: book/api/common
           - file: book/api/runs
+          - file: book/api/plain
           - file: book/api/ppo
           - file: book/api/sac
           - file: book/api/sweep

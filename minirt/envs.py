@@ -24,8 +24,6 @@ values of δ (1.5, 0.4) are valid for :class:`minirt.PipelineDAG` but no env can
 
 from __future__ import annotations
 
-import collections
-import copy
 import functools
 import numbers
 import re
@@ -37,7 +35,8 @@ from gymnasium import spaces
 from gymnasium.wrappers import (FrameStackObservation, RecordEpisodeStatistics, RepeatAction,
                                 TransformObservation)
 
-from .checks import check_positive_int
+from .checks import check_positive_int, shown
+from .plain import ABSENT, from_plain, to_plain
 from .timing import MAX_TICK_STEPS, RandomDelta, Timing, random_delta
 
 __all__ = ["make_env", "make_vec_env", "LastActionObservation", "EnvStepCounter", "FiniteCheck", "RandomRepeatAction",
@@ -48,12 +47,12 @@ def env_family(env_id: str) -> str:
     """``"minatar"``, ``"minigrid"``, ``"mujoco"`` or ``"gymnasium"`` (any other registered id); an id
     that is not registered (a typo, a missing version) is refused, naming the nearest ids."""
     if not isinstance(env_id, str) or not env_id:
-        raise ValueError(f"env_id must be a non-empty string; got {env_id!r}")
+        raise ValueError(f"env_id must be a non-empty string; got {shown(env_id)}")
     _register_families()
     if env_id not in gym.registry:
         versions = sorted(k for k in gym.registry if k.rsplit("-v", 1)[0] == env_id)
         if versions:
-            raise ValueError(f"env_id needs its version, e.g. {', '.join(versions)}; got {env_id!r} "
+            raise ValueError(f"env_id needs its version, e.g. {', '.join(versions)}; got {shown(env_id)} "
                              "(gymnasium would pick the newest version with a warning)")
         import difflib
 
@@ -61,7 +60,7 @@ def env_family(env_id: str) -> str:
         hint = (f"did you mean {' or '.join(map(repr, near))}?" if near else
                 "use a MuJoCo id (e.g. 'Hopper-v4'), 'MinAtar/<Game>-v0' or '-v1', a 'MiniGrid-...' id, or "
                 "another gymnasium id")
-        raise ValueError(f"env_id {env_id!r} is not a registered environment; {hint}")
+        raise ValueError(f"env_id {shown(env_id)} is not a registered environment; {hint}")
     if env_id.startswith("MinAtar/"):
         return "minatar"
     if env_id.startswith(("MiniGrid-", "BabyAI-")):
@@ -100,7 +99,7 @@ the steady state the exact values describe."""
 def toy_model(env_id: str):
     """The :class:`minirt.regret.TabularMDP` behind a toy env id of :data:`TOY_ENVS`."""
     if env_id not in TOY_ENVS:
-        raise ValueError(f"env_id must be one of the toy ids {sorted(TOY_ENVS)}; got {env_id!r}")
+        raise ValueError(f"env_id must be one of the toy ids {sorted(TOY_ENVS)}; got {shown(env_id)}")
     return TabularEnv(**TOY_ENVS[env_id]).mdp
 
 
@@ -373,7 +372,7 @@ def make_env(env_id: str, repeats=None, num_last_actions: int = 0, num_frames: i
     family = env_family(env_id)
     if not isinstance(env_id, str) or not re.search(r"-v\d+$", env_id):
         versions = sorted(k for k in gym.registry if isinstance(env_id, str) and k.rsplit("-v", 1)[0] == env_id)
-        raise ValueError(f"env_id needs its version, e.g. {', '.join(versions) or 'Hopper-v4'}; got {env_id!r} "
+        raise ValueError(f"env_id needs its version, e.g. {', '.join(versions) or 'Hopper-v4'}; got {shown(env_id)} "
                          "(gymnasium would pick the newest version with a warning)")
     repeats = _env_repeats(repeats, delta)
     num_last_actions = check_positive_int("num_last_actions", num_last_actions, minimum=0)
@@ -385,7 +384,7 @@ def make_env(env_id: str, repeats=None, num_last_actions: int = 0, num_frames: i
         try:
             env = gym.make(env_id, **kwargs)
         except gym.error.Error as err:
-            raise ValueError(f"cannot make env_id {env_id!r}: {err}") from None
+            raise ValueError(f"cannot make env_id {shown(env_id)}: {err}") from None
     if family == "minigrid":
         from minigrid.wrappers import ImgObsWrapper, RGBImgPartialObsWrapper
 
@@ -435,45 +434,19 @@ def make_vec_env(env_id: str, num_envs: int, repeats=None, num_last_actions: int
 _NOT_STATE = ("env", "_env", "envs", "model", "data", "mujoco_renderer", "spec", "_cached_spec")
 
 
-_DEQUE = "__minirt_deque__"
-
-
-def _without_deques(value):
-    """``value`` with each ``collections.deque`` (in dicts, lists and tuples) as a plain marked dict:
-    a checkpoint is loaded with ``torch.load(weights_only=True)``, which cannot rebuild a deque."""
-    if isinstance(value, collections.deque):
-        return {_DEQUE: [_without_deques(v) for v in value], "maxlen": value.maxlen}
-    if isinstance(value, dict):
-        return {k: _without_deques(v) for k, v in value.items()}
-    if type(value) in (list, tuple):
-        return type(value)(_without_deques(v) for v in value)
-    return value
-
-
-def _with_deques(value):
-    """The inverse of :func:`_without_deques`."""
-    if isinstance(value, dict):
-        if set(value) == {_DEQUE, "maxlen"}:
-            return collections.deque((_with_deques(v) for v in value[_DEQUE]), maxlen=value["maxlen"])
-        return {k: _with_deques(v) for k, v in value.items()}
-    if type(value) in (list, tuple):
-        return type(value)(_with_deques(v) for v in value)
-    return value
-
-
 def env_snapshot(env) -> list:
-    """Everything that changes while ``env`` runs, wrapper by wrapper, for a checkpoint: the
-    attributes of every layer (random generators, counters, the game itself), MuJoCo's physics
-    (positions, velocities, warm start) and, for a vector env, the same for each of its envs.
-    :func:`restore_env` puts it back into an env built the same way, which then goes on exactly
-    as this one would."""
+    """Everything that changes while ``env`` runs, wrapper by wrapper, as plain data for a checkpoint
+    (:func:`minirt.plain.to_plain`): the attributes of every layer (random generators, counters, the game
+    itself), MuJoCo's physics (positions, velocities, warm start) and, for a vector env, the same for each
+    of its envs. :func:`restore_env` puts it back into an env built the same way, which then goes on
+    exactly as this one would."""
     layers, layer = [], env
     while True:
-        own = {k: _without_deques(copy.deepcopy(v)) for k, v in vars(layer).items() if k not in _NOT_STATE}
+        own = {k: to_plain(v) for k, v in vars(layer).items() if k not in _NOT_STATE}
         if hasattr(layer, "data") and hasattr(layer.data, "qpos"):
             d = layer.data
-            own["__mujoco__"] = dict(qpos=d.qpos.copy(), qvel=d.qvel.copy(), act=d.act.copy(), time=d.time,
-                                     qacc_warmstart=d.qacc_warmstart.copy())
+            own["__mujoco__"] = to_plain(dict(qpos=d.qpos, qvel=d.qvel, act=d.act, time=float(d.time),
+                                              qacc_warmstart=d.qacc_warmstart))
         if isinstance(vars(layer).get("envs"), list):  # a vector env
             own["__envs__"] = [env_snapshot(e) for e in layer.envs]
         layers.append(own)
@@ -482,24 +455,43 @@ def env_snapshot(env) -> list:
         layer = layer.env
 
 
-def restore_env(env, layers: list) -> None:
-    """Restore what :func:`env_snapshot` saved, in place."""
+def restore_env(env, layers, where: str = "the env state") -> None:
+    """Restore what :func:`env_snapshot` saved into ``env``, built afresh the same way, in place. Every value
+    is rebuilt by minirt's code into the objects ``env`` already holds (:func:`minirt.plain.from_plain`);
+    a snapshot of another env, or one that does not fit, is refused with a ``ValueError`` naming where."""
     layer = env
-    for own in layers:
+    if not isinstance(layers, list):
+        raise ValueError(f"{where}: a list of the env's layers was expected; got {type(layers).__name__}")
+    for i, own in enumerate(layers):
+        at = f"{where}, layer {i} ({type(layer).__name__})"
+        if not isinstance(own, dict):
+            raise ValueError(f"{at}: a dict of attributes was expected; got {type(own).__name__}")
         own = dict(own)
         physics = own.pop("__mujoco__", None)
-        for sub, snapshot in zip(getattr(layer, "envs", ()), own.pop("__envs__", ())):
-            restore_env(sub, snapshot)
+        subs = own.pop("__envs__", ())
+        if len(subs) != len(getattr(layer, "envs", ())):
+            raise ValueError(f"{at}: {len(subs)} envs stored, this vector env has {len(getattr(layer, 'envs', ()))}")
+        for j, (sub, snapshot) in enumerate(zip(getattr(layer, "envs", ()), subs)):
+            restore_env(sub, snapshot, f"{at}, env {j}")
         for k, v in own.items():
-            setattr(layer, k, _with_deques(copy.deepcopy(v)))
+            if k in _NOT_STATE or not (isinstance(k, str) and k.isidentifier() and not k.startswith("__")):
+                raise ValueError(f"{at}: {str(k)[:40]!r} is not an attribute a checkpoint sets")
+            setattr(layer, k, from_plain(v, vars(layer).get(k, ABSENT), f"{at}.{k}"))
         if physics is not None:
             import mujoco
 
             d = layer.data
-            d.qpos[:], d.qvel[:], d.act[:] = physics["qpos"], physics["qvel"], physics["act"]
-            d.qacc_warmstart[:] = physics["qacc_warmstart"]
-            d.time = physics["time"]
+            physics = from_plain(physics, ABSENT, f"{at} (physics)")
+            try:
+                d.qpos[:], d.qvel[:], d.act[:] = physics["qpos"], physics["qvel"], physics["act"]
+                d.qacc_warmstart[:] = physics["qacc_warmstart"]
+                d.time = float(physics["time"])
+            except (KeyError, TypeError, ValueError) as err:
+                raise ValueError(f"{at}: its physics do not fit this env ({str(err)[:80]})") from None
             mujoco.mj_forward(layer.model, d)
         if not hasattr(layer, "env"):
+            if i + 1 != len(layers):
+                raise ValueError(f"{where}: {len(layers)} layers stored, this env has {i + 1}")
             return
         layer = layer.env
+    raise ValueError(f"{where}: {len(layers)} layers stored, this env has more")

@@ -11,6 +11,7 @@ from .compare import (  # noqa: F401
     family, normalised, average_by_family, tested_order, order, tested_text, order_text, stats,
     agreement, budgets_differ, ordering_verdicts, family_verdicts, leaders, difference,
 )
+from .checks import parse_json
 from .paper import paper_result
 # the files: their columns and their one checked reader live in minirt.runs; read_eval stays here too,
 # where the course assignments first met it
@@ -250,7 +251,6 @@ def load_run_code(results_dir=None) -> dict[str, str]:
     as summaries name them), checked like every results file; ``{}`` where there is none (an installed
     wheel without ``results_dir``, or a checkout without the file): then only runs of one commit count
     as the same code (:func:`minirt.compare.code_versions`)."""
-    import json
     import re
 
     if results_dir is None and RESULTS_DIR is None:
@@ -258,10 +258,7 @@ def load_run_code(results_dir=None) -> dict[str, str]:
     path = _results_dir(results_dir) / RUN_CODE_FILE
     if not path.exists():
         return {}
-    try:
-        data = json.loads(read_text(path))
-    except json.JSONDecodeError as error:
-        raise ValueError(f"{path}: not JSON ({error.msg} at line {error.lineno})") from None
+    data = parse_json(read_text(path), path)
     table = data.get("fingerprints") if isinstance(data, dict) else None
     if not isinstance(table, dict):
         raise ValueError(f"{path}: must hold an object with 'fingerprints': {{commit: fingerprint}}")

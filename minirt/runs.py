@@ -23,11 +23,9 @@ import csv
 import dataclasses
 import hashlib
 import io
-import json
 import math
 import os
 import re
-import stat
 from pathlib import Path
 
 import numpy as np
@@ -37,7 +35,9 @@ try:
 except ImportError:  # Windows: no advisory locks, and no check
     fcntl = None
 
-from .checks import atomic_write, check_writable, naming, remove_stale_temps, write_json
+from .checks import (atomic_write, check_writable, open_append, open_regular, read_file, read_json,
+                     remove_stale_temps, shown, write_json)
+from .plain import check_tensors, from_plain, to_plain
 from .provenance import command_line, git_commit, record
 
 #: The run's provenance (command, config, seed, commit, machine, versions; steps and wall time when finished).
@@ -96,23 +96,13 @@ MAX_RESULTS_BYTES = 64 * 2**20
 # ------------------------------------------------------------------ CSV files
 def read_text(path) -> str:
     """The text of a file minirt reads back (a CSV or JSON file of results), or a ``ValueError`` naming it:
-    missing, not a regular file, larger than :data:`MAX_RESULTS_BYTES`, binary, not UTF-8. A byte-order mark
-    is dropped."""
+    missing, a link or not a regular file, larger than :data:`MAX_RESULTS_BYTES` (:func:`minirt.checks.read_file`),
+    binary, not UTF-8. A byte-order mark is dropped."""
     path = Path(path)
-    try:
-        info = path.stat()
-    except FileNotFoundError:
+    if not os.path.lexists(path):
         raise ValueError(f"no stored results at {path}; make them with python -m minirt sweep "
-                         "configs/<name>.yaml") from None
-    except OSError as error:  # e.g. a symlink loop
-        raise ValueError(f"cannot read {path}: {error.strerror}") from None
-    if not stat.S_ISREG(info.st_mode):
-        kind = "a folder" if stat.S_ISDIR(info.st_mode) else "not a regular file"
-        raise ValueError(f"{path} is {kind}, not a CSV file of results")
-    with path.open("rb") as f:
-        data = f.read(MAX_RESULTS_BYTES + 1)
-    if len(data) > MAX_RESULTS_BYTES:
-        raise ValueError(f"{path} is larger than {MAX_RESULTS_BYTES:,} bytes; not a results file of minirt")
+                         "configs/<name>.yaml")
+    data = read_file(path, MAX_RESULTS_BYTES, "results file of minirt")
     if b"\0" in data:
         raise ValueError(f"{path} holds binary data (a NUL byte at offset {data.index(bytes(1))}); not a CSV file")
     try:
@@ -121,13 +111,20 @@ def read_text(path) -> str:
         raise ValueError(f"{path} is not UTF-8 text (byte {error.start}); not a CSV file of results") from None
 
 
+#: A number as minirt writes one, in ASCII digits with an optional sign, point and exponent (``float`` alone
+#: would also take ``1_000``, Arabic-Indic and full-width digits, and surrounding spaces).
+NUMBER = re.compile(r"[+-]?(?:[0-9]+(?:\.[0-9]*)?|\.[0-9]+)(?:[eE][+-]?[0-9]+)?|[+-]?(?:inf|infinity)", re.ASCII | re.I)
+
+
 def _number(path, line, key, text, kind):
     """``text`` of column ``key`` as a float (``""`` and ``nan``: missing) or a non-negative int."""
     where = f"{path}, line {line}, column {key}"
-    try:
-        value = float(text) if text.strip().lower() not in ("", "nan") else math.nan
-    except ValueError:
-        raise ValueError(f"{where}: {text[:40]!r} is not a number") from None
+    if text.lower() in ("", "nan"):
+        value = math.nan
+    elif NUMBER.fullmatch(text):
+        value = float(text)
+    else:
+        raise ValueError(f"{where}: {text[:40]!r} is not a number")
     if math.isinf(value):
         raise ValueError(f"{where}: {text[:40]!r} is not a finite number")
     if kind is int:
@@ -217,9 +214,9 @@ def write_csv(target: Path, fields, rows) -> None:
 
 
 def append_csv(path: Path, fields, rows) -> None:
-    """Append ``rows`` (dicts of ``fields``) to the CSV file ``path``, with the header first where the file is new."""
-    new = not path.exists()
-    with naming(path), path.open("a", newline="") as f:
+    """Append ``rows`` (dicts of ``fields``) to the CSV file ``path``, with the header first where the file is new
+    (never through a link: :func:`minirt.checks.open_append`)."""
+    with open_append(path, "CSV file of a run", newline="") as (f, new):
         writer = csv.DictWriter(f, fieldnames=fields)
         if new:
             writer.writeheader()
@@ -229,31 +226,41 @@ def append_csv(path: Path, fields, rows) -> None:
 
 # ------------------------------------------------------------------ one run's record
 def read_provenance(run_dir) -> dict:
-    """A run's :data:`PROVENANCE`."""
-    return json.loads((Path(run_dir) / PROVENANCE).read_text())
+    """A run's :data:`PROVENANCE` (a JSON object, read by :func:`minirt.checks.read_json`: a regular file, not a
+    link, of bounded size, no key twice), or a ``ValueError`` naming the file."""
+    return read_json(Path(run_dir) / PROVENANCE, "run's provenance.json")
 
 
 def is_finished(run_dir) -> bool:
     """Whether the run in ``run_dir`` ran to its end (its provenance says so)."""
-    return (Path(run_dir) / PROVENANCE).exists() and bool(read_provenance(run_dir).get("finished"))
+    return os.path.lexists(Path(run_dir) / PROVENANCE) and read_provenance(run_dir).get("finished") is True
 
 
 def has_checkpoint(run_dir) -> bool:
     """Whether ``run_dir`` holds a checkpoint to resume from (:data:`CHECKPOINTS`)."""
-    return any((Path(run_dir) / name).exists() for name in CHECKPOINTS)
+    return any(os.path.lexists(Path(run_dir) / name) for name in CHECKPOINTS)
 
 
 def logged_steps(run_dir) -> int:
     """The agent steps of the last row of a run's :data:`METRICS` (0 where it has none)."""
     path = Path(run_dir) / METRICS
-    if not path.exists():
+    if not os.path.lexists(path):
         return 0
     # not read_csv: a status needs only the last row's first field, of a file a running job may be appending to
-    with open(path, newline="") as f:
-        last = None
-        for last in csv.DictReader(f):
-            pass
-    return int(float(last["agent_steps"])) if last else 0
+    text = read_file(path, MAX_RESULTS_BYTES, "run's metrics.csv").decode("utf-8", errors="replace")
+    try:
+        header, *rows = [row for row in csv.reader(io.StringIO(text, newline="")) if row] or [[]]
+    except csv.Error as err:
+        raise ValueError(f"{path}: not a readable CSV ({err})") from None
+    rows = [row for row in rows if len(row) == len(header)]  # not a last row cut off while it was written
+    if not rows:
+        return 0
+    if "agent_steps" not in header:
+        raise ValueError(f"{path}: no agent_steps column; not a metrics file of minirt")
+    value = rows[-1][header.index("agent_steps")]
+    if not re.fullmatch(r"[0-9]{1,15}", value):
+        raise ValueError(f"{path}: agent_steps {value[:40]!r} in its last row is not a count of steps")
+    return int(value)
 
 
 def read_episodes(run_dir) -> list[tuple[int, float]]:
@@ -307,6 +314,26 @@ def run_commits(prov: dict) -> list[str]:
 
 
 
+def _records(rows, fields, where: str, required=()) -> list:
+    """A checkpoint's books (``rows``: plain data, :func:`minirt.plain.from_plain`), checked: a list of
+    dicts whose keys are among ``fields`` and include ``required``, or (``fields`` a count) of lists of that
+    many; every value a number (or, in an evaluation, its policy's name)."""
+    rows = from_plain(rows, where=where)
+    if not isinstance(rows, list):
+        raise ValueError(f"{where}: a list was expected; got {type(rows).__name__}; restart the run (--overwrite)")
+    for i, row in enumerate(rows):
+        if isinstance(fields, int):
+            ok = isinstance(row, (list, tuple)) and len(row) == fields
+            values = row if ok else ()
+        else:
+            ok = isinstance(row, dict) and set(required) <= set(row) <= set(fields)
+            values = [v for k, v in row.items() if k != "policy"] if ok else ()
+            ok = ok and row.get("policy", "deterministic") in ("deterministic", "sampled")
+        if not ok or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in values):
+            raise ValueError(f"{where}[{i}]: {shown(row)} is not a row minirt keeps; restart the run (--overwrite)")
+    return rows
+
+
 def episode_rows(episodes):
     """``(env_steps, return, length)`` of each episode as rows of :data:`EPISODE_FIELDS`."""
     return [{"env_steps": e, "return": r, "length": ln} for e, r, ln in episodes]
@@ -314,97 +341,91 @@ def episode_rows(episodes):
 
 # ------------------------------------------------------------------ checkpoints
 #: The start of a checkpoint's first line; the SHA-256 of the rest follows.
-CHECKPOINT_MAGIC = b"minirt checkpoint sha256 "
-
-
-def checkpoint_globals() -> list:
-    """What a checkpoint may name besides tensors and plain data (``torch.load(weights_only=True)``
-    refuses everything else, before it calls anything): numpy's arrays and random generators, the
-    gymnasium spaces, and the classes of the env packages whose state :func:`minirt.envs.env_snapshot`
-    keeps (MinAtar's games, MiniGrid's worlds). Unpickling may *call* only these, so a file cannot run
-    code of its own choosing."""
-    import builtins
-    import collections
-    import fractions
-    import functools
-    import importlib
-    import inspect
-    import pkgutil
-
-    import gymnasium.spaces
-    import gymnasium.vector.vector_env
-    import numpy.random._pickle as numpy_pickle
-    from numpy._core import multiarray
-
-    from . import envs, regret, timing
-    from .rl import sac
-
-    allowed = [collections.deque, functools.partial, builtins.getattr, builtins.bytes, builtins.set,
-               multiarray._reconstruct, multiarray.scalar, np.dtype, np.ndarray,
-               np.random.PCG64, np.random.MT19937, np.random.Philox, np.random.SFC64, np.random.SeedSequence,
-               np.random.RandomState, np.random.Generator,
-               numpy_pickle.__bit_generator_ctor, numpy_pickle.__generator_ctor, numpy_pickle.__randomstate_ctor,
-               np.random.bit_generator.__pyx_unpickle_SeedSequence,
-               gymnasium.vector.vector_env.AutoresetMode, envs.make_env, regret.TabularMDP, sac.ReplayBuffer,
-               timing.RandomDelta, fractions.Fraction, envs._merge_frames]
-    allowed += [obj for _, obj in inspect.getmembers(np.dtypes, inspect.isclass)]
-    packages = ["gymnasium.spaces", "minatar.environment", "minatar.environments", "minigrid.core", "minigrid.envs"]
-    for name in packages:
-        try:
-            package = importlib.import_module(name)
-        except ImportError:  # an env family that is not installed has no state to restore
-            continue
-        modules = [package] + [importlib.import_module(f"{name}.{m.name}")
-                               for m in pkgutil.iter_modules(getattr(package, "__path__", []))]
-        for module in modules:
-            allowed += [obj for _, obj in inspect.getmembers(module, inspect.isclass)
-                        if obj.__module__.startswith(name.split(".")[0])]
-    return allowed
+CHECKPOINT_MAGIC = b"minirt checkpoint v2 sha256 "
+_OLD_MAGIC = b"minirt checkpoint sha256 "  # before checkpoints held plain data only: never loaded
+MAX_CHECKPOINT_BYTES = 8 * 2**30
+"""The largest checkpoint read (SAC's default million-step replay buffer of a 376-dimensional observation,
+the largest the paper's tasks need, is about 3 GB)."""
+#: What every checkpoint holds (:meth:`RunFiles.save`), besides the modules' and the loop's own entries.
+CHECKPOINT_KEYS = ("config", "rows", "episodes", "evals", "torch_rng", "gen", "numpy_rng", "books", "loop")
 
 
 def write_checkpoint(path: Path, contents: dict) -> None:
-    """Write ``contents`` (tensors and plain data) as the checkpoint ``path``, atomically: the line
-    :data:`CHECKPOINT_MAGIC` + the SHA-256 of the payload, then the payload (``torch.save``). A checkpoint
-    already at ``path`` becomes :data:`PREVIOUS_CHECKPOINT` beside it, the last good one kept."""
+    """Write ``contents`` as the checkpoint ``path``, atomically: the line :data:`CHECKPOINT_MAGIC` + the
+    SHA-256 of the payload, then the payload (``torch.save`` of :func:`minirt.plain.to_plain` of ``contents``:
+    tensors and plain data only). A checkpoint already at ``path`` becomes :data:`PREVIOUS_CHECKPOINT`
+    beside it, the last good one kept."""
     import torch
 
     buf = io.BytesIO()
-    torch.save(contents, buf)
+    torch.save(to_plain(contents), buf)
     payload = buf.getvalue()
     with atomic_write(path, "wb") as f:
         f.write(CHECKPOINT_MAGIC + hashlib.sha256(payload).hexdigest().encode() + b"\n" + payload)
-        if path.exists():  # the last good one stays, as the previous checkpoint
+        if os.path.lexists(path):  # the last good one stays, as the previous checkpoint
             os.replace(path, path.with_name(PREVIOUS_CHECKPOINT))
 
 
 def read_checkpoint(path: Path) -> dict:
-    """A checkpoint written by :func:`write_checkpoint`, its checksum verified; a damaged, truncated or
-    foreign file is refused in one line that says what can be done."""
+    """A checkpoint written by :func:`write_checkpoint`, its checksum verified, or a ``ValueError`` in one line
+    that says what can be done: a damaged, truncated or foreign file, a link or not a regular file, one over
+    :data:`MAX_CHECKPOINT_BYTES`, one holding anything but tensors and plain data.
+
+    The payload is read by ``torch.load(weights_only=True)`` with torch's own allow-list and nothing added,
+    so reading it rebuilds no class and calls no function a file names (the checksum is one the file carries
+    itself: it finds damage, it proves nothing about who wrote the file). Before that, each record of the
+    payload's zip archive must be stored, not compressed (a small file cannot expand into a large one); after,
+    no tensor may claim more elements than its storage holds (:func:`minirt.plain.check_tensors`). What
+    the contents mean to a run is checked as the run restores them (:meth:`minirt.rl.common.RunLoop.resuming`)."""
+    path = Path(path)
     remedy = (f"restart the run (--overwrite), or resume from the previous checkpoint "
               f"({path.with_name(PREVIOUS_CHECKPOINT)}, if there is one: move it onto {path.name})")
     try:
-        data = path.read_bytes()
-    except OSError as err:
-        raise ValueError(f"cannot read the checkpoint {path} ({err.strerror or err}); {remedy}") from None
+        data = read_file(path, MAX_CHECKPOINT_BYTES, "checkpoint")
+    except ValueError as err:
+        raise ValueError(f"{err}; {remedy}") from None
     head, _, payload = data.partition(b"\n")
+    if head.startswith(_OLD_MAGIC):
+        raise ValueError(f"{path} was made by an older minirt, whose checkpoints could name classes to rebuild; "
+                         "it is not loaded: restart the run (--overwrite)")
     digest = head[len(CHECKPOINT_MAGIC):].decode(errors="replace")
     if not head.startswith(CHECKPOINT_MAGIC) or len(digest) != 64:
-        raise ValueError(f"{path} is not a minirt checkpoint (or an older format); {remedy}")
+        raise ValueError(f"{path} is not a minirt checkpoint; {remedy}")
     if hashlib.sha256(payload).hexdigest() != digest:
         raise ValueError(f"the checkpoint {path} is damaged (its checksum does not match); {remedy}")
+    del data
     import pickle
+    import zipfile
 
     import torch
 
+    foreign = f"{path} was not loaded: it is no minirt checkpoint"
     try:
-        with torch.serialization.safe_globals(checkpoint_globals()):
-            return torch.load(io.BytesIO(payload), weights_only=True)
-    except pickle.UnpicklingError as err:
+        with zipfile.ZipFile(io.BytesIO(payload)) as archive:
+            records = archive.infolist()
+    except (zipfile.BadZipFile, ValueError, OSError) as err:
+        raise ValueError(f"{foreign} (not a torch archive: {str(err)[:80]}); restart the run (--overwrite)") from None
+    packed = [r.filename for r in records if r.compress_type != zipfile.ZIP_STORED or r.file_size > len(payload)]
+    if packed:
+        raise ValueError(f"{foreign} (its record {packed[0][:60]!r} is compressed; torch.save stores records as "
+                         "they are); restart the run (--overwrite)")
+    try:
+        contents = torch.load(io.BytesIO(payload), weights_only=True)
+    except (pickle.UnpicklingError, RuntimeError, EOFError, ValueError, KeyError, TypeError) as err:
         lines = [line.strip() for line in str(err).splitlines() if line.strip()]
         told = [line for line in lines if re.search(r"(?i)unsupported|unrecognized|can only|not allowed|blocked", line)]
-        what = " ".join((told or ["an object no checkpoint holds"])[0].split())[:120]
-        raise ValueError(f"{path} was not loaded: it is no minirt checkpoint ({what}); restart the run "
-                         f"(--overwrite)") from None
+        what = " ".join((told or lines or ["an object no checkpoint holds"])[0].split())[:120]
+        raise ValueError(f"{foreign} ({what}); restart the run (--overwrite)") from None
+    if not isinstance(contents, dict):
+        raise ValueError(f"{foreign} (it holds a {type(contents).__name__}, not a dict); restart the run (--overwrite)")
+    missing = [key for key in CHECKPOINT_KEYS if key not in contents]
+    if missing:
+        raise ValueError(f"{foreign} (it lacks {', '.join(missing)}); restart the run (--overwrite)")
+    try:
+        check_tensors(contents, str(path))
+    except ValueError as err:
+        raise ValueError(f"{foreign}: {err}; restart the run (--overwrite)") from None
+    return contents
 
 
 # ------------------------------------------------------------------ the lock and the writer
@@ -425,7 +446,7 @@ def hold_folder(out: Path) -> None:
     key = str(out.resolve())
     if key in _HELD:
         return
-    f = open(out / LOCK, "a+")
+    f = _open_lock(out, os.O_RDWR | os.O_CREAT)
     if not _locked(f):
         pid = _holder_pid(f)
         f.close()
@@ -443,11 +464,21 @@ def folder_holder(out: Path) -> int | None:
     (or ``fcntl`` is missing)."""
     if fcntl is None or not (out / LOCK).exists():
         return None
-    with open(out / LOCK, "a+") as f:
+    try:
+        f = _open_lock(out, os.O_RDONLY)
+    except ValueError:  # not minirt's lock (a link, a FIFO): no run of minirt holds it
+        return None
+    with f:
         if not _locked(f):
             return _holder_pid(f)
         fcntl.flock(f, fcntl.LOCK_UN)
         return None
+
+
+def _open_lock(out: Path, flags: int):
+    """The lock file of ``out``, opened as a text file (:func:`minirt.checks.open_regular`: never through a
+    link, a regular file only)."""
+    return os.fdopen(open_regular(out / LOCK, flags, "lock file of a run"), "r+" if flags & os.O_RDWR else "r")
 
 
 def _locked(f) -> bool:
@@ -503,6 +534,9 @@ class RunFiles:
                 from torch.utils.tensorboard import SummaryWriter
             except ImportError as err:
                 raise ValueError("tensorboard=True needs the tensorboard package: pip install tensorboard") from err
+            if (self.out / TENSORBOARD).is_symlink():  # a handed-over folder must not send the events elsewhere
+                raise ValueError(f"{self.out / TENSORBOARD} is a symbolic link; TensorBoard's events are written "
+                                 "only into a folder of the run's own")
             self.writer = SummaryWriter(log_dir=str(self.out / TENSORBOARD))
 
     @property
@@ -539,7 +573,11 @@ class RunFiles:
             raise ValueError(f"--resume given but there is no checkpoint in {self.out}")
         remove_stale_temps(self.out)  # half-written files of a killed run (a checkpoint can be large)
         # cut off between keeping the previous checkpoint and writing the new one: go on from the previous
-        ck = read_checkpoint(self.checkpoint if self.checkpoint.exists() else self.previous_checkpoint)
+        path = self.checkpoint if os.path.lexists(self.checkpoint) else self.previous_checkpoint
+        ck = read_checkpoint(path)
+        if not isinstance(ck["config"], dict):
+            raise ValueError(f"{path}: its config is a {type(ck['config']).__name__}, not a run's config; restart "
+                             "the run (--overwrite)")
         if ck["config"] != self.config:
             changed = sorted(k for k in set(ck["config"]) | set(self.config) if ck["config"].get(k) != self.config.get(k))
             def brief(value) -> str:
@@ -551,14 +589,19 @@ class RunFiles:
             more = f" and {len(changed) - 3} more" if len(changed) > 3 else ""
             raise ValueError(f"the checkpoint was made with a different config ({shown}{more}); resume with the "
                              "same flags (and the same --algo)")
+        ck["rows"] = _records(ck["rows"], self.metric_fields, f"{path}: rows", required=self.metric_fields)
+        ck["evals"] = _records(ck["evals"], EVAL_FIELDS, f"{path}: evals", required=EVAL_COLUMNS)
+        ck["episodes"] = [tuple(e) for e in _records(ck["episodes"], 3, f"{path}: episodes")]
         for name, fields, rows in ((METRICS, self.metric_fields, ck["rows"]),
                                    (EPISODES, EPISODE_FIELDS, episode_rows(ck["episodes"])),
                                    (EVALS, EVAL_FIELDS, ck.get("evals", []))):
             (self.out / name).unlink(missing_ok=True)
             append_csv(self.out / name, fields, rows)
         path = self.out / PROVENANCE
-        if path.exists():
-            prov = json.loads(path.read_text())
+        if os.path.lexists(path):
+            prov = read_provenance(self.out)
+            if not isinstance(prov.get("resumed", []), list):
+                raise ValueError(f"{path}: its 'resumed' is not a list; not a provenance minirt wrote")
             prov.setdefault("resumed", []).append({
                 "command": f"{self.command} --resume" if self.command else command_line(), "minirt_commit": git_commit(),
                 "agent_steps": int(ck["rows"][-1]["agent_steps"]) if ck["rows"] else 0})
@@ -601,7 +644,7 @@ class RunFiles:
         if self.out is None:
             return
         path = self.out / PROVENANCE
-        prov = json.loads(path.read_text())
+        prov = read_provenance(self.out)
         prov["wall_time_s"] = prov.get("wall_time_s", 0.0) + wall_time_s
         prov.update(steps=steps, env_steps=env_steps, finished=True)
         write_json(path, prov)

@@ -53,9 +53,10 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from .checks import atomic_write, check_writable, write_json
+from .checks import atomic_write, check_writable, read_file, shown, write_json
 from .compare import mean_se
-from .runs import (CURVE_BINS, CURVE_FIELDS, EVALS, PROVENANCE, RECORD_FILES, SUMMARY_FIELDS, binned_returns,
+from .runs import (CURVE_BINS, CURVE_FIELDS, EVALS, MAX_RESULTS_BYTES, PROVENANCE, RECORD_FILES, SUMMARY_FIELDS,
+                   binned_returns,
                    final_eval, final_return, has_checkpoint, is_finished, logged_steps, read_csv, read_episodes,
                    read_eval, read_provenance, run_commits, write_csv)
 from .rl import ALGOS, algorithm
@@ -129,17 +130,17 @@ def load_sweep(path) -> dict:
     if isinstance(path, dict):
         spec, path = copy.deepcopy(path), "the sweep"
     else:
-        if not Path(path).is_file():
+        if not os.path.lexists(path):
             raise ValueError(f"no sweep file at {path} (the sweep files are in configs/)")
-        size = Path(path).stat().st_size
-        if size > MAX_SWEEP_BYTES:
-            raise ValueError(f"{path} is {size:,} bytes; a sweep file may have at most {MAX_SWEEP_BYTES:,}")
+        data = read_file(path, MAX_SWEEP_BYTES, "sweep file")
         try:
-            spec = yaml.load(Path(path).read_text(), Loader=_StrictLoader)
+            spec = yaml.load(data.decode("utf-8"), Loader=_StrictLoader)
         except UnicodeDecodeError:
             raise ValueError(f"{path} is not a text file (not UTF-8)") from None
         except yaml.YAMLError as err:
             raise ValueError(f"{path} is not valid YAML: {' '.join(str(err).split())[:300]}") from None
+        except RecursionError:
+            raise ValueError(f"{path}: nested too deeply to be a sweep file") from None
     if not isinstance(spec, dict) or "name" not in spec or "grid" not in spec:
         raise ValueError(f"{path}: a sweep file needs 'name' and 'grid'")
     _known_keys(spec, SPEC_KEYS, path, "")
@@ -153,8 +154,17 @@ def load_sweep(path) -> dict:
     if variants is not None and not (isinstance(variants, dict)
                                      and all(v is None or isinstance(v, dict) for v in variants.values())):
         raise ValueError(f"{path}: grid.variant must map each variant's name to its config settings")
-    if not re.fullmatch(r"[A-Za-z0-9_.-]+", str(spec["name"])):
-        raise ValueError(f"{path}: name must use letters, digits, '_', '.', '-' only; got {spec['name']!r}")
+    settings = [("base", spec.get("base") or {})] + [(f"grid.variant[{shown(name)}]", values or {})
+                                                     for name, values in (variants or {}).items()]
+    for where, values in settings:
+        fixed = [key for key in GRID_KEYS if key in values]
+        if fixed:  # the grid sets them for every run: a value here would be overridden without a word
+            raise ValueError(f"{path}: {where} sets {fixed[0]}, which the grid sets for every run; list it in "
+                             f"grid.{fixed[0]} instead")
+    if not (isinstance(spec["name"], str) and re.fullmatch(r"[A-Za-z0-9][A-Za-z0-9_.-]{0,99}", spec["name"])):
+        raise ValueError(f"{path}: name must start with a letter or digit and use letters, digits, '_', '.', '-' "
+                         f"only (at most 100; it names the folders runs/<name> and results/runs/<name>); "
+                         f"got {shown(spec['name'])}")
     algo = spec.get("algo", "ppo")
     if algo not in ALGOS:
         raise ValueError(f"{path}: algo must be one of {sorted(ALGOS)}; got {algo!r}")
@@ -200,6 +210,13 @@ def expand(spec: dict) -> list[Run]:
         config = config_cls(**values)  # checked as it is made
         slug = re.sub(r"[^A-Za-z0-9]+", "-", f"{env_id}_{variant}_d{delta}").strip("-").lower()
         runs.append(Run(f"{slug}_s{seed}", env_id, variant, delta, int(seed), config))
+    first: dict[str, Run] = {}
+    for run in runs:  # two grid points in one folder would train once and report the one's numbers for both
+        other = first.setdefault(run.name, run)
+        if other is not run:
+            raise ValueError(f"the grid points ({other.env_id}, {shown(other.variant)}, {other.delta}) and "
+                             f"({run.env_id}, {shown(run.variant)}, {run.delta}) share the run folder {run.name}; "
+                             "give them names (variant, env id, delta) that differ in more than case and punctuation")
     return runs
 
 
@@ -223,27 +240,45 @@ def select(runs: list[Run], only: dict) -> list[Run]:
     return chosen
 
 
+def run_folder(folder: Path) -> Path:
+    """``folder``, a run's folder in a sweep's runs folder or archive, if it is a folder or not there yet;
+    a ``ValueError`` if it is a link or a file (a runs folder handed over could point a run anywhere)."""
+    folder = Path(folder)
+    if folder.is_symlink() or (os.path.lexists(folder) and not folder.is_dir()):
+        raise ValueError(f"{folder} is {'a symbolic link' if folder.is_symlink() else 'a file'}; a run of a sweep "
+                         "is a folder of its own")
+    return folder
+
+
+def _record(run_dir: Path, name: str) -> bytes:
+    """One record file of a run (:data:`minirt.runs.RECORD_FILES`), read by :func:`minirt.checks.read_file`."""
+    return read_file(run_dir / name, MAX_RESULTS_BYTES, f"run's {name}")
+
+
 def _same_record(run_dir: Path, target: Path) -> bool:
     """Whether ``target`` holds every record file of ``run_dir``, byte for byte."""
-    return target.exists() and all((target / n).exists() and (target / n).read_bytes() == (run_dir / n).read_bytes()
-                                   for n in RECORD_FILES if (run_dir / n).exists())
+    return run_folder(target).exists() and all(
+        os.path.lexists(target / n) and _record(target, n) == _record(run_dir, n)
+        for n in RECORD_FILES if os.path.lexists(run_dir / n))
 
 
 def archive_run(run_dir: Path, target: Path) -> bool:
     """Copy a finished run's record files (:data:`minirt.runs.RECORD_FILES`, no checkpoint) to ``target``.
 
-    The copy is made in a temporary folder and renamed into place, so the archive never holds
-    half a run. Returns whether anything was copied (False: not finished, or already there).
+    Each is read by the one checked reader (a regular file, not a link, of bounded size) and written anew;
+    the copy is made in a temporary folder and renamed into place, so the archive never holds half a run.
+    Returns whether anything was copied (False: not finished, or already there).
     """
-    run_dir, target = Path(run_dir), Path(target)
+    run_dir, target = run_folder(run_dir), run_folder(target)
     if not is_finished(run_dir) or _same_record(run_dir, target):
         return False
-    files = [name for name in RECORD_FILES if (run_dir / name).exists()]
-    tmp = target.with_name(target.name + ".tmp")
+    records = {name: _record(run_dir, name) for name in RECORD_FILES if os.path.lexists(run_dir / name)}
+    tmp = run_folder(target.with_name(target.name + ".tmp"))
     shutil.rmtree(tmp, ignore_errors=True)
     tmp.mkdir(parents=True)
-    for name in files:
-        shutil.copy2(run_dir / name, tmp / name)
+    for name, data in records.items():
+        with atomic_write(tmp / name, "wb") as f:
+            f.write(data)
     if target.exists():
         shutil.rmtree(target)
     tmp.rename(target)
@@ -263,7 +298,7 @@ def run_state(run_dir: Path, archived: Path) -> str:
     "partial" (a sweep resumes it, whatever the archive holds). Without a copy in
     ``run_dir``, a finished run in the archive is "archived".
     """
-    if (run_dir / PROVENANCE).exists():
+    if os.path.lexists(run_folder(run_dir) / PROVENANCE):
         if not is_finished(run_dir):
             return "partial"
         return "archived" if is_finished(archived) and _same_record(run_dir, archived) else "finished"
@@ -369,7 +404,7 @@ def _run_one(algo: str, config, out: str, origin: dict | None = None) -> str:
     from .runs import hold_folder
 
     train = algorithm(algo).train
-    out_path = Path(out)
+    out_path = run_folder(out)
     if is_finished(out_path):
         return out
     out_path.mkdir(parents=True, exist_ok=True)
@@ -410,6 +445,7 @@ def run_sweep(path, executor: str = "local", partition: str | None = None, max_p
     algo = spec.get("algo", "ppo")
     root = Path(runs_dir) / spec["name"]
     root.mkdir(parents=True, exist_ok=True)
+    run_folder(root / "_submitit")  # submitit's logs, in the sweep's own folder (not through a link)
     if executor == "local":
         ex = submitit.LocalExecutor(folder=root / "_submitit")
         ex.update_parameters(timeout_min=timeout_min)
@@ -448,7 +484,7 @@ def run_sweep(path, executor: str = "local", partition: str | None = None, max_p
             still = []
             for run, job in running:
                 if job.done():
-                    job.result()  # raises if the run failed
+                    _result(run, job)
                     archive_run(root / run.name, archive / run.name)
                     say(f"finished {run.name}")
                     bar.update(1)
@@ -459,6 +495,18 @@ def run_sweep(path, executor: str = "local", partition: str | None = None, max_p
             if running:
                 time.sleep(2)
     return aggregate(path, runs_dir=runs_dir, results_dir=results_dir)
+
+
+def _result(run: Run, job) -> None:
+    """The end of a run's job: nothing if it trained, else a ``ValueError`` in one line, the last line of
+    what the run raised (submitit hands back the job's whole traceback as text) and where its log is."""
+    try:
+        job.result()
+    except Exception as err:  # noqa: BLE001 (any failure of the job, raised again as one line)
+        raised = [m.group(1) for m in re.finditer(r"(?m)^\s*[A-Za-z_][\w.]*(?:Error|Exception): (.*)$", str(err))]
+        said = raised[-1].strip() if raised else type(err).__name__  # what the run raised, its traceback's last line
+        log = getattr(getattr(job, "paths", None), "stderr", None)
+        raise ValueError(f"run {run.name} failed: {said[:300]}" + (f" (its log: {log})" if log else "")) from None
 
 
 @contextlib.contextmanager
@@ -548,7 +596,7 @@ def aggregate(path, runs_dir="runs", results_dir="results") -> Path:
     groups: dict[tuple, list] = {}
     for run in runs:
         archive_run(root / run.name, archive / run.name)
-        run_dir = archive / run.name
+        run_dir = run_folder(archive / run.name)
         if not is_finished(run_dir):
             continue
         prov = read_provenance(run_dir)

@@ -2,6 +2,7 @@
 silently wrong). Each case runs under a time limit."""
 
 import math
+import os
 from pathlib import Path
 import signal
 from contextlib import contextmanager
@@ -135,7 +136,7 @@ def metrics(path):
     (lambda p: p.write_text("hello"), "not a minirt checkpoint"),
     (lambda p: p.write_bytes(p.read_bytes()[: len(p.read_bytes()) // 2]), "damaged"),
     (lambda p: p.write_bytes(p.read_bytes()[:-100] + bytes(b ^ 1 for b in p.read_bytes()[-100:])), "damaged"),
-    (lambda p: (p.unlink(), p.mkdir()), "cannot read"),
+    (lambda p: (p.unlink(), p.mkdir()), "is a folder"),
 ])
 def test_a_damaged_checkpoint_is_refused_in_one_line_and_the_previous_one_resumes(tmp_path, damage, word):
     full, cut = tmp_path / "full", tmp_path / "cut"
@@ -591,9 +592,9 @@ def test_files_that_are_not_summaries_are_refused_by_name(tmp_path):
     refused(lambda: results.load_results("x", results_dir=tmp_path), "is empty")
     (tmp_path / "x.csv").unlink()
     (tmp_path / "x.csv").mkdir()
-    refused(lambda: results.load_results("x", results_dir=tmp_path), "x.csv is a folder, not a CSV file")
+    refused(lambda: results.load_results("x", results_dir=tmp_path), "x.csv is a folder")
     (tmp_path / "loop.csv").symlink_to(tmp_path / "loop.csv")
-    refused(lambda: results.load_results("loop", results_dir=tmp_path), "Too many levels of symbolic links")
+    refused(lambda: results.load_results("loop", results_dir=tmp_path), "is a symbolic link")
     with open(tmp_path / "big.csv", "wb") as f:
         f.truncate(runs.MAX_RESULTS_BYTES + 1)
     refused(lambda: results.load_results("big", results_dir=tmp_path), "larger than 67,108,864 bytes")
@@ -624,14 +625,15 @@ def test_a_full_disk_is_named_by_the_file_it_stopped(tmp_path, capsys, monkeypat
     from minirt import checks
     from minirt.__main__ import main
 
-    real_open = open
+    real_fdopen = checks.os.fdopen
 
-    def full_for_checkpoints(path, mode="r", *args, **kwargs):
-        if "checkpoint" in str(path) and "w" in mode:
-            return real_open("/dev/full", mode, *args, **kwargs)
-        return real_open(path, mode, *args, **kwargs)
+    def full_for_checkpoints(fd, mode="r", *args, **kwargs):  # atomic_write's new temp file of a checkpoint
+        if "checkpoint" in os.readlink(f"/proc/self/fd/{fd}") and "w" in mode:
+            os.close(fd)
+            return open("/dev/full", mode, *args, **kwargs)
+        return real_fdopen(fd, mode, *args, **kwargs)
 
-    monkeypatch.setattr(checks, "open", full_for_checkpoints, raising=False)
+    monkeypatch.setattr(checks.os, "fdopen", full_for_checkpoints)
     out = tmp_path / "run"
     with within(60), pytest.raises(SystemExit) as ended:
         main(["train", "--algo", "ppo", "--env", "CartPole-v1", "--steps", "1024", "--out", str(out)])

@@ -5,6 +5,7 @@ random-number state, evaluation and its seeds, and the loop that logs, evaluates
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import re
 import time
@@ -17,6 +18,7 @@ import numpy as np
 import torch
 
 from ..envs import env_family, make_env
+from ..plain import ABSENT, check_like, from_plain
 from ..runs import RunFiles
 from ..skips import SKIPS, check_skip
 from ..timing import Timing
@@ -226,7 +228,10 @@ def rng_snapshot(gen: torch.Generator, rng: np.random.Generator) -> dict:
 
 
 def restore_rng(ck: dict, gen: torch.Generator, rng: np.random.Generator) -> None:
-    """Put the streams saved by :func:`rng_snapshot` back."""
+    """Put the streams saved by :func:`rng_snapshot` back (a ``ValueError`` if they are not such streams)."""
+    for key in ("torch_rng", "gen"):
+        if not (isinstance(ck[key], torch.Tensor) and ck[key].dtype == torch.uint8 and ck[key].dim() == 1):
+            raise ValueError(f"{key}: not the state of a torch generator")
     torch.set_rng_state(ck["torch_rng"])
     gen.set_state(ck["gen"])
     rng.bit_generator.state = ck["numpy_rng"]
@@ -368,14 +373,20 @@ class RunLoop:
         saved = None
         if self.resume:
             ck = self.files.load()
-            for name, module in modules.items():
-                module.load_state_dict(ck[name])
-            restore_rng(ck, self.gen, self.rng)
-            self.rows, self.episodes, self.evals = ck["rows"], ck["episodes"], ck["evals"]
-            books = ck["books"]
-            self.agent_steps, self.episodes_written = books["agent_steps"], books["episodes_written"]
-            self.wall_time_s = books["wall_time_s"]
-            saved = ck["loop"]
+            with self.resuming():
+                for name, module in modules.items():
+                    module.load_state_dict(ck[name])
+                restore_rng(ck, self.gen, self.rng)
+                self.rows, self.episodes, self.evals = ck["rows"], ck["episodes"], ck["evals"]
+                books = ck["books"]
+                check_like(books, dict(agent_steps=0, episodes_written=0, wall_time_s=0.0), "books")
+                if not 0 <= books["episodes_written"] <= len(self.episodes) or books["agent_steps"] < 0:
+                    raise ValueError(f"books: {books} do not fit the {len(self.episodes)} episodes stored")
+                self.agent_steps, self.episodes_written = books["agent_steps"], books["episodes_written"]
+                self.wall_time_s = books["wall_time_s"]
+                saved = ck["loop"]
+                if not isinstance(saved, dict):
+                    raise ValueError(f"loop: a dict of the loop's state was expected; got {type(saved).__name__}")
         else:
             self.files.start()
         if self.progress:
@@ -384,6 +395,28 @@ class RunLoop:
             self.bar = tqdm(total=self.total_steps, initial=self.agent_steps, unit="step", dynamic_ncols=True)
         self._clock = time.perf_counter()
         return saved
+
+    @contextlib.contextmanager
+    def resuming(self):
+        """Around the restoring of a checkpoint's contents: whatever in them does not fit this run (a
+        module's shapes, a random state, the env's, the loop's) is refused in one line naming the
+        checkpoint, as a ``ValueError``; nothing of it is half-used."""
+        try:
+            yield
+        except (ValueError, KeyError, TypeError, RuntimeError, IndexError, AttributeError) as err:
+            what = " ".join(str(err).split())
+            what = what if isinstance(err, ValueError) else f"{type(err).__name__}: {what}"
+            raise ValueError(f"the checkpoint in {self.files.out} does not fit this run ({what[:160]}); "
+                             "restart the run (--overwrite)") from None
+
+    @staticmethod
+    def loop_state(cls, saved: dict, fresh):
+        """The loop state ``cls`` (a dataclass) from a checkpoint's ``saved`` fields (plain data,
+        :func:`minirt.plain.from_plain`), checked to have the form of ``fresh``, the state this run
+        starts from (:func:`minirt.plain.check_like`): same fields, tensors of the same shapes."""
+        values = from_plain(saved, ABSENT, "loop")
+        check_like(values, vars(fresh), "loop")
+        return cls(**values)
 
     def stopped(self, done: int) -> bool:
         """Whether ``stop_after`` says to stop now, ``done`` units into the run."""

@@ -391,8 +391,9 @@ def train(cfg: PPOConfig, out: str | os.PathLike | None = None, resume: bool = F
                      np.asarray(info.get("env_steps", np.zeros(B)), dtype=np.int64), start)
     saved = run.begin(modules)
     if saved is not None:
-        restore_env(envs, saved.pop("envs"))
-        loop = LoopState(**renamed(saved, next_history="next_last_actions"))
+        with run.resuming():  # a checkpoint that does not fit this run: one line naming it
+            restore_env(envs, saved.pop("envs"))
+            loop = run.loop_state(LoopState, renamed(saved, next_history="next_last_actions"), loop)
 
     while loop.iteration < iterations and not run.stopped(loop.iteration):
         it_start = time.perf_counter()

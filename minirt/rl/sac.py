@@ -35,6 +35,7 @@ from gymnasium import spaces
 from torch import nn
 
 from ..envs import env_snapshot, make_env, make_vec_env, restore_env
+from ..plain import check_like
 from ..nets import PipelinedMLP
 from .agent import agent_class
 from .common import (RunConfig, RunLoop, actor_last_actions, autocast, clear_ended, env_last_actions, probe_spaces,
@@ -131,6 +132,22 @@ class ReplayBuffer:
         self.terminated = np.zeros(capacity, np.float32)
         self.episode_start = np.zeros(capacity, np.int64)
         self.size = 0  # absolute number of steps stored so far
+
+    _ARRAYS = ("obs", "next_obs", "actions", "rewards", "terminated", "episode_start")
+
+    def state(self) -> dict:
+        """The buffer as plain data for a checkpoint: its arrays as tensors, and ``stored`` (its ``size``)."""
+        return {"stored": self.size, **{name: torch.from_numpy(getattr(self, name).copy()) for name in self._ARRAYS}}
+
+    def load_state(self, state, where: str = "the replay buffer") -> None:
+        """Put back what :meth:`state` returned, into a buffer built for the same run (same capacity and
+        widths); a state of another shape is refused with a ``ValueError`` naming ``where``."""
+        check_like(state, {"stored": 0, **{name: torch.from_numpy(getattr(self, name)) for name in self._ARRAYS}}, where)
+        if state["stored"] < 0:
+            raise ValueError(f"{where}: stored {state['stored']} is not a count of steps")
+        for name in self._ARRAYS:
+            getattr(self, name)[:] = state[name].numpy()
+        self.size = state["stored"]
 
     def add(self, obs, next_obs, action, reward, terminated, episode_start):
         i = self.size % self.capacity
@@ -392,11 +409,14 @@ def train(cfg: SACConfig, out: str | os.PathLike | None = None, resume: bool = F
     loop = LoopState(0, True, agent.initial_state(1), torch.zeros(1, k * act_dim), obs, [], 0)
     saved = run.begin(modules)
     if saved is not None:
-        with torch.no_grad():
-            learn.log_alpha.copy_(saved.pop("log_alpha"))
-        restore_env(env, saved.pop("env"))
-        buffer = saved.pop("buffer")
-        loop = LoopState(**renamed(saved, action_history="last_actions"))
+        with run.resuming():  # a checkpoint that does not fit this run: one line naming it
+            log_alpha = saved.pop("log_alpha")
+            check_like(log_alpha, learn.log_alpha.detach(), "log_alpha")
+            with torch.no_grad():
+                learn.log_alpha.copy_(log_alpha)
+            restore_env(env, saved.pop("env"))
+            buffer.load_state(saved.pop("buffer"))
+            loop = run.loop_state(LoopState, renamed(saved, action_history="last_actions"), loop)
 
     def make_eval_envs(n, seed):
         return make_vec_env(cfg.env_id, n, repeats=timing.env_repeats, num_last_actions=env_last_actions(cfg),
@@ -436,7 +456,7 @@ def train(cfg: SACConfig, out: str | os.PathLike | None = None, resume: bool = F
             t_log += time.perf_counter() - t_eval  # steps/s counts training only
         if at_row and (run.agent_steps == cfg.total_steps
                        or (cfg.checkpoint_every and run.agent_steps % cfg.checkpoint_every == 0)):
-            run.save(modules, **vars(loop), log_alpha=learn.log_alpha.detach().clone(), buffer=buffer,
+            run.save(modules, **vars(loop), log_alpha=learn.log_alpha.detach().clone(), buffer=buffer.state(),
                      env=env_snapshot(env))
         run.advance(1, **({"steps_per_s": f"{row['steps_per_sec']:.0f}", "ret": f"{row['recent_return']:.1f}"}
                           if at_row else {}))
