@@ -17,7 +17,7 @@ KERNEL := $(VENV)/share/jupyter/kernels/python3/kernel.json
 # sweep runs). Set OPENBLAS_NUM_THREADS in the environment to override.
 export OPENBLAS_NUM_THREADS ?= 1
 
-.PHONY: book book-student check-book browser-check assets test unit nbval notebooks venv lab assignments clean
+.PHONY: book book-student check-book browser-check assets figures test unit nbval notebooks venv lab assignments clean
 
 venv: $(STAMP) $(KERNEL)
 
@@ -37,12 +37,16 @@ $(KERNEL): $(STAMP)
 assets: $(STAMP)
 	$(BIN)/python scripts/fetch_assets.py
 
-book: assets
+# the prose pages' figures (book/figures/, not committed), drawn by the installed minirt
+figures: $(STAMP)
+	$(BIN)/python scripts/book_figures.py book/figures
+
+book: assets figures
 	$(BIN)/jupyter-book build . --path-output . -W -n --keep-going
 
 # The same book without the exercise solutions (sphinx-exercise's hide_solutions) and without the
 # teacher's page (book/course.md); pages say which edition they are in (book/_ext's edition blocks)
-book-student: assets
+book-student: assets figures
 	$(BIN)/python -c "import yaml; c = yaml.safe_load(open('_config.yml')); \
 	c['title'] += ' (student edition)'; c['sphinx']['config']['hide_solutions'] = True; \
 	yaml.safe_dump(c, open('_config_student.yml', 'w'), allow_unicode=True, sort_keys=False)"

@@ -413,16 +413,19 @@ class PipelineDAG:
                 f"mode={self.mode!r}, layers_per_tick={self.layers_per_tick}{extra})")
 
     # ------------------------------------------------------------------ drawing
-    def draw(self, ax=None, step: int | None = None, window: int | None = None, title: str | None = None):
+    def draw(self, ax=None, step: int | None = None, window: int | None = None, title: str | None = None,
+             legend: bool = True):
         """Draw the unrolled graph around the action at ``step`` (paper figures 2 and 4).
 
         Nodes sit at the time they finish (observations at the time they are read); the
         paths that reach the action are drawn strong, the rest faint. Vertical lines mark env
-        steps, labelled ``a`` where the agent acts and ``β`` where the default policy does.
-        Returns the matplotlib axes.
+        steps, labelled ``a`` where the agent acts and ``β`` where the default policy does. A
+        legend under the axes names every mark drawn (:data:`minirt.plotting.DAG_MARKS`); with
+        ``legend=False`` the marks are only labelled, for one legend under a figure of several
+        drawings (:func:`minirt.plotting.dag_legend`). Returns the matplotlib axes.
         """
         from .plotting import draw_dag
-        return draw_dag(self, ax=ax, step=step, window=window, title=title)
+        return draw_dag(self, ax=ax, step=step, window=window, title=title, legend=legend)
 
     def edges(self):
         """All edges as ``(source node, target node, depth, kind)``; kind in main, skip,

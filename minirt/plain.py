@@ -169,7 +169,7 @@ def check_like(value, template, where: str) -> None:
 def check_tensors(value, where: str = "the checkpoint") -> None:
     """Refuse a tensor (anywhere in ``value``) that claims more elements than its storage holds: a view
     with stride 0 or overlapping strides over a small storage, which would grow into gigabytes when
-    copied. Every tensor :func:`torch.save` writes of a real one holds."""
+    copied. Every tensor ``torch.save`` writes of a real one holds."""
     stack = [(value, where, 0)]
     while stack:
         item, at, depth = stack.pop()

@@ -63,10 +63,56 @@ def style():
         yield
 
 
-def draw_dag(dag, ax=None, step=None, window=None, title=None):
+#: What each mark of a DAG drawing means, in the legend :func:`draw_dag` draws (edge kinds by colour).
+DAG_MARKS = {"main": "one layer op", "skip": "temporal skip", "residual": "residual", "recurrent": "LSTM state",
+             "cell": "LSTM cell state", "zero": "dashed: no layer op", "faint": "grey: off the action's paths",
+             "obs": "observation", "hidden": "layer output", "out": "action output", "star": "the action drawn",
+             "a": "the agent acts", "β": "the default policy acts"}
+
+
+def dag_legend(fig, axes=None, ncol: int = 3):
+    """One legend under ``fig`` for the DAG drawings on ``axes`` (default: all of ``fig``'s), each mark
+    named once (:data:`DAG_MARKS`); for a figure of several drawings, each drawn with ``legend=False``.
+    The figure should have ``layout="constrained"``, which makes room for the legend under the axes.
+    Returns the legend."""
+    handles = {}
+    for ax in fig.axes if axes is None else axes:
+        for handle, label in zip(*ax.get_legend_handles_labels()):
+            handles.setdefault(label, handle)
+    order = list(DAG_MARKS.values())
+    labels = sorted(handles, key=lambda label: order.index(label) if label in order else len(order))
+    return fig.legend([handles[k] for k in labels], labels, loc="outside lower center", ncol=ncol,
+                      fontsize=SMALLEST_FONT_PT, frameon=False)
+
+
+def _dag_marks(ax, kinds, dashed: bool, faint: bool, layers: int, acts: set) -> None:
+    """Invisible stand-ins for the marks of a DAG drawing, labelled (:data:`DAG_MARKS`), for its legend."""
+    from matplotlib.lines import Line2D
+
+    marks = [Line2D([], [], color=COLORS[k], lw=1.3, label=DAG_MARKS[k]) for k in DAG_MARKS if k in kinds]
+    if dashed:
+        marks.append(Line2D([], [], color=COLORS["main"], lw=1.3, linestyle="--", label=DAG_MARKS["zero"]))
+    if faint:
+        marks.append(Line2D([], [], color=COLORS["faint"], lw=1, label=DAG_MARKS["faint"]))
+    node = dict(linestyle="none", marker="o", markersize=7, markeredgecolor=COLORS["main"])
+    marks += [Line2D([], [], markerfacecolor=COLORS["obs"], label=DAG_MARKS["obs"], **node)]
+    if layers > 1:
+        marks.append(Line2D([], [], markerfacecolor="white", label=DAG_MARKS["hidden"], **node))
+    marks += [Line2D([], [], markerfacecolor=COLORS["action"], label=DAG_MARKS["out"], **node),
+              Line2D([], [], linestyle="none", marker="*", markersize=11, color=COLORS["action"],
+                     label=DAG_MARKS["star"])]
+    for actor, color in (("a", COLORS["action"]), ("β", COLORS["default"])):
+        if actor in acts:
+            marks.append(Line2D([], [], linestyle="none", marker=f"${actor}$", markersize=7, color=color,
+                                label=DAG_MARKS[actor]))
+    for mark in marks:
+        ax.add_line(mark)
+
+
+def draw_dag(dag, ax=None, step=None, window=None, title=None, legend=True):
     """Draw ``dag`` around the action at ``step``; see :meth:`minirt.PipelineDAG.draw`."""
     if ax is None:
-        _, ax = plt.subplots(figsize=(6.8, 0.6 * dag.num_layers + 1.8))
+        _, ax = plt.subplots(figsize=(6.8, 0.6 * dag.num_layers + 2.6), layout="constrained")
     t_action, tau = dag._reference_step(step)
     strong = dag.ancestors(t_action)
     lags = dag.observation_lags(t_action)
@@ -80,11 +126,13 @@ def draw_dag(dag, ax=None, step=None, window=None, title=None):
     def visible(node):
         return t_min - 1e-9 <= x(node) <= t_action + 1e-9
 
+    acts, kinds, dashed, faint = set(), set(), False, False  # what is drawn, for the legend
     # env steps: who acts
     for row in dag.timeline(min(dag.horizon, t_action)):
         if row.step < t_min:
             continue
         agent = row.actor == "agent"
+        acts.add("a" if agent else "β")
         ax.axvline(row.step, color=COLORS["faint"], lw=0.8, zorder=0)
         ax.text(row.step, n + 0.55, "a" if agent else "β", ha="center", va="bottom", fontsize=SMALLEST_FONT_PT,
                 color=COLORS["action"] if agent else COLORS["default"])
@@ -94,6 +142,10 @@ def draw_dag(dag, ax=None, step=None, window=None, title=None):
             continue
         on_path = src in strong and dst in strong
         color = COLORS[kind] if on_path else COLORS["faint"]
+        if on_path:
+            kinds.add(kind)
+            dashed |= w == 0
+        faint |= not on_path
         straight = kind == "main" and src[0] == dst[0] - 1
         rad = 0.0 if straight else (0.25 if kind in ("skip", "residual") else -0.6)
         if kind == "cell":
@@ -126,6 +178,9 @@ def draw_dag(dag, ax=None, step=None, window=None, title=None):
                  f"lags {lags[0]}..{lags[-1]}" if len(lags) > 1 else
                  f"{dag.mode}, N={n}, δ={dag.delta}, skip={dag.skip}: action at step {t_action} sees lag {lags[0]}")
     ax.set_title(title)
+    _dag_marks(ax, kinds, dashed, faint, n, acts)
+    if legend:
+        dag_legend(ax.figure, [ax])
     return ax
 
 

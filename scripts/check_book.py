@@ -76,6 +76,7 @@ GALLERY_CHECK = r"""
 
 MAX_CODE_LINES = 40      # a longer code cell is folded (hide-input) or its helpers live in minirt
 MAX_PRINTOUT_LINES = 15  # a longer printout is a table or a figure
+SCREEN_PX = 800          # a screen of a 1280 x 800 window: a page's length is measured in these
 
 # What a reader notices at a 1280 px window: blocks that scroll sideways, table words broken mid-word,
 # figures whose text is shrunk below a readable size, one cell's printout split into several boxes, the
@@ -107,12 +108,22 @@ LAYOUT_CHECKS = r"""
   }
   // code shown on the page: a cell of more than MAX_CODE_LINES lines is hidden (hide-input) or moved into
   // the library; a printout of more than MAX_PRINTOUT_LINES lines becomes a table or a figure
-  const longCode = [], longPrintouts = [];
+  const longCode = [], longPrintouts = [], harness = [];
+  let codeShown = 0;  // lines of code a reader sees on the page (folded cells not counted)
   for (const el of document.querySelectorAll('article .cell_input pre')) {
     if (hidden(el)) continue;
     const lines = el.innerText.replace(/\n$/, '').split('\n').length;
+    codeShown += lines;
     if (lines > MAX_CODE_LINES) longCode.push(`${lines} lines: "${text(el)}"`);
+    if (/NBVAL_/.test(el.innerText)) harness.push(text(el));  // a test harness's comment, shown to a reader
   }
+  let tables = 0, tableRows = 0;
+  for (const table of document.querySelectorAll('article table')) {
+    if (hidden(table)) continue;
+    tables += 1;
+    tableRows += table.querySelectorAll('tbody tr').length;
+  }
+  const screens = document.documentElement.scrollHeight / SCREEN_PX;
   for (const el of document.querySelectorAll('article .cell_output .output.stream pre, article .cell_output .output.text_plain pre')) {
     if (hidden(el)) continue;
     const lines = el.innerText.replace(/\n$/, '').split('\n').length;
@@ -161,10 +172,11 @@ LAYOUT_CHECKS = r"""
     images.push({key: src.length + ':' + src.slice(-200), name: text(img) || src.slice(-40), natural: img.naturalWidth,
                  shown: img.clientWidth, dpi: src.includes('image/png') || src.endsWith('.png') ? await dpi(src) : null});
   }
-  return JSON.stringify({wide, broken, split, images, longCode, longPrintouts,
-                         bodyPx: Number.isFinite(bodyPx) ? bodyPx : null});
+  return JSON.stringify({wide, broken, split, images, longCode, longPrintouts, harness, codeShown, tables,
+                         tableRows, screens, bodyPx: Number.isFinite(bodyPx) ? bodyPx : null});
 })()
-""".replace("MAX_CODE_LINES", str(MAX_CODE_LINES)).replace("MAX_PRINTOUT_LINES", str(MAX_PRINTOUT_LINES))
+""".replace("MAX_CODE_LINES", str(MAX_CODE_LINES)).replace("MAX_PRINTOUT_LINES", str(MAX_PRINTOUT_LINES)).replace(
+    "SCREEN_PX", str(SCREEN_PX))
 
 
 def layout_problems(rel: str, info: dict, allow_wide: bool = False) -> list[str]:
@@ -180,6 +192,8 @@ def layout_problems(rel: str, info: dict, allow_wide: bool = False) -> list[str]
                  f"minirt): {c}" for c in info.get("longCode", [])]
     problems += [f"{rel}: a printout of more than {MAX_PRINTOUT_LINES} lines (make it a table or a figure): {p}"
                  for p in info.get("longPrintouts", [])]
+    problems += [f"{rel}: a test harness's comment (NBVAL_...) shown in a code cell: use the cell tag "
+                 f"nbval-ignore-output, or remove the cell from the page: \"{h}\"" for h in info.get("harness", [])]
     if info.get("broken"):
         words = sorted(set(info["broken"]))
         problems.append(f"{rel}: {len(info['broken'])} word(s) of a table broken across two lines: "
@@ -286,6 +300,7 @@ class PageCheck:
 
     def finish(self, shot: Path | None, settle: float, allow_wide: bool = False) -> list[str]:
         page, rel, problems = self.page, self.rel, self.problems
+        layout = {"screens": 0.0, "codeShown": 0, "tables": 0, "tableRows": 0}
         try:
             try:
                 if self.error is not None:
@@ -305,7 +320,8 @@ class PageCheck:
                 problems.append(f"{rel}: maths not typeset ({info['rawMath']} of {info['math']} left raw)")
             if rel.startswith("notebooks/") and info["figures"] == 0:
                 problems.append(f"{rel}: a chapter without figures")
-            problems += layout_problems(rel, json.loads(page.evaluate(LAYOUT_CHECKS)), allow_wide)
+            layout = json.loads(page.evaluate(LAYOUT_CHECKS))
+            problems += layout_problems(rel, layout, allow_wide)
             if info["galleries"]:
                 switched = json.loads(page.evaluate(GALLERY_CHECK))
                 if not all(switched):
@@ -318,8 +334,10 @@ class PageCheck:
             for event, listener in self.listeners.items():
                 page.remove_listener(event, listener)
         status = "ok" if not problems else "FAIL"
-        print(f"{status:4} {rel}: {info['figures']} figures, {info['typeset']} maths, {info['widgets']} widgets, "
-              f"{info['galleries']} kernel-free sliders" + (f" -> {shot}" if shot else ""), flush=True)
+        print(f"{status:4} {rel}: {layout['screens']:.1f} screens, {layout['codeShown']} code lines shown, "
+              f"{info['figures']} figures, {layout['tables']} tables ({layout['tableRows']} rows), {info['typeset']} "
+              f"maths, {info['widgets']} widgets, {info['galleries']} kernel-free sliders"
+              + (f" -> {shot}" if shot else ""), flush=True)
         return problems
 
 

@@ -90,17 +90,24 @@ def test_check_book_fails_on_a_table_out_of_its_column_long_code_and_a_long_prin
     printout = "\n".join(f"line {i}" for i in range(16))
     (book / "bad.html").write_text(page(
         wide_table + f'<div class="cell_input"><pre>{code}</pre></div>'
-        f'<div class="cell_output"><div class="output stream"><pre>{printout}</pre></div></div>'))
+        f'<div class="cell_output"><div class="output stream"><pre>{printout}</pre></div></div>'
+        '<div class="cell_input"><pre># NBVAL_IGNORE_OUTPUT\nx = 1</pre></div>'))
     (book / "good.html").write_text(page(
         f'<details class="hide"><summary>show code</summary><div class="cell_input"><pre>{code}</pre></div></details>'
         f'<div class="cell_output"><div class="output stream"><pre>{printout[:printout.rindex(chr(10))]}</pre></div></div>'))
     assert check_book.main([str(tmp_path), "--chromium", CHROMIUM, "--settle", "0.2"]) == 1
-    err = capsys.readouterr().err
+    captured = capsys.readouterr()
+    err = captured.err
     bad = [line for line in err.splitlines() if "bad.html" in line]
     assert any("wider than its column" in line and "px column" in line and "word word" in line for line in bad), err
     assert any("a code cell shown with more than 40 lines" in line and "41 lines" in line for line in bad), err
     assert any("a printout of more than 15 lines" in line and "16 lines" in line for line in bad), err
+    assert any("a test harness's comment (NBVAL_...) shown" in line for line in bad), err
     assert not any("good.html" in line for line in err.splitlines() if line.startswith("  ")), err
+    # each page's length and the code a reader sees, measured (folded code not counted)
+    lines = {name: next(line for line in captured.out.splitlines() if name in line) for name in ("bad", "good")}
+    assert "43 code lines shown" in lines["bad"] and "0 code lines shown" in lines["good"], captured.out
+    assert "1 tables (1 rows)" in lines["bad"] and " screens" in lines["good"], captured.out
 
 
 @pytest.mark.skipif(CHROMIUM is None, reason="needs chromium (apt-get install -y chromium)")

@@ -98,3 +98,35 @@ def test_depth_panels_and_family_bars_draw_what_they_are_given():
             depth_panels(items, [])
         with pytest.raises(ValueError, match="by_family is empty"):
             family_bars({})
+
+
+def test_a_dag_drawing_names_every_mark_it_draws_in_its_legend():
+    import matplotlib.pyplot as plt
+
+    import minirt
+    from minirt.plotting import DAG_MARKS, dag_legend
+
+    ax = minirt.PipelineDAG(3, skip="proj-to-action-res", delta=2).draw()
+    texts = [t.get_text() for t in ax.figure.legends[0].get_texts()]
+    for mark in ("main", "skip", "residual", "zero", "faint", "obs", "hidden", "out", "star", "a", "β"):
+        assert DAG_MARKS[mark] in texts, (mark, texts)
+    plt.close(ax.figure)
+    # several drawings, one legend: each mark once, only the marks drawn (no LSTM here)
+    fig, axes = plt.subplots(2, 1, layout="constrained")
+    for axis, skip in zip(axes, ("none", "proj-to-action")):
+        minirt.PipelineDAG(3, skip=skip).draw(axis, legend=False)
+    assert not any(axis.get_legend() for axis in axes)
+    texts = [t.get_text() for t in dag_legend(fig).get_texts()]
+    assert len(texts) == len(set(texts)) and DAG_MARKS["skip"] in texts and DAG_MARKS["recurrent"] not in texts
+    assert DAG_MARKS["β"] not in texts  # delta = 1: the agent acts at every step
+    plt.close(fig)
+
+
+def test_the_prose_pages_figures_are_drawn_the_same_every_time(tmp_path):
+    from conftest import script
+
+    figures = script("book_figures")
+    figures.main(tmp_path / "a")
+    figures.main(tmp_path / "b")
+    first = (tmp_path / "a" / "pipeline.svg").read_bytes()
+    assert first == (tmp_path / "b" / "pipeline.svg").read_bytes() and b"<svg" in first
