@@ -420,9 +420,9 @@ class PipelineDAG:
         Nodes sit at the time they finish (observations at the time they are read); the
         paths that reach the action are drawn strong, the rest faint. Vertical lines mark env
         steps, labelled ``a`` where the agent acts and ``β`` where the default policy does. A
-        legend under the axes names every mark drawn (:data:`minirt.plotting.DAG_MARKS`); with
+        legend under the axes names every mark drawn (``minirt.plotting.DAG_MARKS``); with
         ``legend=False`` the marks are only labelled, for one legend under a figure of several
-        drawings (:func:`minirt.plotting.dag_legend`). Returns the matplotlib axes.
+        drawings (``minirt.plotting.dag_legend``). Returns the matplotlib axes.
         """
         from .plotting import draw_dag
         return draw_dag(self, ax=ax, step=step, window=window, title=title, legend=legend)
