@@ -11,11 +11,12 @@ parts:
   - caption: Architectures and experiments
     chapters:
       - file: notebooks/04_architectures
-      - file: notebooks/05_experiments
-      - file: notebooks/06_theory_and_learning
+      - file: notebooks/05_training
+      - file: notebooks/06_findings
+      - file: notebooks/07_theory_and_learning
   - caption: Hardware
     chapters:
-      - file: notebooks/07_speedup
+      - file: notebooks/08_speedup
   - caption: For readers and teachers
     chapters:
       - file: book/notation
@@ -44,3 +45,7 @@ parts:
           - file: book/api/provenance
           - file: book/api/checks
       - file: book/references
+  - caption: Reproduction report
+    chapters:
+      - file: notebooks/report_training
+      - file: notebooks/report_ablations

@@ -663,28 +663,70 @@ def claim_table(verdicts: list[dict], claims=None):
     orders, our order and the paper's of the claim's upper variant against its lower one, in words
     (:data:`CLAIM_WORDS`, :func:`decision_text`) with the single and the Holm-adjusted p; a pair of unequal budgets or of
     differing code is no verdict. Returns a :class:`minirt.results.Table` (env, delta, claim, pair, here, in the paper)."""
-    from . import paper as paper_module
     from .results import Table
-
-    claims = paper_module.ORDERING_CLAIMS if claims is None else claims
 
     def side(sign, p, p_holm, verdict):
         if p_holm is None:
             return f"no verdict ({verdict}; p = {p:.2g} alone)"
         return decision_text(sign, p, p_holm, CLAIM_WORDS)
 
-    body = []
-    for v in verdicts:
-        for claim, upper, lower in claims:
-            if {v["a"], v["b"]} != {upper, lower}:
-                continue
-            sign = 1 if v["a"] == upper else -1  # the verdicts order a against b
-            body.append((v["env"], str(v["delta"]), claim, f"{upper} against {lower}",
-                         side(sign * v["here"], v["p_here"], v["p_here_holm"], v["verdict"]),
-                         side(sign * v["paper"], v["p_paper"], v["p_paper_holm"], v["verdict"])))
+    body = [(v["env"], str(v["delta"]), claim, f"{upper} against {lower}",
+             side(sign * v["here"], v["p_here"], v["p_here_holm"], v["verdict"]),
+             side(sign * v["paper"], v["p_paper"], v["p_paper_holm"], v["verdict"]))
+            for v, claim, upper, lower, sign in claim_pairs(verdicts, claims)]
     return Table(("env", "δ", "the paper's claim", "pair", "here", "in the paper"), body,
                  caption="the paper's claims through the test above, on our runs and on its numbers, each order "
                  "decided on the Holm-adjusted p of the family above")
+
+
+def claim_pairs(verdicts: list[dict], claims=None):
+    """``(verdict, claim, upper, lower, sign)`` for each pair of ``verdicts`` (:func:`family_verdicts`) whose
+    two variants a claim (default :data:`minirt.paper.ORDERING_CLAIMS`) orders; ``sign`` turns the pair's
+    order of ``a`` against ``b`` into the claim's of ``upper`` against ``lower``. The one matching of claims
+    to pairs that :func:`claim_table` and :func:`findings` both read."""
+    from . import paper as paper_module
+
+    claims = paper_module.ORDERING_CLAIMS if claims is None else claims
+    return [(v, claim, upper, lower, 1 if v["a"] == upper else -1)
+            for v in verdicts for claim, upper, lower in claims if {v["a"], v["b"]} == {upper, lower}]
+
+
+REPRODUCED = {1: "yes", -1: "no", 0: "cannot tell"}
+"""How :func:`findings` answers "is the paper's claim reproduced here?" from our order of its two variants
+(the claim's upper one above, below, or not told apart after the family's correction)."""
+
+
+def findings(verdicts: list[dict], claims=None) -> list[dict]:
+    """The paper's claims, each pair that tests one, answered in a word (:data:`REPRODUCED`): ``yes`` where
+    our runs put the claim's upper variant above its lower one on the Holm-adjusted p of the family
+    (:func:`family_verdicts`), ``no`` where they put it below, ``cannot tell`` where the test does not decide
+    at this budget, or where the pair is no verdict (budgets or run code differ: ``reason`` says which).
+    Each item: ``claim``, ``where`` (:data:`minirt.paper.CLAIM_SOURCES`), ``env``, ``delta``, ``pair``,
+    ``here`` (the word), ``paper`` (the same word for the paper's own numbers), ``reason``."""
+    from . import paper as paper_module
+
+    out = []
+    for v, claim, upper, lower, sign in claim_pairs(verdicts, claims):
+        verdict = v["p_here_holm"] is not None
+        out.append(dict(claim=claim, where=paper_module.CLAIM_SOURCES.get(claim, ""), env=v["env"],
+                        delta=str(v["delta"]), pair=f"{upper} against {lower}",
+                        here=REPRODUCED[sign * v["here"]] if verdict else REPRODUCED[0],
+                        paper=REPRODUCED[sign * v["paper"]] if v["p_paper_holm"] is not None else REPRODUCED[0],
+                        reason="" if verdict else v["verdict"]))
+    return out
+
+
+def findings_table(verdicts: list[dict], claims=None):
+    """:func:`findings` as a :class:`minirt.results.Table`: one row per claim and environment, whether our
+    runs reproduce it (and whether the paper's own numbers decide it, by the same test)."""
+    from .results import Table
+
+    body = [(f["claim"], short_env(f["env"]), f["delta"], f["here"] + (f" ({f['reason']})" if f["reason"] else ""),
+             f["paper"]) for f in findings(verdicts, claims)]
+    return Table(("the paper's claim", "env", "δ", "reproduced here", "on the paper's numbers"), body,
+                 caption=f"each claim through {ORDERING_TEST}; every pair of the stored sweeps one family "
+                 f"({FAMILY_CORRECTION}); cannot tell: the seeds do not decide the order at this budget, or the "
+                 "pair is no verdict (its runs' code differs)")
 
 
 RUN_CODE_EXCLUDED = ("minirt/__main__.py", "minirt/audit.py", "minirt/bench.py", "minirt/compare.py",

@@ -124,12 +124,22 @@ ORDERING_CLAIMS = (
     ("augmentation helps on top of skip", "CNN w/ skip & aug", "CNN w/ skip"),           # table 11
     ("augmentation helps on top of skip", "CNN w/ skip & exact aug", "CNN w/ skip"),     # table 10 (its "& aug")
     ("augmentation helps on top of skip", "three layers w/ proj-from-obs & aug", "three layers w/ proj-from-obs"),
-    ("undelayed PPO beats the best pipelined CNN", "PPO", "CNN w/ skip"),                # tables 10, 11
+    # section 5.1 (Performance drop) sets the undelayed agent above its best pipelined one, which on MiniGrid's
+    # Empty-Random is "skip & aug" (0.932) or "skip & aug & lstm" (0.933), not "skip" (table 11): the claim here is
+    # the narrower one these pairs test, against the skip-connected CNN, stored for every MinAtar and MiniGrid task
+    ("undelayed PPO beats the pipelined CNN w/ skip", "PPO", "CNN w/ skip"),             # tables 10, 11
 )
 """The orders of two variants that the paper's section 5.1 states (skip connections help, augmentation
 helps on top of them, no delayed actor reaches the undelayed one), each ``(claim, the variant it puts
 above, the one below)`` by minirt's variant names, for :func:`minirt.compare.claim_table`."""
 
+
+CLAIM_SOURCES = {
+    "skip beats vanilla": "section 5.1, figure 1b; tables 8-11",
+    "augmentation helps on top of skip": "section 5.1, figure 1b; tables 8-11",
+    "undelayed PPO beats the pipelined CNN w/ skip": "section 5.1, Performance drop; tables 10, 11",
+}
+"""Where the paper states each claim of :data:`ORDERING_CLAIMS` (its section, and the tables whose rows it orders)."""
 
 DEFAULT_SKIP = {"MuJoCo": "proj-from-obs", "MinAtar": "proj-to-action-res", "MiniGrid": "proj-to-action-res"}
 """The skip connection the paper calls "skip connections" in each domain after its ablation (section 5.2 says

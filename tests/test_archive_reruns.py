@@ -1,7 +1,7 @@
 """Today's code re-runs archived runs: one run of each family (MiniGrid, MinAtar, MuJoCo), trained again
 from its stored config for a short budget, gives the metrics rows its archive holds, row by row. A
 change to the training code that alters what a stored result means fails here. MinAtar has two: an
-fp32 run and chapter 5's bf16 run, which is re-run only on a CPU with bf16 instructions (elsewhere
+fp32 run and the training report's bf16 run, which is re-run only on a CPU with bf16 instructions (elsewhere
 torch emulates bf16, many times slower, and it is skipped with that reason).
 
 Float results agree to the last digit only on the CPU they were computed on (its model and the vector

@@ -280,6 +280,22 @@ def test_the_claim_table_orders_each_claim_from_its_upper_variant():
         r["variant"] for r in paper.paper_results()}  # every claimed variant is a row of the paper's tables
 
 
+def test_the_findings_table_answers_each_claim_as_the_reports_family_decides_it():
+    """Two readings of the stored sweeps' family: the learner's yes / no / cannot tell (compare.findings) and
+    the report's claim table, pair by pair, must say the same."""
+    stored, _, _ = results.overview(("minigrid_small", "minatar_small", "mujoco_small", "mujoco_walker_small"))
+    verdicts = compare.sweep_verdicts(stored)
+    found, table = compare.findings(verdicts), compare.claim_table(verdicts)
+    assert found and len(found) == len(table.body)
+    words = {"above": "yes", "below": "no", "not told apart": "cannot tell", "no verdict": "cannot tell"}
+    for item, row in zip(found, table.body):
+        assert (item["claim"], item["env"], item["delta"], item["pair"]) == (row[2], row[0], row[1], row[3])
+        said = next(w for w in words if row[4].startswith(w))
+        assert item["here"] == words[said], (item, row)
+        assert item["where"] == paper.CLAIM_SOURCES[item["claim"]]
+    assert set(paper.CLAIM_SOURCES) == {c[0] for c in paper.ORDERING_CLAIMS}
+
+
 def test_the_run_code_fingerprint_counts_code_not_prose():
     ppo = 'def train(cfg):\n    """Train."""\n    return cfg.lr * 2  # why\n'
     base = compare.run_code_fingerprint({"minirt/rl/ppo.py": ppo}, "torch==2.13.0\npandas==2.0\n")
