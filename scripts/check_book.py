@@ -77,6 +77,8 @@ GALLERY_CHECK = r"""
 MAX_CODE_LINES = 40      # a longer code cell is folded (hide-input) or its helpers live in minirt
 MAX_PRINTOUT_LINES = 15  # a longer printout is a table or a figure
 SCREEN_PX = 800          # a screen of a 1280 x 800 window: a page's length is measured in these
+MAX_SCREENS = 16         # a chapter (notebooks/NN_*.html) fits this many screens; the report's pages are longer
+MAX_SHOWN_CODE = 90      # and shows at most this many lines of code (folded cells not counted)
 
 # What a reader notices at a 1280 px window: blocks that scroll sideways, table words broken mid-word,
 # figures whose text is shrunk below a readable size, one cell's printout split into several boxes, the
@@ -214,6 +216,21 @@ def layout_problems(rel: str, info: dict, allow_wide: bool = False) -> list[str]
     return problems
 
 
+def chapter_problems(rel: str, layout: dict) -> list[str]:
+    """A chapter page (``notebooks/NN_*.html``; not the reproduction report's pages) longer than
+    :data:`MAX_SCREENS` screens, or showing more than :data:`MAX_SHOWN_CODE` lines of code."""
+    if not re.fullmatch(r"notebooks/[0-9]+_[^/]+\.html", rel):
+        return []
+    problems = []
+    if layout["screens"] > MAX_SCREENS:
+        problems.append(f"{rel}: {layout['screens']:.1f} screens of {SCREEN_PX} px, more than a chapter's {MAX_SCREENS}: "
+                        "move reviewer material to the reproduction report")
+    if layout["codeShown"] > MAX_SHOWN_CODE:
+        problems.append(f"{rel}: {layout['codeShown']} lines of code shown, more than a chapter's {MAX_SHOWN_CODE}: "
+                        "fold plot and table code (hide-input) or move it into minirt")
+    return problems
+
+
 class QuietHandler(http.server.SimpleHTTPRequestHandler):
     def log_message(self, *args):
         pass
@@ -321,7 +338,7 @@ class PageCheck:
             if rel.startswith("notebooks/") and info["figures"] == 0:
                 problems.append(f"{rel}: a chapter without figures")
             layout = json.loads(page.evaluate(LAYOUT_CHECKS))
-            problems += layout_problems(rel, layout, allow_wide)
+            problems += layout_problems(rel, layout, allow_wide) + chapter_problems(rel, layout)
             if info["galleries"]:
                 switched = json.loads(page.evaluate(GALLERY_CHECK))
                 if not all(switched):

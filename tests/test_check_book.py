@@ -140,3 +140,14 @@ def test_the_screenshot_shows_a_sticky_header_once_at_the_top(tmp_path):
     assert red_rows and max(red_rows) < 60, f"the header is drawn at y = {red_rows[-3:]} too"
     blue = [y for y in range(0, picture.height, 5) if picture.getpixel((1260, y)) == (0, 0, 255)]
     assert not blue, f"the fixed box is drawn at y = {blue[:3]}"
+
+
+def test_a_chapter_longer_than_its_screens_or_showing_too_much_code_fails_and_a_report_page_does_not():
+    check_book = load_check_book()
+    long = {"screens": check_book.MAX_SCREENS + 0.5, "codeShown": check_book.MAX_SHOWN_CODE + 1}
+    short = {"screens": check_book.MAX_SCREENS - 0.5, "codeShown": check_book.MAX_SHOWN_CODE}
+    problems = check_book.chapter_problems("notebooks/06_findings.html", long)
+    assert len(problems) == 2 and "screens" in problems[0] and "lines of code shown" in problems[1]
+    assert check_book.chapter_problems("notebooks/06_findings.html", short) == []
+    assert check_book.chapter_problems("notebooks/report_training.html", long) == []  # the report is long
+    assert check_book.chapter_problems("book/api/runs.html", long) == []
