@@ -182,7 +182,10 @@ def normalised(rows: list[dict], configs: dict, every_skip: bool = False) -> lis
     one), which is the baseline for every delta. Each item: ``env_id, delta, variant, family, mean,
     se``. Left out: the undelayed rows themselves (at delta > 1 they are the paper's SAC-repeat), the
     skips other than the domain's default unless ``every_skip`` (the paper's table 1 compares them
-    all), and envs without a positive undelayed baseline."""
+    all), envs without a positive undelayed baseline, and rows whose env-step budget differs from the
+    median of the delayed agents' at the same env and delta by more than :data:`BUDGET_TOLERANCE` (the
+    sequential agent's, N times the others': :func:`budgets_differ`, as the ordering tests leave such
+    pairs out)."""
     from .paper import default_skip
 
     out = []
@@ -200,6 +203,13 @@ def normalised(rows: list[dict], configs: dict, every_skip: bool = False) -> lis
             raise ValueError(f"rows hold {len(refs)} undelayed agents at delta 1 on {row['env_id']} "
                              f"({', '.join(r['variant'] for r in refs)}); pass one")
         if not refs or not refs[0][f"{key}_mean"] > 0:
+            continue
+        # an agent that saw several times the env steps of the others at its env and delta (the
+        # sequential one: N env steps per agent step) is no entry of the same budget
+        peers = sorted(r.get("env_steps") or r.get("steps") or 0 for r in rows if r["env_id"] == row["env_id"]
+                       and str(r["delta"]) == str(row["delta"]) and family(config_of(configs, r)) != "undelayed")
+        typical, own = peers[len(peers) // 2], row.get("env_steps") or row.get("steps")
+        if own and typical and budgets_differ({"steps": own}, {"steps": typical}):
             continue
         m, s = row[f"{key}_mean"], row[f"{key}_se"]
         m0, s0 = refs[0][f"{key}_mean"], refs[0][f"{key}_se"]

@@ -314,6 +314,11 @@ def test_normalised_scores_by_hand():
     # the same env and delta from a second sweep, named as its own table: a third table
     other = [{**i, "table": ("second sweep", i["env_id"], i["delta"])} for i in items[:1]]
     assert average_by_family(items + other)["vanilla"]["tables"] == 3
+    # an agent that saw five times the env steps of the others (the sequential one) is no entry
+    configs[("Sequential CNN", "1")] = cfg(agent="sequential")
+    budgets = [dict(r, env_steps=1000) for r in rows[:2]] + [dict(row("A-v0", "Sequential CNN", 1.5, 0.1), env_steps=5000),
+                                                             dict(row("A-v0", "CNN w/ skip", 1.8, 0.1), env_steps=1000)]
+    assert [i["variant"] for i in normalised(budgets, configs)] == ["CNN", "CNN w/ skip"]
 
 
 def test_rows_evaluated_on_shared_episodes_show_no_evaluation_return():
