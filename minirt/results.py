@@ -11,7 +11,7 @@ from .compare import (  # noqa: F401
     family, normalised, average_by_family, tested_order, order, tested_text, order_text, stats,
     agreement, budgets_differ, ordering_verdicts, family_verdicts, leaders, difference,
 )
-from .checks import parse_json
+from .checks import parse_json, read_json
 from .paper import paper_result
 # the files: their columns and their one checked reader live in minirt.runs; read_eval stays here too,
 # where the course assignments first met it
@@ -57,6 +57,16 @@ def _results_dir(results_dir) -> Path:
         raise ValueError("this minirt is installed without the repository, whose results/ holds the stored "
                          "results: pass results_dir= (a clone's results/ folder)")
     return RESULTS_DIR
+
+
+def load_record(name: str, results_dir=None) -> dict:
+    """A stored JSON record of ``results/`` by its file name (``"speedup_cpu.json"``,
+    ``"bench_training_cpu.json"``, ``"zero_out_cartpole.json"``), read as every file handed to minirt is
+    (:func:`minirt.checks.read_json`: a regular file, not a link, of bounded size, no key twice)."""
+    if not (isinstance(name, str) and Path(name).name == name and name.endswith(".json") and name != ".json"):
+        raise ValueError(f"name must be the file name of a JSON record in results/, e.g. 'speedup_cpu.json'; "
+                         f"got {name!r}"[:200])
+    return read_json(_results_dir(results_dir) / name, "stored record of results/")
 
 
 def load_results(name: str, results_dir=None) -> list[dict]:

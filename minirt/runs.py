@@ -344,8 +344,8 @@ def episode_rows(episodes):
 CHECKPOINT_MAGIC = b"minirt checkpoint v2 sha256 "
 _OLD_MAGIC = b"minirt checkpoint sha256 "  # before checkpoints held plain data only: never loaded
 MAX_CHECKPOINT_BYTES = 8 * 2**30
-"""The largest checkpoint read (SAC's default million-step replay buffer of a 376-dimensional observation,
-the largest the paper's tasks need, is about 3 GB)."""
+"""The largest checkpoint read (SAC's default million-step replay buffer of Humanoid's 376-dimensional
+observation is about 3 GB; the paper's MuJoCo tasks need far less)."""
 #: What every checkpoint holds (:meth:`RunFiles.save`), besides the modules' and the loop's own entries.
 CHECKPOINT_KEYS = ("config", "rows", "episodes", "evals", "torch_rng", "gen", "numpy_rng", "books", "loop")
 

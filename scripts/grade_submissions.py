@@ -79,12 +79,19 @@ def header(graded: dict) -> list[str]:
             "auto_total", "auto_max", "written_max", "error", "feedback"]
 
 
+def cell(text: str) -> str:
+    """A text cell of the scores CSV that a spreadsheet shows as text: one that starts like a formula (``=``,
+    ``+``, ``-``, ``@``, a tab or a carriage return: a submission's name or written answer is the student's)
+    gets a leading ``'``."""
+    return "'" + text if text[:1] in ("=", "+", "-", "@", "\t", "\r") else text
+
+
 def score_row(name: str, graded: dict, result: dict) -> list:
     points = [result["scores"].get(q["name"], (0.0, q["points"]))[0] for q in graded["questions"]]
-    written = [result["written"].get(w["name"], "") for w in graded["written"]]
-    return [name, *(f"{p:g}" for p in points), *written, f"{sum(points):g}",
+    written = [cell(result["written"].get(w["name"], "")) for w in graded["written"]]
+    return [cell(name), *(f"{p:g}" for p in points), *written, f"{sum(points):g}",
             f"{sum(q['points'] for q in graded['questions']):g}", f"{sum(w['points'] for w in graded['written']):g}",
-            result["error"], "; ".join(result["failed"])]
+            cell(result["error"]), cell("; ".join(result["failed"]))]
 
 
 def write_rows(path: Path, graded: dict, rows: list[list]) -> None:
@@ -171,7 +178,7 @@ def main(argv=None) -> int:
     else:
         print("warning: --same-user: submissions run under your uid and can read and change your files", file=sys.stderr)
     done = {row[0] for row in rows}
-    todo = [nb for nb in notebooks if nb.name not in done]
+    todo = [nb for nb in notebooks if cell(nb.name) not in done]
     if rows:
         print(f"resuming: {len(rows)} submissions already in {args.out}, {len(todo)} to grade")
 

@@ -91,3 +91,11 @@ def test_bad_grading_options_fail_in_one_line(class_of_four, tmp_path, capsys, m
     assert last.startswith("grade_submissions.py: error:") or "error:" in last
     assert says in last
     assert out.read_text() == "submission,a,b\nann.ipynb,1,2\n"  # untouched
+
+
+def test_a_name_or_answer_that_starts_like_a_formula_stays_text_in_the_scores_csv():
+    graded = {"questions": [{"name": "q1", "points": 2}], "written": [{"name": "w1", "points": 1}]}
+    result = {"scores": {"q1": (1.0, 2)}, "written": {"w1": "=1+1 is two"}, "error": "", "failed": []}
+    row = grade_submissions.score_row('=HYPERLINK("x.invalid","open me").ipynb', graded, result)
+    assert row[0] == '\'=HYPERLINK("x.invalid","open me").ipynb' and row[2] == "'=1+1 is two"
+    assert [grade_submissions.cell(t) for t in ("+1", "-x", "@a", "plain", "")] == ["'+1", "'-x", "'@a", "plain", ""]

@@ -413,3 +413,14 @@ def test_a_sweep_over_a_handed_over_runs_folder_runs_no_code_and_says_so_in_one_
     errors = [line for line in done.stderr.splitlines() if line.startswith("error:")]
     assert done.returncode == 2 and len(errors) == 1 and "Traceback" not in done.stderr, done.stderr[-2000:]
     assert "was not loaded" in errors[0] and not marker.exists()
+
+
+def test_a_stored_record_is_read_by_its_file_name_through_the_checked_reader(tmp_path):
+    (tmp_path / "speedup_cpu.json").write_text('{"a": 1}')
+    assert results.load_record("speedup_cpu.json", results_dir=tmp_path) == {"a": 1}
+    for name in ("../speedup_cpu.json", "/etc/passwd", "speedup_cpu.csv", 3):
+        refused(lambda: results.load_record(name, results_dir=tmp_path), "file name of a JSON record")
+    (tmp_path / "linked.json").symlink_to(tmp_path / "speedup_cpu.json")
+    refused(lambda: results.load_record("linked.json", results_dir=tmp_path), "symbolic link")
+    (tmp_path / "twice.json").write_text('{"a": 1, "a": 2}')
+    refused(lambda: results.load_record("twice.json", results_dir=tmp_path), "appears twice")

@@ -103,9 +103,9 @@ def test_make_lab_serves_the_chapters_and_runs_a_widget_cell(clean_copy, tmp_pat
                       if m["msg_type"] == "stream"]
             assert Path(exe.strip()).resolve() == Path(sys.executable).resolve()  # the project's venv
             cells = ["".join(c["source"]) for c in chapter["cells"] if c["cell_type"] == "code"]
-            setup = next(c for c in cells if c.startswith("import") and "use_style()" in c)
-            widget = next(c for c in cells if "widgets.interactive(" in c)
-            for code in (setup, widget):
+            setup = next(i for i, c in enumerate(cells) if c.startswith("import") and "use_style()" in c)
+            widget = next(i for i, c in enumerate(cells) if "widgets.interactive(" in c)
+            for code in cells[setup:widget + 1]:  # as Run All reaches the widget: the cells it builds on first
                 msgs = run_code(ws, code)
                 errors = [m["content"] for m in msgs if m["msg_type"] == "error"]
                 assert not errors, errors
