@@ -46,3 +46,19 @@ def test_the_report_keeps_every_table_the_experiments_chapters_showed():
 def test_the_findings_chapter_reads_its_table_from_compare():
     text = code("notebooks/06_findings")
     assert "compare.findings_table(VERDICTS)" in text and "compare.sweep_verdicts(stored)" in text
+
+
+def test_every_dag_drawing_of_the_book_shows_its_legend():
+    """A DAG drawn by ``.draw()`` carries its legend (``plotting.DAG_MARKS``) unless it is drawn with
+    ``legend=False``, and then its cell draws the figure's one legend (``dag_legend``): checked on every
+    code cell of every page (the drawing itself is tested in test_plotting)."""
+    pages = sorted((ROOT / "notebooks").glob("*.ipynb"))
+    drawn = 0
+    for path in pages:
+        for cell in json.loads(path.read_text())["cells"]:
+            text = "".join(cell["source"])
+            if cell["cell_type"] != "code" or not re.search(r"\.draw\(", text):
+                continue
+            drawn += 1
+            assert "legend=False" not in text or "dag_legend(" in text, (path.name, text[:200])
+    assert drawn >= 5  # chapters 1 and 4 draw DAGs
