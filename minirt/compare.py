@@ -706,13 +706,19 @@ REPRODUCED = {1: "yes", -1: "no", 0: "cannot tell"}
 (the claim's upper one above, below, or not told apart after the family's correction)."""
 
 
+NOT_TESTED = "not tested"
+"""The paper's side of a pair that is no verdict here (our runs' budgets or code differ): the pair is out of the
+family on both sides, so the paper's numbers are not put through the family's test either."""
+
+
 def findings(verdicts: list[dict], claims=None) -> list[dict]:
     """The paper's claims, each pair that tests one, answered in a word (:data:`REPRODUCED`): ``yes`` where
     our runs put the claim's upper variant above its lower one on the Holm-adjusted p of the family
     (:func:`family_verdicts`), ``no`` where they put it below, ``cannot tell`` where the test does not decide
     at this budget, or where the pair is no verdict (budgets or run code differ: ``reason`` says which).
     Each item: ``claim``, ``where`` (:data:`minirt.paper.CLAIM_SOURCES`), ``env``, ``delta``, ``pair``,
-    ``here`` (the word), ``paper`` (the same word for the paper's own numbers), ``reason``."""
+    ``here`` (the word), ``paper`` (the same word for the paper's own numbers, or :data:`NOT_TESTED` where the
+    pair is out of the family), ``reason``."""
     from . import paper as paper_module
 
     out = []
@@ -721,7 +727,7 @@ def findings(verdicts: list[dict], claims=None) -> list[dict]:
         out.append(dict(claim=claim, where=paper_module.CLAIM_SOURCES.get(claim, ""), env=v["env"],
                         delta=str(v["delta"]), pair=f"{upper} against {lower}",
                         here=REPRODUCED[sign * v["here"]] if verdict else REPRODUCED[0],
-                        paper=REPRODUCED[sign * v["paper"]] if v["p_paper_holm"] is not None else REPRODUCED[0],
+                        paper=REPRODUCED[sign * v["paper"]] if v["p_paper_holm"] is not None else NOT_TESTED,
                         reason="" if verdict else v["verdict"]))
     return out
 
@@ -736,7 +742,8 @@ def findings_table(verdicts: list[dict], claims=None):
     return Table(("the paper's claim", "env", "δ", "reproduced here", "on the paper's numbers"), body,
                  caption=f"each claim through {ORDERING_TEST}; every pair of the stored sweeps one family "
                  f"({FAMILY_CORRECTION}); cannot tell: the seeds do not decide the order at this budget, or the "
-                 "pair is no verdict (its runs' code differs)")
+                 "pair is no verdict here (its runs' code differs), and then out of the family on both sides "
+                 "(not tested on the paper's numbers either)")
 
 
 RUN_CODE_EXCLUDED = ("minirt/__main__.py", "minirt/audit.py", "minirt/bench.py", "minirt/compare.py",
