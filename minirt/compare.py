@@ -707,8 +707,8 @@ REPRODUCED = {1: "yes", -1: "no", 0: "cannot tell"}
 
 
 NOT_TESTED = "not tested"
-"""The paper's side of a pair that is no verdict here (our runs' budgets or code differ): the pair is out of the
-family on both sides, so the paper's numbers are not put through the family's test either."""
+"""The paper's side of a pair that is no verdict here, where our runs' budgets or code differ. Such a pair is
+out of the family on both sides, so the paper's numbers are not put through the family's test either."""
 
 
 def findings(verdicts: list[dict], claims=None) -> list[dict]:
