@@ -36,7 +36,7 @@ from gymnasium.wrappers import (FrameStackObservation, RecordEpisodeStatistics, 
                                 TransformObservation)
 
 from .checks import check_positive_int, shown
-from .plain import ABSENT, from_plain, to_plain
+from .plain import ABSENT, from_plain, settable, to_plain
 from .timing import MAX_TICK_STEPS, RandomDelta, Timing, random_delta
 
 __all__ = ["make_env", "make_vec_env", "LastActionObservation", "EnvStepCounter", "FiniteCheck", "RandomRepeatAction",
@@ -474,7 +474,7 @@ def restore_env(env, layers, where: str = "the env state") -> None:
         for j, (sub, snapshot) in enumerate(zip(getattr(layer, "envs", ()), subs)):
             restore_env(sub, snapshot, f"{at}, env {j}")
         for k, v in own.items():
-            if k in _NOT_STATE or not (isinstance(k, str) and k.isidentifier() and not k.startswith("__")):
+            if k in _NOT_STATE or not settable(k):
                 raise ValueError(f"{at}: {str(k)[:40]!r} is not an attribute a checkpoint sets")
             setattr(layer, k, from_plain(v, vars(layer).get(k, ABSENT), f"{at}.{k}"))
         if physics is not None:

@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import collections
 import enum
+import functools
 import inspect
 import math
 import numbers
@@ -305,6 +306,12 @@ def _fixed(value, live, where, depth):
     return live
 
 
+def settable(name) -> bool:
+    """Whether ``name`` may be set as an attribute from a checkpoint: an identifier, not a ``__dunder__``."""
+    return isinstance(name, str) and name.isidentifier() and not name.startswith("__")
+
+
+@functools.lru_cache(maxsize=None)
 def _rebuilt_classes() -> dict:
     import importlib
 
@@ -332,7 +339,7 @@ def _object(value, live, where, depth):
             raise ValueError(f"{where}: a stored {str(name)[:60]} where this run has {here}")
         obj = cls.__new__(cls)
     for key, item in attrs.items():
-        if not (isinstance(key, str) and key.isidentifier() and not key.startswith("__")):
+        if not settable(key):
             raise ValueError(f"{where}: {str(key)[:40]!r} is not an attribute a checkpoint sets")
         static = inspect.getattr_static(type(obj), key, None)
         if callable(static) or hasattr(static, "__get__"):

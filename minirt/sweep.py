@@ -255,11 +255,18 @@ def _record(run_dir: Path, name: str) -> bytes:
     return read_file(run_dir / name, MAX_RESULTS_BYTES, f"run's {name}")
 
 
-def _same_record(run_dir: Path, target: Path) -> bool:
-    """Whether ``target`` holds every record file of ``run_dir``, byte for byte."""
-    return run_folder(target).exists() and all(
-        os.path.lexists(target / n) and _record(target, n) == _record(run_dir, n)
-        for n in RECORD_FILES if os.path.lexists(run_dir / n))
+def _records(run_dir: Path) -> dict[str, bytes]:
+    """The record files ``run_dir`` holds, by name (:func:`_record`)."""
+    return {name: _record(run_dir, name) for name in RECORD_FILES if os.path.lexists(run_dir / name)}
+
+
+def _same_record(run_dir: Path, target: Path, records: dict | None = None) -> bool:
+    """Whether ``target`` holds every record file of ``run_dir`` (``records``, where the caller has read
+    them already), byte for byte."""
+    if not run_folder(target).exists():
+        return False
+    records = _records(run_dir) if records is None else records
+    return all(os.path.lexists(target / n) and _record(target, n) == data for n, data in records.items())
 
 
 def archive_run(run_dir: Path, target: Path) -> bool:
@@ -270,9 +277,11 @@ def archive_run(run_dir: Path, target: Path) -> bool:
     Returns whether anything was copied (False: not finished, or already there).
     """
     run_dir, target = run_folder(run_dir), run_folder(target)
-    if not is_finished(run_dir) or _same_record(run_dir, target):
+    if not is_finished(run_dir):
         return False
-    records = {name: _record(run_dir, name) for name in RECORD_FILES if os.path.lexists(run_dir / name)}
+    records = _records(run_dir)  # read once: compared with the archive, then copied
+    if _same_record(run_dir, target, records):
+        return False
     tmp = run_folder(target.with_name(target.name + ".tmp"))
     shutil.rmtree(tmp, ignore_errors=True)
     tmp.mkdir(parents=True)

@@ -224,11 +224,17 @@ def test_the_env_state_round_trips_exactly_through_plain_data():
 
 
 # ------------------------------------------------------------------ 2. no file outside the folder
-def test_a_lock_file_that_links_elsewhere_is_refused_and_its_target_untouched(tmp_path):
+def victim_and_run(tmp_path) -> tuple[Path, Path]:
+    """A file outside the run folder that nothing may touch, and an empty run folder beside it."""
     victim = tmp_path / "victim.txt"
     victim.write_text("precious\n")
-    out = tmp_path / "run"
-    out.mkdir()
+    run = tmp_path / "run"
+    run.mkdir()
+    return victim, run
+
+
+def test_a_lock_file_that_links_elsewhere_is_refused_and_its_target_untouched(tmp_path):
+    victim, out = victim_and_run(tmp_path)
     (out / runs.LOCK).symlink_to(victim)
     refused(lambda: ppo.train(ppo.PPOConfig(**TINY), out=out, progress=False), "symbolic link")
     assert victim.read_text() == "precious\n"
@@ -271,10 +277,7 @@ def test_a_fifo_a_device_or_a_link_is_refused_at_once(tmp_path, reader, name):
 
 
 def test_writes_go_through_no_link(tmp_path):
-    victim = tmp_path / "victim.txt"
-    victim.write_text("precious\n")
-    run = tmp_path / "run"
-    run.mkdir()
+    victim, run = victim_and_run(tmp_path)
     (run / runs.METRICS).symlink_to(victim)
     refused(lambda: runs.append_csv(run / runs.METRICS, ["a"], [{"a": 1}]), "symbolic link")
     (run / f"{runs.PROVENANCE}.{os.getpid()}.tmp").symlink_to(victim)  # a temp file planted as a link
